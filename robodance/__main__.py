@@ -1,0 +1,3 @@
+from robodance.cli import main
+
+raise SystemExit(main())

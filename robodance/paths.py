@@ -1,0 +1,34 @@
+"""Where the shipped assets live, both in a checkout and after ``pip install .``.
+
+The assets (``sim/`` MJCF, ``hardware/`` profiles, ``models/`` weights) sit at the
+top of the repository; the build copies them into the installed package as
+``robodance/_assets/{sim,hardware,models}`` (see pyproject.toml). This module
+finds whichever exists.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_PKG = Path(__file__).resolve().parent
+
+
+def asset_dir(name: str) -> Path:
+    """Return the directory of asset group ``name`` ('sim', 'hardware' or 'models')."""
+    if name not in ("sim", "hardware", "models"):
+        raise ValueError(f"unknown asset group {name!r}")
+    installed = _PKG / "_assets" / name
+    if installed.is_dir():
+        return installed
+    checkout = _PKG.parent / name
+    if checkout.is_dir():
+        return checkout
+    raise FileNotFoundError(
+        f"robodance asset folder {name!r} not found (looked in {installed} and {checkout}); "
+        "reinstall robodance with 'pip install .'"
+    )
+
+
+def package_data(*parts: str) -> Path:
+    """Path of a data file inside the package itself (``robodance/data/...``)."""
+    return _PKG.joinpath("data", *parts)
