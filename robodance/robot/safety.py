@@ -1,0 +1,152 @@
+"""The safety contract: the ONE pure function that decides what may be sent to a servo.
+
+Both the simulator (robodance.sim) and the live hardware stream (robodance.hardware)
+pass every control tick through :func:`safe_command`. It
+
+* rejects non-finite goals (the command holds the previous position),
+* clamps to the joint position limits,
+* limits velocity to ``max_velocity_rad_s`` and acceleration to
+  ``max_acceleration_rad_s2`` (with braking, so a limited joint never overshoots
+  the goal it is slewing to),
+* reports every change it made, and the largest deviation from the goal, so the
+  caller can stop the dance when the clamp would have to change a command by more
+  than a bound (hardware safe stop).
+
+The idea of a pass / slew / hold governor follows NVIDIA IsaacTeleop PR #727 and
+huggingface/lerobot's ``max_relative_target``; the code is our own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robodance.robot.profile import RobotProfile
+
+
+@dataclass(frozen=True, eq=False)
+class JointLimits:
+    """Per-joint limits as arrays, (n,) float64, SI units."""
+
+    joint_names: tuple[str, ...]
+    min_rad: np.ndarray
+    max_rad: np.ndarray
+    max_velocity_rad_s: np.ndarray
+    max_acceleration_rad_s2: np.ndarray
+
+    @classmethod
+    def from_profile(cls, profile: RobotProfile, *, margin_rad: float = 0.0) -> "JointLimits":
+        """Limits of ``profile``, position range shrunk by ``margin_rad`` on each side."""
+        lo = np.array([j.min_rad for j in profile.joints], dtype=np.float64) + margin_rad
+        hi = np.array([j.max_rad for j in profile.joints], dtype=np.float64) - margin_rad
+        if np.any(lo >= hi):
+            raise ValueError(f"margin {margin_rad} rad leaves an empty range for some joint")
+        return cls(
+            joint_names=profile.joint_names,
+            min_rad=lo,
+            max_rad=hi,
+            max_velocity_rad_s=np.array([j.max_velocity_rad_s for j in profile.joints], dtype=np.float64),
+            max_acceleration_rad_s2=np.array([j.max_acceleration_rad_s2 for j in profile.joints], dtype=np.float64),
+        )
+
+
+@dataclass(frozen=True)
+class CommandChange:
+    """One joint whose command differs from its goal, and why."""
+
+    joint: str
+    kind: str            # "nan" | "position" | "velocity" | "acceleration"
+    goal_rad: float
+    command_rad: float
+
+
+@dataclass(frozen=True, eq=False)
+class SafeCommand:
+    """Result of one tick of :func:`safe_command`.
+
+    command_rad, velocity_rad_s: (n,) float64. ``max_change_rad`` is
+    max |command - goal| over the finite goals (inf when a goal was rejected).
+    """
+
+    command_rad: np.ndarray
+    velocity_rad_s: np.ndarray
+    changes: tuple[CommandChange, ...]
+    rejected: bool
+    max_change_rad: float
+
+
+def safe_command(
+    goal_rad: np.ndarray,
+    *,
+    previous_rad: np.ndarray,
+    previous_velocity_rad_s: np.ndarray,
+    dt_s: float,
+    limits: JointLimits,
+) -> SafeCommand:
+    """Decide the command for one control tick.
+
+    goal_rad: (n,) desired joint positions, rad. previous_rad / previous_velocity_rad_s:
+    (n,) the last command and its velocity (rad, rad/s). dt_s: control period, s (> 0).
+    Returns the command, always inside [min_rad, max_rad] and finite, whose velocity
+    (command - previous) / dt_s stays within the velocity limit and changes by at most
+    max_acceleration * dt_s from the previous velocity, with two stated exceptions: when
+    the previous command lay outside the position range the range wins, and the final
+    tick of a braking approach snaps onto the goal rather than overshoot it (seen up to
+    ~12 % above the acceleration limit on that one tick).
+    """
+    if not dt_s > 0:
+        raise ValueError(f"dt_s must be positive, got {dt_s}")
+    goal = np.asarray(goal_rad, dtype=np.float64)
+    prev = np.asarray(previous_rad, dtype=np.float64)
+    prev_v = np.asarray(previous_velocity_rad_s, dtype=np.float64)
+    n = len(limits.joint_names)
+    if goal.shape != (n,) or prev.shape != (n,) or prev_v.shape != (n,):
+        raise ValueError(f"expected ({n},) arrays, got goal {goal.shape}, previous {prev.shape}, velocity {prev_v.shape}")
+    if not (np.all(np.isfinite(prev)) and np.all(np.isfinite(prev_v))):
+        raise ValueError("previous command or velocity is not finite")
+
+    changes: list[CommandChange] = []
+    bad = ~np.isfinite(goal)
+    rejected = bool(bad.any())
+    target = np.where(bad, prev, goal)
+    for i in np.flatnonzero(bad):
+        changes.append(CommandChange(limits.joint_names[i], "nan", float(goal[i]), float(prev[i])))
+
+    # 1. position range
+    clipped = np.clip(target, limits.min_rad, limits.max_rad)
+    # 2. velocity needed to reach it this tick, limited by speed and by braking
+    #    distance (|v| <= sqrt(2 a d)) so a slewing joint decelerates into the goal.
+    vmax, amax = limits.max_velocity_rad_s, limits.max_acceleration_rad_s2
+    dist = clipped - prev
+    v_want = dist / dt_s
+    # discrete-time braking bound: the distance covered while slowing by amax*dt_s
+    # per tick from v is v**2/(2 amax) + v*dt_s/2; solve for v.
+    v_brake = amax * (np.sqrt(0.25 * dt_s**2 + 2.0 * np.abs(dist) / amax) - 0.5 * dt_s)
+    v_cap = np.minimum(vmax, v_brake)
+    v_speed = np.clip(v_want, -v_cap, v_cap)
+    # 3. acceleration
+    v = np.clip(v_speed, prev_v - amax * dt_s, prev_v + amax * dt_s)
+    v = np.clip(v, -vmax, vmax)
+    cmd = prev + v * dt_s
+    # never step past the (clipped) goal because of the acceleration floor
+    overshoot = np.sign(cmd - clipped) == np.sign(prev - clipped) * -1
+    overshoot &= np.abs(cmd - prev) > np.abs(dist)
+    cmd = np.where(overshoot, clipped, cmd)
+    # the range always wins (only binds when the previous command was outside it)
+    cmd = np.clip(cmd, limits.min_rad, limits.max_rad)
+    v = (cmd - prev) / dt_s
+
+    eps = 1e-12
+    for i in np.flatnonzero(~bad & (np.abs(cmd - target) > eps)):
+        if abs(clipped[i] - target[i]) > eps and abs(cmd[i] - clipped[i]) <= eps:
+            kind = "position"
+        elif abs(v_speed[i] - v_want[i]) > eps and abs(v_want[i]) > vmax[i] - eps:
+            kind = "velocity"
+        else:
+            kind = "acceleration" if abs(v_speed[i] - v_want[i]) <= eps else "velocity"
+        changes.append(CommandChange(limits.joint_names[i], kind, float(target[i]), float(cmd[i])))
+    finite_dev = np.abs(cmd - goal)[~bad]
+    max_change = float("inf") if rejected else (float(finite_dev.max()) if finite_dev.size else 0.0)
+    return SafeCommand(command_rad=cmd, velocity_rad_s=v, changes=tuple(changes), rejected=rejected,
+                       max_change_rad=max_change)
