@@ -1,0 +1,327 @@
+"""The ``robodance`` command line. The only place that prints, prompts or makes folders.
+
+Heavy modules (librosa, mujoco, torch, serial SDKs) are imported inside the
+command handlers, so ``robodance --help`` answers at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+from pathlib import Path
+
+from robodance import __version__
+from robodance.errors import InputError, RobodanceError
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_HARDWARE, EXIT_INTERRUPT = 0, 1, 2, 3, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits 2 with one line (no usage dump) on bad usage."""
+
+    def error(self, message: str) -> None:  # noqa: D401
+        self.exit(EXIT_USAGE, f"robodance: error: {message} (see '{self.prog} --help')\n")
+
+
+def _err(msg: str) -> None:
+    print(f"robodance: error: {msg}", file=sys.stderr)
+
+
+class _Progress:
+    """Stage-by-stage progress on stderr (a spinner on a terminal, plain lines otherwise)."""
+
+    def __init__(self, quiet: bool = False) -> None:
+        self.quiet = quiet
+        self._status = None
+        if not quiet and sys.stderr.isatty():
+            from rich.console import Console
+
+            self._status = Console(stderr=True).status("starting")
+            self._status.start()
+
+    def __call__(self, stage: str) -> None:
+        if self.quiet:
+            return
+        if self._status is not None:
+            self._status.update(f"{stage} ...")
+        else:
+            print(f"... {stage}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self._status is not None:
+            self._status.stop()
+            self._status = None
+
+
+def _add_dance_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("song", nargs="?", default=None,
+                   help="audio file (wav, mp3, ogg, flac); default: the built-in demo song")
+    p.add_argument("--robot", default="op3", help="built-in robot name (see 'robodance robots') or a profile .toml")
+    p.add_argument("--seed", type=int, default=0, help="choreography seed: same seed, same dance (default 0)")
+    p.add_argument("--method", default=None, help="choreography retrieval method (ablation; default: the best available)")
+    p.add_argument("--seam", default=None, help="seam treatment between segments (ablation)")
+    p.add_argument("--no-beat-align", action="store_true", help="ablation: do not align the dance to the beats")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="robodance", description="Robot choreography for servo humanoids: a song in, a safe dance out.")
+    ap.add_argument("--version", action="version", version=f"robodance {__version__}")
+    ap.add_argument("-v", "--verbose", action="store_true", help="log what each stage does")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks of unexpected errors")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser("analyze", help="beats, downbeats and tempo of a song")
+    p.add_argument("song", help="audio file (wav, mp3, ogg, flac)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("play", help="generate a dance and run it in simulation (--sim) or on a robot (--port)")
+    _add_dance_options(p)
+    p.add_argument("--sim", action="store_true", help="run in the MuJoCo simulator (the default without --port)")
+    p.add_argument("--out", type=Path, default=None, help="write choreography.json, poses.npz and report.json here")
+    p.add_argument("--video", type=Path, default=None, help="render the simulated dance to this MP4, with the song")
+    p.add_argument("--port", default=None, help="serial port of the robot's servo bus, e.g. /dev/ttyUSB0")
+    p.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
+    p.add_argument("--rate-hz", type=float, default=None, help="control/stream rate (default: the profile's, 100 Hz)")
+    p.add_argument("--no-audio", action="store_true", help="live: do not play the song on the sound device")
+    p.add_argument("--log", type=Path, default=None, help="live: write the run log here")
+    p.add_argument("--yes", action="store_true", help="live: do not ask for confirmation before moving the robot")
+    p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser("check", help="safety dry run: whole pipeline + simulation, no hardware (or --port: verify the bus)")
+    _add_dance_options(p)
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--port", default=None, help="verify this servo bus instead (moves nothing)")
+    p.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("robots", help="list the built-in robot profiles")
+    p.set_defaults(func=cmd_robots)
+
+    for mod in ("robodance.cli_hardware", "robodance.cli_eval"):
+        try:
+            m = __import__(mod, fromlist=["x"])
+        except ImportError as e:  # a missing optional CLI module must not break the others
+            logging.getLogger(__name__).debug("CLI module %s unavailable: %s", mod, e)
+            continue
+        adder = getattr(m, "add_parsers", None) or getattr(m, "add_parser", None)
+        if adder is not None:
+            adder(sub)
+    return ap
+
+
+# ---------------------------------------------------------------- commands
+
+def cmd_robots(args) -> int:
+    from robodance.robot.profile import builtin_profiles, load_profile
+
+    for name in builtin_profiles():
+        p = load_profile(name)
+        print(f"{p.name}\t{p.n_joints} joints\t{p.bus.kind}\t{p.description}")
+    return EXIT_OK
+
+
+def cmd_analyze(args) -> int:
+    from robodance.pipeline import analyze_song
+
+    _, _, a = analyze_song(args.song)
+    out = {
+        "duration_s": round(float(a.duration_s), 4),
+        "tempo_bpm": round(float(a.tempo_bpm), 3),
+        "beats_s": [round(float(b), 4) for b in a.beats_s],
+        "downbeats_s": [round(float(b), 4) for b in a.downbeats_s],
+        "beats_per_bar": int(a.beats_per_bar),
+        "sample_rate_hz": int(a.sample_rate_hz),
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"duration  {out['duration_s']:.2f} s")
+        print(f"tempo     {out['tempo_bpm']:.1f} bpm, {out['beats_per_bar']} beats per bar")
+        print(f"beats     {len(out['beats_s'])}, first at {out['beats_s'][0] if out['beats_s'] else '-'} s")
+        print(f"downbeats {len(out['downbeats_s'])}")
+    return EXIT_OK
+
+
+def _options(args):
+    if args.method is None and args.seam is None and not args.no_beat_align:
+        return None
+    from dataclasses import replace
+
+    from robodance.choreography import ChoreographyOptions
+
+    opts = ChoreographyOptions()
+    kw = {}
+    if args.method is not None:
+        kw["method"] = args.method
+    if args.seam is not None:
+        kw["seam"] = args.seam
+    if args.no_beat_align:
+        kw["beat_align"] = False
+    try:
+        return replace(opts, **kw)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"invalid choreography option: {e}") from None
+
+
+def _dance(args, progress):
+    from robodance.pipeline import make_dance
+
+    return make_dance(args.song, robot=args.robot, seed=args.seed, rate_hz=getattr(args, "rate_hz", None),
+                      options=_options(args), progress=progress)
+
+
+def _print_report(rep) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    colour = {"PASS": "green", "WARN": "yellow", "FAIL": "red"}
+    t = Table(title=f"robodance check: {rep.extra.get('robot')} - {rep.extra.get('song')}")
+    for col in ("check", "status", "value", "limit"):
+        t.add_column(col)
+    for c in rep.checks:
+        t.add_row(c.name, f"[{colour.get(c.status, 'white')}]{c.status}[/]", str(c.value), str(c.limit))
+    con = Console()
+    con.print(t)
+    mr = ", ".join(f"{k} {v:.0%}" for k, v in rep.motion_range.items() if not k.endswith("_min"))
+    con.print(f"motion range swept: {mr}")
+    con.print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in rep.timings_s.items())
+              + f" (song {rep.duration_s:.1f} s)")
+    con.print(f"verdict: [{colour[rep.verdict]}]{rep.verdict}[/]")
+
+
+def _write_outputs(out: Path, dance, rep) -> None:
+    from robodance.fileio import atomic_write_json, atomic_write_npz
+
+    out.mkdir(parents=True, exist_ok=True)
+    tr = dance.trajectory
+    atomic_write_json(out / "choreography.json", {
+        "robot": dance.profile.name,
+        "joint_names": list(tr.joint_names),
+        "rate_hz": tr.rate_hz,
+        "times_s": [round(float(t), 6) for t in tr.times_s],
+        "positions_rad": [[round(float(x), 6) for x in row] for row in tr.positions_rad],
+        "beats_s": [round(float(b), 6) for b in dance.analysis.beats_s],
+        "downbeats_s": [round(float(b), 6) for b in dance.analysis.downbeats_s],
+        "seed": dance.seed,
+        "segments": [getattr(s, "move", str(s)) for s in getattr(dance.choreography, "segments", ())],
+    })
+    p = dance.poses
+    import numpy as np
+
+    atomic_write_npz(out / "poses.npz", positions_m=p.positions_m.astype(np.float32), fps=np.float64(p.fps),
+                     joint_names=np.array(p.joint_names), parents=np.array(p.parents, dtype=np.int64))
+    atomic_write_json(out / "report.json", rep.to_json())
+
+
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def cmd_play(args) -> int:
+    from robodance.pipeline import simulate_dance
+    from robodance.report import build_report
+
+    if args.port is not None and args.video is not None:
+        raise InputError("--video renders the simulation; use it without --port")
+    prog = _Progress()
+    try:
+        dance = _dance(args, prog)
+        sim = simulate_dance(dance, progress=prog)
+        rep = build_report(dance, sim)
+        if args.video is not None:
+            prog("video")
+            from robodance.sim.video import render_video
+
+            if args.video.parent and not args.video.parent.exists():
+                args.video.parent.mkdir(parents=True, exist_ok=True)
+            render_video(sim, dance.profile, out_path=args.video, fps=30, audio_path=dance.audio_path)
+    finally:
+        prog.close()
+    if args.out is not None:
+        _write_outputs(args.out, dance, rep)
+    _print_report(rep)
+    if args.out is not None:
+        print(f"wrote {args.out}/choreography.json, poses.npz, report.json")
+    if args.video is not None:
+        print(f"wrote {args.video}")
+    if args.port is not None:
+        if rep.verdict == "FAIL":
+            _err("the simulation check FAILED; refusing to stream this dance to the robot")
+            return EXIT_FAIL
+        if not args.yes:
+            if not sys.stdin.isatty():
+                _err("refusing to move the robot without confirmation: run on a terminal or pass --yes")
+                return EXIT_USAGE
+            ans = input(f"Stream this dance to {dance.profile.name} on {args.port}? Keep clear of the robot. [y/N] ")
+            if ans.strip().lower() not in ("y", "yes"):
+                print("not streamed")
+                return EXIT_OK
+        from robodance.cli_hardware import play_on_port
+
+        return play_on_port(args, dance)
+    if _has_display():
+        from robodance.sim.viewer import view_live
+
+        view_live(sim, dance.profile, audio_path=dance.audio_path)
+    elif args.video is None:
+        print("no display here: the dance was simulated headless. To watch it, render a video: "
+              "robodance play --sim --video dance.mp4")
+    return EXIT_FAIL if rep.verdict == "FAIL" else EXIT_OK
+
+
+def cmd_check(args) -> int:
+    if args.port is not None:
+        from robodance.cli_hardware import check_port
+        from robodance.robot.profile import load_profile
+
+        return check_port(args, load_profile(args.robot))
+    from robodance.pipeline import simulate_dance
+    from robodance.report import build_report
+
+    prog = _Progress(quiet=False)
+    try:
+        dance = _dance(args, prog)
+        sim = simulate_dance(dance, progress=prog)
+        rep = build_report(dance, sim)
+    finally:
+        prog.close()
+    if args.json:
+        print(json.dumps(rep.to_json()))
+    else:
+        _print_report(rep)
+    return EXIT_FAIL if rep.verdict == "FAIL" else EXIT_OK
+
+
+# ---------------------------------------------------------------- entry point
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if args.command is None:
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return int(args.func(args) or 0)
+    except RobodanceError as e:
+        _err(str(e))
+        return e.exit_code
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return EXIT_INTERRUPT
+    except BrokenPipeError:
+        return EXIT_OK
+    except Exception as e:  # never a traceback for the user; --debug shows it
+        if args.debug:
+            raise
+        _err(f"unexpected {type(e).__name__}: {e} (this is a bug in robodance; rerun with --debug and report it)")
+        return EXIT_FAIL
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

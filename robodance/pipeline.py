@@ -1,0 +1,149 @@
+"""The one way through robodance: song -> dance -> robot trajectory -> simulation report.
+
+    analysis   = audio.analyze_file(song)                      (seed 002 §2.1, §3.2.1)
+    moves      = motion.load_library()
+    chor       = choreography.choreograph(analysis, moves, ...) (seed 000 §3, seed 002 §3.2)
+    raw        = robot.retarget(chor.poses, profile)            (seed 002 eq. 10)
+    trajectory = robot.enforce_limits(raw, profile, beats)      (beat-preserving limits)
+    sim        = sim.simulate(trajectory, profile)              (MuJoCo checks)
+
+Used by the CLI (``play``, ``check``, ``eval``) and by tests; every stage is real.
+Progress goes through an optional ``progress(stage_name)`` callback: this module
+never prints.
+"""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+
+from robodance.errors import InputError
+from robodance.robot.profile import RobotProfile, load_profile
+from robodance.types import Check, JointTrajectory, LimitReport, MusicAnalysis, PoseSequence
+
+log = logging.getLogger(__name__)
+
+#: Frame rate of the generated pose sequence (choreography and retargeting).
+POSE_FPS = 50.0
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True, eq=False)
+class Dance:
+    """A generated dance for one song and one robot, ready to simulate or stream."""
+
+    song_path: Path | None          # the user's song, None for the built-in demo
+    audio_path: Path                # a playable audio file of the song (the demo is written out)
+    analysis: MusicAnalysis
+    choreography: object            # robodance.choreography.Choreography
+    poses: PoseSequence             # canonical skeleton, POSE_FPS
+    raw_trajectory: JointTrajectory # retargeted, at POSE_FPS, before limits
+    trajectory: JointTrajectory     # limited, at the control rate: what may be streamed
+    limit_report: LimitReport
+    profile: RobotProfile
+    seed: int
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+@contextmanager
+def _timed(timings: dict[str, float], name: str, progress: Progress | None) -> Iterator[None]:
+    if progress is not None:
+        progress(name)
+    t0 = time.perf_counter()
+    try:
+        yield
+    finally:
+        timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+
+
+def resolve_song(song: str | Path | None) -> tuple[Path | None, Path]:
+    """(user song path or None, playable audio path). Writes the demo song when song is None."""
+    if song is None:
+        from robodance.audio.demo import write_demo_wav
+
+        out = Path(tempfile.gettempdir()) / "robodance-demo-song.wav"
+        write_demo_wav(out)
+        return None, out
+    p = Path(song)
+    if not p.exists():
+        raise InputError(f"song file {str(p)!r} does not exist")
+    if p.is_dir():
+        raise InputError(f"song path {str(p)!r} is a directory, expected an audio file (wav, mp3, ogg, flac)")
+    return p, p
+
+
+def analyze_song(song: str | Path | None, *, progress: Progress | None = None,
+                 timings: dict[str, float] | None = None) -> tuple[Path | None, Path, MusicAnalysis]:
+    """Load and analyse a song (the demo song when None)."""
+    from robodance.audio.analysis import analyze_file
+
+    timings = {} if timings is None else timings
+    with _timed(timings, "audio", progress):
+        song_path, audio_path = resolve_song(song)
+        analysis = analyze_file(audio_path)
+    return song_path, audio_path, analysis
+
+
+def make_dance(
+    song: str | Path | None,
+    *,
+    robot: str | Path | RobotProfile = "op3",
+    seed: int = 0,
+    rate_hz: float | None = None,
+    options: object | None = None,
+    analysis: MusicAnalysis | None = None,
+    progress: Progress | None = None,
+) -> Dance:
+    """Generate a dance for ``song`` on ``robot``: every stage up to the limited trajectory.
+
+    ``rate_hz`` is the control rate (default: the profile's bus rate). ``options`` is a
+    ``robodance.choreography.ChoreographyOptions`` (ablation switches). ``analysis`` may be
+    passed in to skip re-analysing the same song.
+    """
+    # validate the cheap inputs before any heavy stage runs
+    profile = robot if isinstance(robot, RobotProfile) else load_profile(robot)
+    if song is not None:
+        resolve_song(song)
+
+    from robodance.choreography import choreograph
+    from robodance.motion.library import load_library
+    from robodance.robot.limits import enforce_limits
+    from robodance.robot.retarget import retarget
+
+    timings: dict[str, float] = {}
+    if analysis is None:
+        song_path, audio_path, analysis = analyze_song(song, progress=progress, timings=timings)
+    else:
+        song_path, audio_path = resolve_song(song)
+    rate = float(rate_hz if rate_hz is not None else profile.bus.rate_hz)
+    if not 1.0 <= rate <= 1000.0:
+        raise InputError(f"control rate must be between 1 and 1000 Hz, got {rate:g}")
+
+    with _timed(timings, "choreography", progress):
+        library = load_library()
+        chor = choreograph(analysis, library, seed=seed, fps=POSE_FPS, options=options)
+    with _timed(timings, "retarget", progress):
+        raw = retarget(chor.poses, profile)
+    with _timed(timings, "limits", progress):
+        traj, report = enforce_limits(raw, profile, beats_s=analysis.beats_s, rate_hz=rate)
+    return Dance(
+        song_path=song_path, audio_path=audio_path, analysis=analysis, choreography=chor,
+        poses=chor.poses, raw_trajectory=raw, trajectory=traj, limit_report=report,
+        profile=profile, seed=seed, timings_s=timings,
+    )
+
+
+def simulate_dance(dance: Dance, *, progress: Progress | None = None):
+    """Run ``dance.trajectory`` in MuJoCo; returns robodance.sim.simulate.SimResult."""
+    from robodance.sim.simulate import simulate
+
+    with _timed(dance.timings_s, "simulation", progress):
+        return simulate(dance.trajectory, dance.profile, seed=dance.seed, settle_s=1.0)

@@ -1,0 +1,162 @@
+"""The dry-run report: trajectory checks, motion range, simulation checks -> verdict.
+
+A dance is streamed only when the verdict is PASS or WARN (DESIGN.md §4). The
+report's JSON form is what ``robodance check --json`` prints and ``play --out``
+writes as report.json.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robodance.robot.profile import GROUPS, RobotProfile
+from robodance.types import Check, JointTrajectory, LimitReport
+
+#: A dance must sweep at least this fraction of each arm joint's usable range (mean over the arm joints).
+MIN_ARM_RANGE_FRACTION = 0.5
+#: A bar "moves" when some joint travels at least this far (rad, peak-to-peak) within it.
+MIN_BAR_MOTION_RAD = 0.15
+#: Beat lag above which the limit enforcement is a warning (s).
+MAX_BEAT_LAG_WARN_S = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class CheckReport:
+    verdict: str
+    checks: tuple[Check, ...]
+    timings_s: dict[str, float]
+    duration_s: float
+    motion_range: dict[str, float] = field(default_factory=dict)
+    extra: dict[str, object] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        def num(v):
+            if isinstance(v, float) and not math.isfinite(v):
+                return str(v)
+            return v
+
+        return {
+            "verdict": self.verdict,
+            "checks": [
+                {"name": c.name, "status": c.status, "value": num(c.value), "limit": num(c.limit),
+                 **({"detail": c.detail} if c.detail else {})}
+                for c in self.checks
+            ],
+            "timings_s": {k: round(v, 4) for k, v in self.timings_s.items()},
+            "duration_s": round(self.duration_s, 3),
+            "motion_range": {k: round(v, 3) for k, v in self.motion_range.items()},
+            **self.extra,
+        }
+
+
+def verdict(checks: list[Check] | tuple[Check, ...]) -> str:
+    statuses = {c.status for c in checks}
+    if "FAIL" in statuses:
+        return "FAIL"
+    if "WARN" in statuses:
+        return "WARN"
+    return "PASS"
+
+
+def motion_range(traj: JointTrajectory, profile: RobotProfile) -> dict[str, float]:
+    """Fraction of the usable range swept over the song, mean per joint group.
+
+    Returns {group: fraction in [0, 1]} for the groups the robot has, plus
+    ``"<group>_min"``: the least-swept joint of the group.
+    """
+    q = traj.positions_rad
+    out: dict[str, float] = {}
+    for g in GROUPS:
+        idx = [i for i, j in enumerate(profile.joints) if j.group == g]
+        if not idx:
+            continue
+        fr = [(q[:, i].max() - q[:, i].min()) / (profile.joints[i].max_rad - profile.joints[i].min_rad)
+              for i in idx]
+        out[g] = float(np.mean(fr))
+        out[f"{g}_min"] = float(np.min(fr))
+    return out
+
+
+def bar_motion(traj: JointTrajectory, downbeats_s: np.ndarray) -> np.ndarray:
+    """(n_bars,) peak-to-peak travel (rad) of the most-moving joint in each bar."""
+    t = traj.times_s
+    q = traj.positions_rad
+    edges = np.asarray(downbeats_s, dtype=np.float64)
+    out = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        m = (t >= a) & (t < b)
+        if m.sum() < 2:
+            continue
+        out.append(float((q[m].max(axis=0) - q[m].min(axis=0)).max()))
+    return np.array(out)
+
+
+def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_report: LimitReport,
+                      downbeats_s: np.ndarray) -> list[Check]:
+    """Static and kinematic checks of the trajectory that would be streamed."""
+    q = traj.positions_rad
+    checks: list[Check] = []
+    finite = bool(np.all(np.isfinite(q)))
+    checks.append(Check("finite", "PASS" if finite else "FAIL", int(np.count_nonzero(~np.isfinite(q))), 0,
+                        "NaN/Inf samples in the joint trajectory"))
+    if not finite:
+        return checks
+    lo = np.array([j.min_rad for j in profile.joints])
+    hi = np.array([j.max_rad for j in profile.joints])
+    over = float(max(0.0, (q - hi).max(), (lo - q).max()))
+    checks.append(Check("position_limits", "PASS" if over <= 1e-9 else "FAIL", round(over, 6), 0.0,
+                        "largest excursion beyond a joint's range (rad)"))
+    dt = 1.0 / traj.rate_hz
+    v = np.diff(q, axis=0) / dt
+    a = np.diff(q, n=2, axis=0) / dt**2
+    vmax = np.array([j.max_velocity_rad_s for j in profile.joints])
+    amax = np.array([j.max_acceleration_rad_s2 for j in profile.joints])
+    vr = float((np.abs(v) / vmax).max()) if len(v) else 0.0
+    ar = float((np.abs(a) / amax).max()) if len(a) else 0.0
+    checks.append(Check("velocity_limits", "PASS" if vr <= 1.0 + 1e-6 else "FAIL", round(vr, 3), 1.0,
+                        "peak |joint velocity| / limit"))
+    checks.append(Check("acceleration_limits", "PASS" if ar <= 1.0 + 1e-6 else ("WARN" if ar <= 1.25 else "FAIL"),
+                        round(ar, 3), 1.0, "peak |joint acceleration| / limit"))
+    n_clamp = sum(1 for c in limit_report.changes if c.kind.startswith("clamp"))
+    n_shrink = sum(1 for c in limit_report.changes if c.kind == "shrink")
+    lag = float(limit_report.max_lag_s)
+    checks.append(Check("beat_lag_s", "PASS" if lag <= MAX_BEAT_LAG_WARN_S else "WARN", round(lag, 4),
+                        MAX_BEAT_LAG_WARN_S,
+                        f"limits: {n_shrink} moves shrunk, {n_clamp} clamps (last resort)"))
+    rng = motion_range(traj, profile)
+    if "arms" in rng:
+        checks.append(Check("arm_range_fraction", "PASS" if rng["arms"] >= MIN_ARM_RANGE_FRACTION else "FAIL",
+                            round(rng["arms"], 3), MIN_ARM_RANGE_FRACTION,
+                            "mean fraction of the arm joints' usable range swept over the song"))
+    bars = bar_motion(traj, downbeats_s)
+    if bars.size:
+        still = int(np.count_nonzero(bars < MIN_BAR_MOTION_RAD))
+        checks.append(Check("bars_without_motion", "PASS" if still == 0 else "FAIL", still, 0,
+                            f"bars (of {bars.size}) where no joint travels {MIN_BAR_MOTION_RAD} rad"))
+    return checks
+
+
+def build_report(dance, sim_result=None) -> CheckReport:
+    """Combine trajectory checks and (optionally) simulation checks into a CheckReport."""
+    checks = trajectory_checks(dance.trajectory, dance.profile, limit_report=dance.limit_report,
+                               downbeats_s=dance.analysis.downbeats_s)
+    extra: dict[str, object] = {
+        "robot": dance.profile.name,
+        "seed": dance.seed,
+        "song": str(dance.song_path) if dance.song_path else "built-in demo song",
+        "tempo_bpm": round(float(dance.analysis.tempo_bpm), 2),
+        "n_beats": int(len(dance.analysis.beats_s)),
+    }
+    if sim_result is not None:
+        checks.extend(sim_result.checks)
+        rtf = getattr(sim_result, "realtime_factor", None)
+        if rtf is not None:
+            extra["sim_realtime_factor"] = round(float(rtf), 1)
+    return CheckReport(
+        verdict=verdict(checks), checks=tuple(checks), timings_s=dict(dance.timings_s),
+        duration_s=float(dance.analysis.duration_s), motion_range=motion_range(dance.trajectory, dance.profile),
+        extra=extra,
+    )

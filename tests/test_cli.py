@@ -1,0 +1,107 @@
+"""The command line as a user meets it: help, listings, and one clear line for bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from robodance.cli import main
+from tests.conftest import REPO, click_song
+
+
+def run(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "robodance", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=REPO)
+
+
+def assert_one_line_error(r: subprocess.CompletedProcess, code: int, *needles: str) -> None:
+    assert r.returncode == code, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("robodance: error")]
+    assert len(lines) == 1, r.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+def test_help_is_fast_and_lists_commands():
+    t0 = time.perf_counter()
+    r = run("--help")
+    assert r.returncode == 0
+    for cmd in ("analyze", "play", "check", "robots"):
+        assert cmd in r.stdout
+    # the import of robodance.cli must not pull heavy modules
+    code = ("import sys, robodance.cli; heavy = [m for m in ('librosa', 'mujoco', 'torch', 'serial', "
+            "'dynamixel_sdk', 'scservo_sdk', 'scipy') if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO).stdout.strip()
+    assert out == "[]", out
+    del t0
+
+
+@pytest.mark.parametrize("cmd", ["analyze", "play", "check", "robots"])
+def test_each_command_has_help(cmd):
+    r = run(cmd, "--help")
+    assert r.returncode == 0 and "usage" in r.stdout
+
+
+def test_robots_lists_builtin_profiles_name_first(capsys):
+    assert main(["robots"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    names = [ln.split()[0] for ln in lines]
+    assert "op3" in names and "sts_kit" in names
+
+
+def test_unknown_robot():
+    assert_one_line_error(run("check", "--robot", "no_such_robot"), 2, "unknown robot", "op3")
+
+
+def test_profile_with_inverted_limits(tmp_path):
+    src = (REPO / "hardware" / "op3.toml").read_text()
+    bad = src.replace("min_deg = -80\nmax_deg = 80", "min_deg = 80\nmax_deg = -80", 1)
+    assert bad != src
+    p = tmp_path / "bad.toml"
+    p.write_text(bad)
+    assert_one_line_error(run("check", "--robot", str(p)), 2, "inverted")
+
+
+def test_missing_song():
+    assert_one_line_error(run("check", "/nonexistent/song.wav"), 2, "does not exist")
+
+
+def test_bad_usage_exits_2():
+    r = run("check", "--seed", "abc")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("kind", ["text", "empty", "short", "silence"])
+def test_bad_audio_files(tmp_path, kind):
+    p = tmp_path / f"{kind}.wav"
+    if kind == "text":
+        p.write_text("this is not audio\n" * 20)
+    elif kind == "empty":
+        p.write_bytes(b"")
+    elif kind == "short":
+        sf.write(p, (0.3 * np.sin(np.arange(2205) * 0.1)).astype(np.float32), 22050)
+    else:
+        sf.write(p, np.zeros(22050 * 5, dtype=np.float32), 22050)
+    r = run("analyze", str(p), "--json")
+    assert_one_line_error(r, 2, p.name)
+
+
+def test_analyze_json_on_six_channel_96k(tmp_path):
+    y, beats = click_song(12.0, tempo_bpm=120.0, sample_rate_hz=96000, channels=6)
+    p = tmp_path / "six.wav"
+    sf.write(p, y, 96000)
+    r = run("analyze", str(p), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert set(out) >= {"duration_s", "tempo_bpm", "beats_s", "downbeats_s"}
+    assert abs(out["duration_s"] - 12.0) < 0.05
+    assert abs(out["tempo_bpm"] - 120.0) < 3.0
+    assert len(out["beats_s"]) >= 15
