@@ -1,0 +1,86 @@
+"""Every robot profile goes through the same checks (DESIGN.md §5)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from robodance.errors import ProfileError
+from robodance.robot.profile import builtin_profiles, load_profile, parse_profile
+
+PROFILES = builtin_profiles()
+
+# Position range a servo can represent (rad): X-series/STS 4096 ticks per turn centred at 2048.
+SERVO_SPAN_RAD = {"XM430-W350": math.pi, "STS3215": math.pi}
+
+
+def test_there_are_two_builtin_robots():
+    assert {"op3", "sts_kit"} <= set(PROFILES)
+
+
+@pytest.mark.parametrize("name", PROFILES)
+def test_profile_is_consistent(name):
+    p = load_profile(name)
+    assert p.name == name
+    assert len(set(p.joint_names)) == p.n_joints
+    assert len({j.servo_id for j in p.joints}) == p.n_joints
+    for j, stand in zip(p.joints, p.stand_pose_rad):
+        assert j.min_rad < j.max_rad
+        assert j.min_rad <= stand <= j.max_rad
+        span = SERVO_SPAN_RAD.get(j.servo_model, math.pi)
+        # servo = sign * joint + offset must stay inside what the servo can represent
+        for q in (j.min_rad, j.max_rad):
+            assert abs(j.sign * q + j.offset_rad) < span, (j.name, q)
+        assert 0 < j.max_velocity_rad_s < 10 and 0 < j.max_acceleration_rad_s2 < 1000
+    assert p.mjcf_path().is_file(), f"{name}: MJCF {p.mjcf_path()} missing"
+
+
+@pytest.mark.parametrize("name", PROFILES)
+def test_profile_joint_names_match_its_mjcf(name):
+    mujoco = pytest.importorskip("mujoco")
+    p = load_profile(name)
+    m = mujoco.MjModel.from_xml_path(str(p.mjcf_path()))
+    hinge = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(m.njnt)
+             if m.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE]
+    assert set(p.joint_names) == set(hinge)
+    for j in p.joints:
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name)
+        assert m.jnt_limited[jid]
+        lo, hi = m.jnt_range[jid]
+        assert lo == pytest.approx(j.min_rad, abs=1e-3) and hi == pytest.approx(j.max_rad, abs=1e-3)
+
+
+def _minimal(**over):
+    raw = {
+        "robot": {"name": "t", "mjcf": "op3.xml"},
+        "bus": {"kind": "dynamixel", "protocol": 2.0, "baud": 1000000},
+        "joints": [{"name": "a", "group": "arms", "id": 1, "model": "XM430-W350", "min_deg": -10, "max_deg": 10,
+                    "max_velocity_rad_s": 3.0, "max_acceleration_rad_s2": 20.0}],
+    }
+    raw["joints"][0].update(over)
+    return raw
+
+
+@pytest.mark.parametrize("over, needle", [
+    ({"min_deg": 10, "max_deg": -10}, "inverted"),
+    ({"max_velocity_rad_s": 0}, "positive"),
+    ({"sign": 2}, "sign"),
+    ({"group": "tail"}, "group"),
+    ({"id": 300}, "servo id"),
+    ({"stand_deg": 40}, "outside"),
+])
+def test_bad_profiles_are_refused_with_a_reason(over, needle):
+    with pytest.raises(ProfileError, match=needle):
+        parse_profile(_minimal(**over))
+
+
+def test_missing_key_and_bad_toml(tmp_path):
+    raw = _minimal()
+    del raw["joints"][0]["min_deg"]
+    with pytest.raises(ProfileError, match="min_deg"):
+        parse_profile(raw)
+    p = tmp_path / "x.toml"
+    p.write_text("[robot\nname=")
+    with pytest.raises(ProfileError, match="not valid TOML"):
+        load_profile(p)

@@ -1,0 +1,92 @@
+"""Property tests of the one safety function every command passes through."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robodance.robot.profile import load_profile
+from robodance.robot.safety import JointLimits, safe_command
+
+PROFILE = load_profile("op3")
+LIM = JointLimits.from_profile(PROFILE)
+N = PROFILE.n_joints
+
+finite = st.floats(min_value=-10.0, max_value=10.0, allow_nan=False)
+goal_st = st.lists(st.one_of(finite, st.just(float("nan")), st.just(float("inf"))), min_size=N, max_size=N)
+dt_st = st.sampled_from([0.002, 0.004, 0.01, 0.02])
+
+
+def _inside(x):
+    return np.clip(x, LIM.min_rad, LIM.max_rad)
+
+
+@settings(max_examples=300, deadline=None)
+@given(goal=goal_st, prev=st.lists(finite, min_size=N, max_size=N),
+       vel=st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N), dt=dt_st)
+def test_command_always_finite_inside_range_and_under_speed(goal, prev, vel, dt):
+    prev = _inside(np.array(prev))
+    vel = np.array(vel)
+    r = safe_command(np.array(goal), previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
+    assert np.all(np.isfinite(r.command_rad))
+    assert np.all(r.command_rad >= LIM.min_rad - 1e-12) and np.all(r.command_rad <= LIM.max_rad + 1e-12)
+    assert np.all(np.abs(r.command_rad - prev) <= LIM.max_velocity_rad_s * dt + 1e-9)
+    assert r.rejected == (not np.all(np.isfinite(goal)))
+    # every joint whose command differs from its goal is reported
+    changed = {c.joint for c in r.changes}
+    g = np.array(goal)
+    for i, name in enumerate(LIM.joint_names):
+        if not np.isfinite(g[i]) or abs(r.command_rad[i] - g[i]) > 1e-9:
+            assert name in changed
+
+
+def test_nan_goal_holds_previous_and_is_rejected():
+    prev = np.array(PROFILE.stand_pose_rad)
+    g = prev.copy()
+    g[3] = np.nan
+    r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=np.zeros(N), dt_s=0.01, limits=LIM)
+    assert r.rejected and r.max_change_rad == float("inf")
+    assert r.command_rad[3] == prev[3]
+    assert [c.kind for c in r.changes] == ["nan"]
+
+
+def test_feasible_goal_passes_unchanged():
+    prev = np.array(PROFILE.stand_pose_rad)
+    g = prev + 0.001
+    r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=np.full(N, 0.1), dt_s=0.01, limits=LIM)
+    np.testing.assert_allclose(r.command_rad, g)
+    assert r.changes == () and r.max_change_rad < 1e-12
+
+
+@pytest.mark.parametrize("dt", [0.002, 0.01, 0.02])
+def test_step_goal_is_reached_without_overshoot_under_limits(dt):
+    prev = np.zeros(N)
+    v = np.zeros(N)
+    goal = np.zeros(N)
+    goal[2] = 1.2
+    peak = 0.0
+    accs = []
+    for _ in range(int(3.0 / dt)):
+        r = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=v, dt_s=dt, limits=LIM)
+        accs.append(abs(r.velocity_rad_s[2] - v[2]) / dt)
+        prev, v = r.command_rad, r.velocity_rad_s
+        peak = max(peak, prev[2])
+        assert abs(v[2]) <= LIM.max_velocity_rad_s[2] + 1e-9
+    assert prev[2] == pytest.approx(1.2)
+    assert peak <= 1.2 + 1e-9
+    accs = np.array(accs)
+    # the acceleration limit holds on all ticks but the final snap onto the goal
+    assert np.sort(accs)[-2] <= LIM.max_acceleration_rad_s2[2] * (1 + 1e-6)
+    assert accs.max() <= LIM.max_acceleration_rad_s2[2] * 1.15
+
+
+def test_out_of_range_goal_is_clamped_and_reported():
+    prev = np.array(PROFILE.stand_pose_rad)
+    g = prev.copy()
+    g[0] = 10.0  # head_pan far beyond its range
+    r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=np.zeros(N), dt_s=0.01, limits=LIM)
+    assert r.command_rad[0] <= LIM.max_rad[0]
+    assert r.max_change_rad > 8.0
+    assert r.changes[0].joint == "head_pan"
