@@ -1,0 +1,58 @@
+"""The user's path, end to end, on real stages: check and play --sim for both robots."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from robodance.cli import main
+from robodance.robot.profile import builtin_profiles, load_profile
+
+
+@pytest.mark.parametrize("robot", builtin_profiles())
+def test_check_json_on_a_short_song_passes(robot, short_song, capsys):
+    code = main(["check", str(short_song), "--robot", robot, "--json"])
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["verdict"] in ("PASS", "WARN"), rep
+    assert code == 0
+    names = {c["name"] for c in rep["checks"]}
+    assert {"fall", "self_collision", "torque_saturation", "position_limits", "velocity_limits",
+            "arm_range_fraction", "bars_without_motion"} <= names
+    for c in rep["checks"]:
+        assert set(c) >= {"name", "status", "value", "limit"}
+        assert c["status"] in ("PASS", "WARN", "FAIL")
+    assert {"audio", "choreography", "retarget", "limits", "simulation"} <= set(rep["timings_s"])
+    assert rep["duration_s"] == pytest.approx(16.0, abs=0.1)
+
+
+def test_play_sim_writes_outputs(short_song, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["play", str(short_song), "--sim", "--seed", "3", "--out", str(out)])
+    assert code == 0, capsys.readouterr()
+    chor = json.loads((out / "choreography.json").read_text())
+    prof = load_profile("op3")
+    assert chor["joint_names"] == list(prof.joint_names)
+    q = np.array(chor["positions_rad"])
+    t = np.array(chor["times_s"])
+    assert q.shape == (len(t), prof.n_joints)
+    assert np.allclose(np.diff(t), 1.0 / chor["rate_hz"], atol=1e-5)
+    poses = np.load(out / "poses.npz")
+    assert poses["positions_m"].ndim == 3 and poses["positions_m"].shape[2] == 3
+    assert poses["positions_m"].shape[1] == len(poses["joint_names"]) == len(poses["parents"])
+    assert float(poses["fps"]) > 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["verdict"] in ("PASS", "WARN")
+
+
+def test_seeds_make_the_same_and_different_dances(short_song):
+    from robodance.pipeline import analyze_song, make_dance
+
+    _, _, a = analyze_song(short_song)
+    d1 = make_dance(short_song, seed=1, analysis=a)
+    d1b = make_dance(short_song, seed=1, analysis=a)
+    d2 = make_dance(short_song, seed=2, analysis=a)
+    np.testing.assert_array_equal(d1.trajectory.positions_rad, d1b.trajectory.positions_rad)
+    diff = np.abs(d1.trajectory.positions_rad - d2.trajectory.positions_rad).mean()
+    assert diff > 0.05, f"seeds 1 and 2 give nearly the same dance (mean |dq| {diff:.3f} rad)"
