@@ -1,0 +1,191 @@
+"""The beat grid a dance is built on: beats, bars and the fallbacks when beats are missing.
+
+The audio stage gives beats and downbeats (seed 002 §2.1, Ellis DP eq. 6-8). This module
+turns them into a clean grid: finite, strictly increasing, inside the song, with every
+downbeat snapped to a beat index. When the song has fewer than two beats it falls back to
+a steady grid from the tempo estimate, phased on the onset envelope; without a usable
+tempo there is no grid at all and the choreography plays an idle sway.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from robodance.types import MusicAnalysis
+
+log = logging.getLogger(__name__)
+
+#: Tempi outside this range are treated as "no tempo" for the steady-grid fallback.
+MIN_TEMPO_BPM = 30.0
+MAX_TEMPO_BPM = 300.0
+
+
+@dataclass(frozen=True, eq=False)
+class BeatGrid:
+    """Beats and bars of one song.
+
+    beats_s: (B,) float64 seconds, strictly increasing, inside [0, duration].
+    downbeat_index: (D,) int64 indices into ``beats_s``, strictly increasing (bar starts).
+    source: "analysis" (the song's beats), "tempo" (steady grid from the tempo estimate)
+    or "none" (no beats, no usable tempo; B may be 0).
+    notes: human-readable warnings about what was repaired or assumed.
+    """
+
+    beats_s: np.ndarray
+    downbeat_index: np.ndarray
+    beats_per_bar: int
+    source: str
+    notes: tuple[str, ...] = ()
+
+    @property
+    def n_beats(self) -> int:
+        return int(self.beats_s.shape[0])
+
+    @property
+    def downbeats_s(self) -> np.ndarray:
+        """(D,) float64 seconds of the bar starts."""
+        return self.beats_s[self.downbeat_index]
+
+    def is_downbeat(self) -> np.ndarray:
+        """(B,) bool, True where a bar starts."""
+        mask = np.zeros(self.n_beats, dtype=bool)
+        mask[self.downbeat_index] = True
+        return mask
+
+    def beat_periods_s(self) -> np.ndarray:
+        """(B-1,) float64 inter-beat intervals in seconds."""
+        return np.diff(self.beats_s)
+
+
+def _onset_at(analysis: MusicAnalysis, times_s: np.ndarray) -> np.ndarray:
+    """(N,) float64 onset strength sampled at the nearest feature frame of ``times_s``."""
+    onset = np.asarray(analysis.onset_strength, dtype=np.float64)
+    if onset.size == 0 or not np.isfinite(analysis.frame_rate_hz) or analysis.frame_rate_hz <= 0:
+        return np.zeros(len(times_s))
+    idx = np.clip(np.rint(np.asarray(times_s) * analysis.frame_rate_hz).astype(np.int64), 0, onset.size - 1)
+    vals = onset[idx]
+    return np.where(np.isfinite(vals), vals, 0.0)
+
+
+def _clean_times(times_s: np.ndarray, duration_s: float, what: str, notes: list[str]) -> np.ndarray:
+    """Finite, inside [0, duration], sorted, de-duplicated (1 ms) copy of ``times_s``."""
+    t = np.asarray(times_s, dtype=np.float64).ravel()
+    keep = np.isfinite(t) & (t >= 0.0) & (t <= duration_s + 1e-9)
+    t = np.sort(t[keep])
+    if t.size > 1:
+        t = t[np.concatenate(([True], np.diff(t) > 1e-3))]
+    dropped = int(np.asarray(times_s).size) - int(t.size)
+    if dropped:
+        msg = f"dropped {dropped} {what} that were non-finite, outside 0..{duration_s:.2f} s or duplicated"
+        notes.append(msg)
+        log.warning(msg)
+    return t
+
+
+def _steady_grid(analysis: MusicAnalysis, beats: np.ndarray, period_s: float) -> np.ndarray:
+    """(B,) float64 steady beat grid of ``period_s`` covering the song.
+
+    Anchored on the one known beat if there is one, else phased to maximise the mean
+    onset strength at the grid points (16 candidate phases).
+    """
+    dur = analysis.duration_s
+    if beats.size:
+        t0 = beats[0] - np.floor(beats[0] / period_s) * period_s
+    else:
+        phases = (np.arange(16) / 16.0) * period_s
+        scores = [_onset_at(analysis, np.arange(p, dur + 1e-9, period_s)).mean() if p <= dur else -1.0
+                  for p in phases]
+        t0 = float(phases[int(np.argmax(scores))])
+    return np.arange(t0, dur + 1e-9, period_s)
+
+
+def _downbeat_indices(analysis: MusicAnalysis, beats: np.ndarray, beats_per_bar: int,
+                      use_given: bool, notes: list[str]) -> np.ndarray:
+    """(D,) int64 bar-start indices into ``beats``.
+
+    Given downbeats are snapped to the nearest beat (within a quarter beat); gaps longer
+    than 1.5 bars between them, and the tail after the last one, are filled every
+    ``beats_per_bar`` beats. Without usable downbeats the bar phase is the one whose
+    beats carry the most onset strength.
+    """
+    n = beats.size
+    bpb = beats_per_bar
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    idx = np.zeros(0, dtype=np.int64)
+    if use_given and n >= 2:
+        down = _clean_times(analysis.downbeats_s, analysis.duration_s, "downbeats", notes)
+        if down.size:
+            tol = 0.25 * float(np.median(np.diff(beats)))
+            pos = np.clip(np.searchsorted(beats, down), 1, n - 1)
+            nearest = np.where(np.abs(beats[pos - 1] - down) <= np.abs(beats[pos] - down), pos - 1, pos)
+            ok = np.abs(beats[nearest] - down) <= tol
+            idx = np.unique(nearest[ok]).astype(np.int64)
+            if (~ok).any():
+                msg = f"{int((~ok).sum())} downbeats are not within a quarter beat of any beat; ignored"
+                notes.append(msg)
+                log.warning(msg)
+    if idx.size == 0:
+        phase_scores = [_onset_at(analysis, beats[p::beats_per_bar]).mean() for p in range(min(beats_per_bar, n))]
+        phase = int(np.argmax(phase_scores))
+        if use_given:
+            msg = f"no usable downbeats; assuming bars of {beats_per_bar} beats starting at beat {phase}"
+            notes.append(msg)
+            log.info(msg)
+        return np.arange(phase, n, beats_per_bar, dtype=np.int64)
+    # Fill missed downbeats inside long gaps, before the first and after the last given one,
+    # every beats_per_bar beats (no sliver bar shorter than half a bar before a given one).
+    marks = [int(i) for i in idx]
+    filled: list[int] = []
+    k = marks[0] - bpb
+    if marks[0] > 1.5 * bpb:
+        while k >= 0:
+            filled.append(k)
+            k -= bpb
+    for a, b in zip(marks, marks[1:] + [n]):
+        filled.append(a)
+        tail = b == n
+        if tail or b - a > 1.5 * bpb:
+            stop = n if tail else b - (bpb + 1) // 2 + 1
+            k = a + bpb
+            while k < stop:
+                filled.append(k)
+                k += bpb
+    return np.unique(np.asarray(filled, dtype=np.int64))
+
+
+def beat_grid(analysis: MusicAnalysis) -> BeatGrid:
+    """Clean beat grid of ``analysis`` with bar starts, falling back when beats are missing.
+
+    Fallbacks (each logged as a warning and listed in ``BeatGrid.notes``):
+    fewer than 2 beats and a tempo in 30-300 bpm -> a steady grid at that tempo;
+    no usable tempo either -> ``source="none"`` (the choreography plays an idle sway).
+    Tempo changes need no special case: the grid is the song's own beat times and every
+    later step works with local inter-beat intervals.
+    """
+    notes: list[str] = []
+    bpb = int(analysis.beats_per_bar) if int(analysis.beats_per_bar) >= 1 else 4
+    if bpb != analysis.beats_per_bar:
+        notes.append(f"beats_per_bar={analysis.beats_per_bar!r} is not a positive integer; using 4")
+        log.warning(notes[-1])
+    beats = _clean_times(analysis.beats_s, analysis.duration_s, "beats", notes)
+    source = "analysis"
+    if beats.size < 2:
+        tempo = float(analysis.tempo_bpm)
+        if np.isfinite(tempo) and MIN_TEMPO_BPM <= tempo <= MAX_TEMPO_BPM:
+            beats = _steady_grid(analysis, beats, 60.0 / tempo)
+            source = "tempo"
+            msg = (f"the song has fewer than 2 beats; dancing on a steady grid at {tempo:.1f} bpm "
+                   f"({beats.size} beats)")
+        else:
+            beats = np.zeros(0)
+            source = "none"
+            msg = (f"the song has fewer than 2 beats and no usable tempo ({tempo!r} bpm, expected "
+                   f"{MIN_TEMPO_BPM:.0f}-{MAX_TEMPO_BPM:.0f}); the robot will only sway gently")
+        notes.append(msg)
+        log.warning(msg)
+    down = _downbeat_indices(analysis, beats, bpb, use_given=(source == "analysis"), notes=notes)
+    return BeatGrid(beats_s=beats, downbeat_index=down, beats_per_bar=bpb, source=source, notes=tuple(notes))

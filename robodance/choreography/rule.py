@@ -1,0 +1,168 @@
+"""The "rule" planner: which move plays on which beats.
+
+Greedy left-to-right over the beat grid. At beat ``i`` every (move, beat ratio c) with
+c in {0.5, 1, 2} spanning ``k = n_beats * c`` whole music beats is a candidate, scored
+
+    score = - w_speed  * |log2(time_warp)|           (prefer authored speed)
+            - w_energy * |move.energy - music level|  (energy of music beats i..i+k)
+            - w_phrase * [segment does not end on a bar start or the last beat]
+            - w_phrase * [segment starts off a bar start and crosses one]
+            - w_long   * max(0, bars - 2)              (phrases of 1-2 bars)
+            - w_recent * [move used in the last ``variety_window`` segments]
+
+where time_warp = authored duration / music duration (> 1 plays faster). Candidates
+with |log2(time_warp)| > log2(max_time_warp) are infeasible, and the previous move is
+never repeated back-to-back (unless it is the only one that fits). A "hold" (idle sway)
+up to the next bar start competes with score -w_hold, and a one-beat hold is the last
+resort. The choice is drawn from softmax(score / temperature) with the caller's
+``numpy.random.Generator``, so a seed fixes the dance.
+
+Seed 002 §3.2.2 (rhythm matching over time-scales 0.9-1.1, eq. 15; connectivity eq. 16;
+intensity matching eq. 17) is the later "graph" method; this is its rule-based precursor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from robodance.choreography.energy import EnergyScale
+from robodance.types import Move
+
+BEAT_RATIOS = (0.5, 1.0, 2.0)
+
+
+@dataclass(frozen=True)
+class RuleWeights:
+    """Score weights of the rule planner (see module docstring)."""
+
+    speed: float = 3.0
+    energy: float = 1.0
+    phrase: float = 1.5
+    long: float = 0.5
+    recent: float = 1.0
+    hold: float = 3.0
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One planned stretch: beats [start_beat, end_beat] of the grid, or time span when unaligned."""
+
+    start_beat: int
+    end_beat: int
+    move: int | None          # index into the library; None for a hold
+    beat_ratio: float         # music beats per move beat; 0.0 for a hold
+    time_warp: float          # authored duration / played duration; 1.0 for a hold
+    level: int                # music energy level 1..3
+    start_s: float = math.nan  # set only by the unaligned planner
+    end_s: float = math.nan
+
+
+def _softmax_pick(rng: np.random.Generator, scores: np.ndarray, temperature: float) -> int:
+    z = (scores - scores.max()) / max(temperature, 1e-6)
+    p = np.exp(z)
+    return int(rng.choice(scores.size, p=p / p.sum()))
+
+
+def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: int, beat_energy: np.ndarray,
+                 scale: EnergyScale, library: list[Move], *, rng: np.random.Generator, temperature: float,
+                 max_time_warp: float, variety_window: int, weights: RuleWeights = RuleWeights()) -> list[Plan]:
+    """Plans covering beats 0..B-1 of ``beats_s`` (B,) float64 s, B >= 2.
+
+    is_downbeat: (B,) bool bar starts. beat_energy: (B-1,) float64 energy of each
+    inter-beat interval (:mod:`robodance.choreography.energy` units).
+    """
+    last = beats_s.size - 1
+    boundary = is_downbeat.copy()
+    boundary[last] = True
+    cum_e = np.concatenate(([0.0], np.cumsum(beat_energy)))
+    max_log = math.log2(max_time_warp)
+    plans: list[Plan] = []
+    history: list[int] = []
+    i = 0
+    while i < last:
+        cands: list[tuple[float, int | None, float, int, float]] = []  # score, move, c, k, warp
+        for m, mv in enumerate(library):
+            p_move = 60.0 / mv.tempo_bpm
+            for c in BEAT_RATIOS:
+                k_f = mv.n_beats * c
+                k = int(round(k_f))
+                if abs(k - k_f) > 1e-9 or k < 1 or i + k > last:
+                    continue
+                warp = mv.n_beats * p_move / (beats_s[i + k] - beats_s[i])
+                lw = abs(math.log2(warp))
+                if lw > max_log:
+                    continue
+                level = scale.level((cum_e[i + k] - cum_e[i]) / k)
+                s = -weights.speed * lw - weights.energy * abs(mv.energy - level)
+                if not boundary[i + k]:
+                    s -= weights.phrase
+                if not boundary[i] and boundary[i + 1:i + k].any():
+                    s -= weights.phrase
+                s -= weights.long * max(0.0, k / beats_per_bar - 2.0)
+                if m in history[-variety_window:]:
+                    s -= weights.recent
+                cands.append((s, m, c, k, warp))
+        fresh = [cd for cd in cands if not history or cd[1] != history[-1]]
+        if fresh:
+            cands = fresh
+        if not boundary[i]:
+            nxt = i + 1 + int(np.argmax(boundary[i + 1:]))
+            cands.append((-weights.hold, None, 0.0, nxt - i, 1.0))
+        if not cands:
+            cands.append((-weights.hold, None, 0.0, 1, 1.0))
+        pick = cands[_softmax_pick(rng, np.asarray([cd[0] for cd in cands]), temperature)]
+        _, m, c, k, warp = pick
+        level = scale.level((cum_e[i + k] - cum_e[i]) / k)
+        if m is None and plans and plans[-1].move is None:  # merge consecutive holds
+            prev = plans.pop()
+            plans.append(Plan(prev.start_beat, i + k, None, 0.0, 1.0,
+                              scale.level((cum_e[i + k] - cum_e[prev.start_beat]) / (i + k - prev.start_beat))))
+        else:
+            plans.append(Plan(i, i + k, m, c, warp, level))
+        if m is not None:
+            history.append(m)
+        i += k
+    return plans
+
+
+def plan_unaligned(start_s: float, end_s: float, frame_energy: np.ndarray, frame_rate_hz: float,
+                   scale: EnergyScale, library: list[Move], *, rng: np.random.Generator, temperature: float,
+                   variety_window: int, weights: RuleWeights = RuleWeights()) -> list[Plan]:
+    """Plans for ``beat_align=False``: moves back to back at their authored tempo from ``start_s``.
+
+    No beat mapping, no warping (time_warp = 1): each move lasts n_beats * 60 / tempo_bpm s.
+    Moves are chosen by energy and variety only; the time left before ``end_s`` that no
+    move fits in is a hold. start_beat/end_beat are -1 (filled in by the caller).
+    """
+    from robodance.choreography.energy import span_energy
+
+    plans: list[Plan] = []
+    history: list[int] = []
+    t = start_s
+    while True:
+        cands = []
+        for m, mv in enumerate(library):
+            dur = mv.n_beats * 60.0 / mv.tempo_bpm
+            if t + dur > end_s + 1e-6:
+                continue
+            e = span_energy(frame_energy, frame_rate_hz=frame_rate_hz, starts_s=np.array([t]), ends_s=np.array([t + dur]))
+            level = scale.level(float(e[0]))
+            s = -weights.energy * abs(mv.energy - level)
+            if m in history[-variety_window:]:
+                s -= weights.recent
+            cands.append((s, m, dur, level))
+        fresh = [cd for cd in cands if not history or cd[1] != history[-1]]
+        cands = fresh or cands
+        if not cands:
+            break
+        s, m, dur, level = cands[_softmax_pick(rng, np.asarray([cd[0] for cd in cands]), temperature)]
+        plans.append(Plan(-1, -1, m, 1.0, 1.0, level, start_s=t, end_s=t + dur))
+        history.append(m)
+        t += dur
+    if end_s - t > 1e-6:
+        e = span_energy(frame_energy, frame_rate_hz=frame_rate_hz, starts_s=np.array([t]), ends_s=np.array([end_s]))
+        plans.append(Plan(-1, -1, None, 0.0, 1.0, scale.level(float(e[0])), start_s=t, end_s=end_s))
+    return plans

@@ -1,0 +1,433 @@
+"""Tests of robodance.choreography on synthetic songs and synthetic moves with known answers."""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import pytest
+
+from robodance.choreography import ChoreographyOptions, beat_grid, choreograph
+from robodance.choreography.energy import energy_scale, frame_energy, span_energy
+from robodance.choreography.seams import idle_sway
+from robodance.choreography.warp import monotone_cubic, move_time_knots, sample_move
+from robodance.errors import InputError, MotionError
+from robodance.motion.skeleton import N_JOINTS, PARENTS, index
+from robodance.types import Move, MusicAnalysis
+
+FPS = 30.0
+FRAME_RATE_HZ = 50.0
+MARK = index("l_wrist")      # carries the accent pulses
+PULSE_SIGMA_S = 0.04
+
+
+# ----------------------------------------------------------------------------- fixtures
+
+def stick_neutral() -> np.ndarray:
+    """(19, 3) float32 simple standing pose facing +X (independent of robodance.motion)."""
+    p = {
+        "pelvis": (0, 0, 0.9), "chest": (0, 0, 1.4), "neck": (0, 0, 1.5), "head": (0, 0, 1.62),
+        "nose": (0.1, 0, 1.62), "l_shoulder": (0, 0.18, 1.4), "l_elbow": (0, 0.22, 1.12),
+        "l_wrist": (0.05, 0.24, 0.88), "r_shoulder": (0, -0.18, 1.4), "r_elbow": (0, -0.22, 1.12),
+        "r_wrist": (0.05, -0.24, 0.88), "l_hip": (0, 0.1, 0.9), "l_knee": (0.03, 0.1, 0.48),
+        "l_ankle": (0, 0.1, 0.07), "l_toe": (0.14, 0.1, 0.0), "r_hip": (0, -0.1, 0.9),
+        "r_knee": (0.03, -0.1, 0.48), "r_ankle": (0, -0.1, 0.07), "r_toe": (0.14, -0.1, 0.0),
+    }
+    from robodance.motion.skeleton import JOINT_NAMES
+    return np.asarray([p[n] for n in JOINT_NAMES], dtype=np.float32)
+
+
+NEUTRAL = stick_neutral()
+
+
+def make_move(name: str, *, seed: int, tempo_bpm: float = 120.0, n_beats: int = 4, energy: int = 2,
+              fps: float = 60.0, start_offset_m: float = 0.0, amp_m: float = 0.2) -> Move:
+    """A synthetic move: smooth random arm/head excursions (zero at both ends), plus an
+    accent pulse of the left wrist's x on every interior beat (known beat frames), plus
+    optional start/end offsets (to make seams jump)."""
+    rng = np.random.default_rng(seed)
+    period = 60.0 / tempo_bpm
+    n = round(n_beats * period * fps) + 1
+    tau = np.arange(n) / fps
+    total = n_beats * period
+    env = np.sin(np.pi * tau / total)                       # 0 at both ends
+    pos = np.repeat(NEUTRAL[None], n, axis=0).astype(np.float64)
+    for j in (index("l_elbow"), index("r_elbow"), index("r_wrist"), index("head"), index("nose")):
+        freq = rng.integers(1, 3)
+        phase = rng.uniform(0, 2 * np.pi)
+        dirn = rng.normal(size=3)
+        dirn /= np.linalg.norm(dirn)
+        pos[:, j] += amp_m * env[:, None] * np.sin(2 * np.pi * freq * tau / total + phase)[:, None] * dirn
+    beat_t = np.arange(1, n_beats) * period
+    d = np.min(np.abs(tau[:, None] - beat_t[None]), axis=1) if n_beats > 1 else np.full(n, 1e9)
+    pos[:, MARK, 0] += 0.15 * np.exp(-0.5 * (d / PULSE_SIGMA_S) ** 2)
+    if start_offset_m:
+        off_a, off_b = rng.normal(size=3), rng.normal(size=3)
+        ramp = (tau / total)[:, None]
+        pos[:, :, :] += (start_offset_m * ((1 - ramp) * off_a + ramp * off_b))[:, None, :]
+    return Move(name=name, energy=energy, tempo_bpm=tempo_bpm, n_beats=n_beats, fps=fps,
+                positions_m=pos.astype(np.float32), tags=("arms",))
+
+
+def make_library(n: int = 8, **kw) -> list[Move]:
+    moves = []
+    for i in range(n):
+        moves.append(make_move(f"m{i}", seed=100 + i, energy=1 + i % 3, n_beats=(4, 8, 2, 4)[i % 4],
+                               tempo_bpm=(120.0, 100.0, 128.0, 90.0)[i % 4], **kw))
+    return moves
+
+
+def make_analysis(beats_s: np.ndarray, *, duration_s: float, tempo_bpm: float = 120.0, beats_per_bar: int = 4,
+                  downbeats_s: np.ndarray | None = None, loudness=None) -> MusicAnalysis:
+    """MusicAnalysis with onset pulses on the beats (louder on bar starts) and RMS from
+    ``loudness(t)`` (default constant)."""
+    beats_s = np.asarray(beats_s, dtype=np.float64)
+    if downbeats_s is None:
+        downbeats_s = beats_s[::beats_per_bar]
+    f = int(math.ceil(duration_s * FRAME_RATE_HZ))
+    t = np.arange(f) / FRAME_RATE_HZ
+    loud = np.ones(f) if loudness is None else np.asarray(loudness(t), dtype=np.float64)
+    onset = np.full(f, 0.05)
+    for b in beats_s:
+        onset += np.exp(-0.5 * ((t - b) / 0.02) ** 2)
+    for b in downbeats_s:
+        onset += 0.5 * np.exp(-0.5 * ((t - b) / 0.02) ** 2)
+    onset *= loud
+    z = lambda *s: np.zeros(s, dtype=np.float32)  # noqa: E731
+    return MusicAnalysis(duration_s=duration_s, sample_rate_hz=22050, tempo_bpm=tempo_bpm, beats_s=beats_s,
+                         downbeats_s=np.asarray(downbeats_s, dtype=np.float64), beats_per_bar=beats_per_bar,
+                         frame_rate_hz=FRAME_RATE_HZ, onset_strength=onset.astype(np.float32),
+                         spectral_flux=z(f), rms=(0.1 * loud).astype(np.float32), mfcc=z(13, f), mel=z(64, f),
+                         chroma=z(12, f))
+
+
+def steady_song(duration_s: float = 30.0, tempo_bpm: float = 120.0, first_beat_s: float = 0.5, **kw) -> MusicAnalysis:
+    beats = np.arange(first_beat_s, duration_s - 0.1, 60.0 / tempo_bpm)
+    return make_analysis(beats, duration_s=duration_s, tempo_bpm=tempo_bpm, **kw)
+
+
+def drifting_song(duration_s: float = 40.0, bpm0: float = 100.0, bpm1: float = 140.0) -> MusicAnalysis:
+    """Tempo ramps linearly from bpm0 to bpm1; beats by integrating the tempo."""
+    beats, t = [], 0.6
+    while t < duration_s - 0.2:
+        beats.append(t)
+        bpm = bpm0 + (bpm1 - bpm0) * t / duration_s
+        t += 60.0 / bpm
+    return make_analysis(np.asarray(beats), duration_s=duration_s, tempo_bpm=0.5 * (bpm0 + bpm1))
+
+
+def run(analysis, library=None, *, seed=0, fps=FPS, **opts):
+    return choreograph(analysis, library if library is not None else make_library(), seed=seed, fps=fps,
+                       options=ChoreographyOptions(**opts) if opts else None, neutral_pose_m=NEUTRAL)
+
+
+def max_jump_m(pos: np.ndarray) -> float:
+    """Largest per-joint displacement between consecutive frames, metres."""
+    return float(np.linalg.norm(np.diff(pos, axis=0), axis=-1).max())
+
+
+def bone_lengths(pos: np.ndarray) -> np.ndarray:
+    par = np.asarray(PARENTS)
+    child = np.nonzero(par >= 0)[0]
+    return np.linalg.norm(pos[:, child] - pos[:, par[child]], axis=-1)
+
+
+# ----------------------------------------------------------------------------- core behaviour
+
+def test_same_seed_same_dance():
+    song = drifting_song()
+    a, b = run(song, seed=7), run(song, seed=7)
+    assert np.array_equal(a.poses.positions_m, b.poses.positions_m)
+    assert a.segments == b.segments
+
+
+def test_different_seeds_give_visibly_different_dances():
+    song = steady_song(40.0)
+    a, b = run(song, seed=1), run(song, seed=2)
+    names_a = [s.move_name for s in a.segments if s.kind == "move"]
+    names_b = [s.move_name for s in b.segments if s.kind == "move"]
+    assert names_a != names_b
+    dist = np.linalg.norm(a.poses.positions_m - b.poses.positions_m, axis=-1).mean()
+    # moves swing the arms/head by up to 0.2 m; the same dance would give 0
+    assert dist > 0.02, dist
+
+
+@pytest.mark.parametrize("fps", [30.0, 50.0, 24.0])
+def test_output_covers_the_song_at_fps(fps):
+    song = steady_song(12.3)
+    ch = run(song, fps=fps)
+    pos = ch.poses.positions_m
+    assert pos.dtype == np.float32 and pos.shape == (math.ceil(12.3 * fps), N_JOINTS, 3)
+    assert ch.poses.fps == fps
+    assert abs(ch.poses.duration_s - song.duration_s) < 1.0 / fps
+    assert np.isfinite(pos).all()
+    # segments tile the timeline, in order
+    assert ch.segments[0].start_s == 0.0
+    for s0, s1 in zip(ch.segments[:-1], ch.segments[1:]):
+        assert s1.start_s == pytest.approx(s0.end_s)
+    assert ch.segments[-1].end_s >= (ch.poses.n_frames - 1) / fps
+    assert ch.segments[0].kind == "intro" and ch.segments[-1].kind == "outro"
+
+
+def test_starts_and_ends_in_neutral_pose():
+    for first_beat in (0.0, 0.5):
+        ch = run(steady_song(10.0, first_beat_s=first_beat))
+        pos = ch.poses.positions_m
+        assert np.allclose(pos[0], NEUTRAL, atol=1e-5)
+        assert np.allclose(pos[-1], NEUTRAL, atol=1e-5)
+
+
+def test_no_back_to_back_repeats_and_variety():
+    ch = run(steady_song(60.0), seed=3)
+    names = [s.move_name for s in ch.segments if s.kind == "move"]
+    assert len(names) > 10
+    assert all(a != b for a, b in zip(names[:-1], names[1:]))
+    assert len(set(names)) >= 5
+
+
+def test_accents_land_on_music_beats_under_tempo_drift():
+    """Every interior beat of every move (the wrist pulse) peaks within 1 frame of its music beat."""
+    song = drifting_song(40.0, 95.0, 150.0)
+    ch = run(song, seed=5, seam="none")
+    beats = ch.beats_s
+    x = ch.poses.positions_m[:, MARK, 0] - NEUTRAL[MARK, 0]
+    t = ch.poses.times_s
+    checked = 0
+    for s in ch.segments:
+        if s.kind != "move":
+            continue
+        n_move_beats = round((s.end_beat - s.start_beat) / s.beat_ratio)
+        for j in range(1, n_move_beats):
+            pos = s.start_beat + j * s.beat_ratio
+            k = int(math.floor(pos))
+            tb = beats[k] + (pos - k) * (beats[k + 1] - beats[k]) if k + 1 < beats.size else beats[k]
+            win = np.nonzero(np.abs(t - tb) < 0.12)[0]
+            peak = win[np.argmax(x[win])]
+            assert abs(t[peak] - tb) <= 1.0 / ch.poses.fps + 1e-9, (s, j, t[peak], tb)
+            checked += 1
+    assert checked > 20
+
+
+def test_warp_factor_near_one_and_half_time_mapping():
+    """Moves authored at 120 bpm on a 60 bpm song play double-time (ratio 0.5), not at half speed."""
+    lib = [make_move(f"m{i}", seed=i, tempo_bpm=120.0, n_beats=4) for i in range(4)]
+    song = steady_song(30.0, tempo_bpm=60.0)
+    ch = run(song, lib)
+    moves = [s for s in ch.segments if s.kind == "move"]
+    assert moves and all(s.beat_ratio == 0.5 for s in moves)
+    assert all(s.time_warp == pytest.approx(1.0, rel=1e-6) for s in moves)
+    # and at 240 bpm they play half-time (but the last bar, too short for 8 beats, may not)
+    ch2 = run(steady_song(30.0, tempo_bpm=240.0), lib)
+    moves2 = [s for s in ch2.segments if s.kind == "move"]
+    assert len(moves2) > 5 and all(s.beat_ratio == 2.0 for s in moves2[:-1])
+
+
+def test_beat_align_false_plays_at_authored_tempo():
+    lib = make_library()
+    song = steady_song(30.0, tempo_bpm=111.0)
+    ch = run(song, lib, beat_align=False)
+    by_name = {m.name: m for m in lib}
+    moves = [s for s in ch.segments if s.kind == "move"]
+    assert moves[0].start_s == pytest.approx(song.beats_s[0])
+    for s in moves:
+        m = by_name[s.move_name]
+        assert s.time_warp == 1.0
+        assert s.end_s - s.start_s == pytest.approx(m.n_beats * 60.0 / m.tempo_bpm)
+    # the aligned dance puts segment ends on beats; the unaligned one mostly does not
+    off = [min(abs(song.beats_s - s.end_s)) for s in moves]
+    assert max(off) > 0.05
+    aligned = run(song, lib)
+    assert all(min(abs(song.beats_s - s.end_s)) < 1e-9 for s in aligned.segments if s.kind == "move")
+
+
+def test_blend_removes_seam_jumps():
+    lib = make_library(start_offset_m=0.06)   # moves start/end 6 cm (per axis sd) away from neutral
+    song = steady_song(30.0)
+    blend = run(song, lib, seed=4, seam="blend")
+    none = run(song, lib, seed=4, seam="none")
+    assert [s.move_name for s in blend.segments] == [s.move_name for s in none.segments]
+    j_blend, j_none = max_jump_m(blend.poses.positions_m), max_jump_m(none.poses.positions_m)
+    assert j_none > 0.05
+    assert j_blend < 0.5 * j_none, (j_blend, j_none)
+    # with blending, no seam jumps more than the moves themselves do inside a segment
+    t = none.poses.times_s
+    seam_t = np.asarray([s.start_s for s in none.segments[1:]])
+    step = np.linalg.norm(np.diff(none.poses.positions_m, axis=0), axis=-1).max(axis=1)
+    crosses = np.searchsorted(seam_t, t[:-1], side="right") != np.searchsorted(seam_t, t[1:], side="right")
+    inside = step[~crosses].max()
+    assert j_none > 1.5 * inside
+    assert j_blend <= 1.1 * inside, (j_blend, inside)
+
+
+def test_energy_follows_the_music():
+    """Quiet first half, loud second half: calmer moves first, vigorous moves later."""
+    lib = [make_move(f"calm{i}", seed=i, energy=1) for i in range(3)] + \
+          [make_move(f"wild{i}", seed=10 + i, energy=3) for i in range(3)]
+    song = steady_song(40.0, loudness=lambda t: np.where(t < 20.0, 0.3, 1.0))
+    ch = run(song, lib, seed=0)
+    first = [s.move_energy for s in ch.segments if s.kind == "move" and s.end_s <= 20.0]
+    second = [s.move_energy for s in ch.segments if s.kind == "move" and s.start_s >= 20.0]
+    assert np.mean(first) < 1.6 and np.mean(second) > 2.4, (first, second)
+    assert {s.energy for s in ch.segments if s.kind == "move"} >= {1, 3}
+
+
+def test_segments_start_on_bars_after_a_pickup():
+    """Two pickup beats before the first downbeat: phrases after it start on bar starts."""
+    beats = np.arange(0.5, 30.0, 0.5)
+    song = make_analysis(beats, duration_s=30.2, downbeats_s=beats[2::4])
+    ch = run(song, seed=0, temperature=0.05)
+    down = set(int(i) for i in np.searchsorted(ch.beats_s, ch.downbeats_s))
+    assert min(down) == 2
+    starts = [s.start_beat for s in ch.segments if s.kind in ("move", "hold") and s.start_beat >= 2]
+    assert starts and all(b in down for b in starts)
+
+
+# ----------------------------------------------------------------------------- fallbacks and edge cases
+
+def test_no_beats_with_tempo_uses_steady_grid(caplog):
+    song = make_analysis(np.zeros(0), duration_s=20.0, tempo_bpm=120.0, downbeats_s=np.zeros(0))
+    with caplog.at_level(logging.WARNING, logger="robodance.choreography"):
+        ch = run(song)
+    assert ch.beat_source == "tempo"
+    assert np.allclose(np.diff(ch.beats_s), 0.5)
+    assert ch.notes and any("steady grid" in n for n in ch.notes)
+    assert any("steady grid" in r.getMessage() for r in caplog.records)
+    assert sum(s.kind == "move" for s in ch.segments) > 3
+
+
+def test_no_beats_no_tempo_sways_gently(caplog):
+    song = make_analysis(np.zeros(0), duration_s=8.0, tempo_bpm=float("nan"), downbeats_s=np.zeros(0))
+    with caplog.at_level(logging.WARNING, logger="robodance.choreography"):
+        ch = run(song)
+    assert ch.beat_source == "none" and ch.beats_s.size == 0
+    assert [s.kind for s in ch.segments] == ["hold"]
+    assert any("sway" in r.getMessage() for r in caplog.records)
+    pos = ch.poses.positions_m
+    dev = np.linalg.norm(pos - NEUTRAL, axis=-1)
+    assert 0.01 < dev.max() < 0.1                      # moves, but only gently
+    assert np.allclose(pos[:, index("l_ankle")], NEUTRAL[index("l_ankle")])   # feet stay planted
+    assert np.allclose(bone_lengths(pos), bone_lengths(NEUTRAL[None]), atol=1e-4)  # end fades blend linearly
+
+
+@pytest.mark.parametrize("duration_s,beats", [(0.8, [0.2, 0.7]), (0.3, []), (1.5, [0.1, 0.6, 1.1]), (0.05, [])])
+def test_very_short_song(duration_s, beats):
+    song = make_analysis(np.asarray(beats, dtype=float), duration_s=duration_s, tempo_bpm=120.0)
+    ch = run(song)
+    pos = ch.poses.positions_m
+    assert pos.shape == (max(1, math.ceil(duration_s * FPS)), N_JOINTS, 3)
+    assert np.isfinite(pos).all()
+    assert np.allclose(pos[0], NEUTRAL, atol=1e-5) and np.allclose(pos[-1], NEUTRAL, atol=1e-5)
+
+
+def test_garbage_beats_are_cleaned():
+    beats = np.array([3.0, 1.0, np.nan, 2.0, 2.0, 4.0, 50.0, 5.0, 6.0])
+    song = make_analysis(beats, duration_s=8.0, downbeats_s=np.array([1.0, 5.0]))
+    ch = run(song)
+    assert np.array_equal(ch.beats_s, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    assert any("dropped" in n for n in ch.notes)
+
+
+def test_bad_inputs_raise_clear_errors():
+    song = steady_song(5.0)
+    with pytest.raises(InputError, match="fps"):
+        run(song, fps=0.0)
+    with pytest.raises(InputError, match="empty"):
+        run(song, [])
+    bad = make_move("bad", seed=0)
+    bad = Move(name="bad", energy=2, tempo_bpm=120.0, n_beats=4, fps=60.0, positions_m=bad.positions_m[:50])
+    with pytest.raises(MotionError, match="frames"):
+        run(song, [bad])
+    with pytest.raises(InputError, match="planned"):
+        ChoreographyOptions(method="graph")
+    with pytest.raises(InputError, match="seam"):
+        ChoreographyOptions(seam="afoa")
+    with pytest.raises(InputError, match="duration"):
+        run(make_analysis(np.zeros(0), duration_s=0.0))
+
+
+def test_default_neutral_pose_is_a_pose():
+    from robodance.choreography import default_neutral_pose
+    lib = make_library()
+    pose = default_neutral_pose(lib)
+    assert pose.shape == (N_JOINTS, 3) and pose.dtype == np.float32 and np.isfinite(pose).all()
+    ch = choreograph(steady_song(5.0), lib, seed=0, fps=FPS)
+    assert np.allclose(ch.poses.positions_m[0], pose, atol=1e-5)
+
+
+# ----------------------------------------------------------------------------- building blocks
+
+def test_beat_grid_downbeats_snap_and_fill():
+    beats = np.arange(0.0, 20.0, 0.5)            # 40 beats
+    # downbeats slightly off, one missing in the middle (beat 12), given only up to beat 20
+    down = np.array([0.01, 2.0, 3.98, 8.0, 10.02])
+    g = beat_grid(make_analysis(beats, duration_s=20.0, downbeats_s=down))
+    assert list(g.downbeat_index) == [0, 4, 8, 12, 16, 20, 24, 28, 32, 36]
+    # no downbeats: the phase with the strongest onsets (accent on beats 1, 5, 9, ...)
+    song = make_analysis(beats, duration_s=20.0, downbeats_s=beats[1::4])
+    song = MusicAnalysis(**{**song.__dict__, "downbeats_s": np.zeros(0)})
+    g2 = beat_grid(song)
+    assert list(g2.downbeat_index[:3]) == [1, 5, 9]
+
+
+def test_energy_levels_per_song():
+    song = steady_song(20.0, loudness=lambda t: 0.2 + 0.8 * (t / 20.0))
+    fe = frame_energy(song)
+    e = span_energy(fe, frame_rate_hz=song.frame_rate_hz, starts_s=song.beats_s[:-1], ends_s=song.beats_s[1:])
+    scale = energy_scale(e)
+    lv = scale.levels(e)
+    thirds = [part.mean() for part in np.array_split(lv, 3)]
+    assert lv[0] == 1 and lv[-1] == 3 and thirds[0] < thirds[1] < thirds[2]
+    assert set(lv) == {1, 2, 3}
+    flat = energy_scale(np.full(30, 0.7))
+    assert flat.flat and set(flat.levels(np.linspace(0, 2, 5))) == {2}
+
+
+def test_monotone_cubic_matches_pchip_and_hits_knots():
+    from scipy.interpolate import PchipInterpolator
+    rng = np.random.default_rng(0)
+    xk = np.cumsum(rng.uniform(0.2, 1.0, 12))
+    yk = np.cumsum(rng.uniform(0.0, 1.0, 12))
+    x = np.linspace(xk[0], xk[-1], 500)
+    ours = monotone_cubic(x, xk, yk)
+    assert np.allclose(ours, PchipInterpolator(xk, yk)(x), atol=1e-9)
+    assert np.allclose(monotone_cubic(xk, xk, yk), yk)
+    assert np.all(np.diff(ours) >= -1e-12)
+
+
+def test_move_time_knots_map_move_beats_to_music_beats():
+    beats = np.array([0.0, 0.5, 1.1, 1.6, 2.3, 2.9, 3.4, 4.0, 4.7])
+    t, tau = move_time_knots(beats, start_beat=1, beat_ratio=2.0, n_move_beats=3, move_beat_period_s=0.4)
+    assert np.allclose(t, beats[1:8]) and np.allclose(tau, np.arange(7) * 0.2)
+    t, tau = move_time_knots(beats, start_beat=0, beat_ratio=0.5, n_move_beats=4, move_beat_period_s=0.25)
+    assert np.allclose(t, [0.0, 0.25, 0.5, 0.8, 1.1]) and np.allclose(tau, np.arange(5) * 0.25)
+
+
+def test_sample_move_hits_frames_and_interpolates():
+    m = make_move("a", seed=0)
+    idx = np.array([0, 7, 30, m.positions_m.shape[0] - 1])
+    assert np.allclose(sample_move(m, idx / m.fps), m.positions_m[idx])
+    mid = sample_move(m, np.array([7.5 / m.fps]))[0]
+    assert np.allclose(mid, 0.5 * (m.positions_m[7] + m.positions_m[8]), atol=1e-6)
+
+
+def test_idle_sway_is_rigid_and_upright_on_beats():
+    grid = np.arange(0.0, 5.0, 0.5)
+    t = np.linspace(0, 4.5, 200)
+    pos = idle_sway(NEUTRAL, t, grid_s=grid, amplitude_rad=0.1)
+    assert np.allclose(bone_lengths(pos), bone_lengths(NEUTRAL[None]), atol=1e-6)
+    on_beats = idle_sway(NEUTRAL, grid, grid_s=grid, amplitude_rad=0.1)
+    assert np.allclose(on_beats, NEUTRAL, atol=1e-5)
+
+
+# ----------------------------------------------------------------------------- integration
+
+def test_with_the_builtin_library_if_available():
+    library = pytest.importorskip("robodance.motion.library", reason="motion library not written yet")
+    lib = library.load_library()
+    song = drifting_song(30.0)
+    a = choreograph(song, lib, seed=0, fps=FPS)
+    b = choreograph(song, lib, seed=1, fps=FPS)
+    assert np.isfinite(a.poses.positions_m).all()
+    assert sum(s.kind == "move" for s in a.segments) > 5
+    assert np.linalg.norm(a.poses.positions_m - b.poses.positions_m, axis=-1).mean() > 0.005
