@@ -1,0 +1,149 @@
+"""Distribution metrics over feature vectors: FID, Diversity, Multimodality.
+
+Definitions: ``reference/dance-metrics.md`` §4 (Bailando ``utils/metrics_new.py``):
+
+* both feature sets are z-scored with the **reference** mean and std (np.std, ddof 0,
+  + 1e-10);
+* FID = ‖μ_g - μ_r‖² + Tr(Σ_g + Σ_r - 2 (Σ_g Σ_r)^½) with ``np.cov(rowvar=False)``
+  (N-1), ``scipy.linalg.sqrtm`` with its imaginary part dropped, and εI (1e-5,
+  Bailando; FACT uses 1e-6) added to both covariances when the root is not finite
+  (seed 000 eq. 12, seed 002 eq. 19);
+* Div = 2/(N(N-1)) Σ_{i<j} ‖f_i - f_j‖ over z-scored features.
+
+Seed 000's "Diversity" (§4.2 (3)) is the mean feature distance between 40 randomly
+sampled generated dances; its "Multimodality" is the mean distance between dances
+generated for the *same* music (Dancing2Music protocol). Both are implemented over
+z-scored features with a fixed random generator for the sampling.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import scipy.linalg
+
+from robodance.errors import InputError
+
+STD_EPS = 1e-10
+
+
+def _mat(x, what: str) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 2:
+        raise InputError(f"{what}: expected a (N, D) feature matrix, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{what}: features contain NaN or infinite values")
+    return a
+
+
+def normalize(reference: np.ndarray, *others: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Z-score ``reference`` and every other (N_i, D) set with the reference mean/std.
+
+    Returns (reference_z, *others_z), float64.
+    """
+    ref = _mat(reference, "reference features")
+    mean = ref.mean(axis=0)
+    std = ref.std(axis=0)
+    out = [(ref - mean) / (std + STD_EPS)]
+    for o in others:
+        o = _mat(o, "features")
+        if o.shape[1] != ref.shape[1]:
+            raise InputError(f"feature dimension mismatch: reference {ref.shape[1]}, other {o.shape[1]}")
+        out.append((o - mean) / (std + STD_EPS))
+    return tuple(out)
+
+
+def _sqrtm(m: np.ndarray) -> np.ndarray:
+    """scipy.linalg.sqrtm without its warnings (the protocol checks finiteness itself)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = scipy.linalg.sqrtm(m)
+    return np.asarray(r[0] if isinstance(r, tuple) else r)
+
+
+def frechet_distance(generated: np.ndarray, reference: np.ndarray, *, eps: float = 1e-5) -> float:
+    """FID between two (N, D) feature sets (already normalised as wanted).
+
+    Each set needs N >= 2 rows for a covariance. ``eps``: the εI fallback (1e-5 as
+    Bailando, 1e-6 as FACT).
+    """
+    g = _mat(generated, "generated features")
+    r = _mat(reference, "reference features")
+    if g.shape[0] < 2 or r.shape[0] < 2:
+        raise InputError(f"FID needs at least 2 samples per set, got {g.shape[0]} generated and {r.shape[0]} reference")
+    mu_g, mu_r = g.mean(axis=0), r.mean(axis=0)
+    s_g = np.atleast_2d(np.cov(g, rowvar=False))
+    s_r = np.atleast_2d(np.cov(r, rowvar=False))
+    diff = mu_g - mu_r
+    covmean = _sqrtm(s_g.dot(s_r))
+    if not np.isfinite(covmean).all():
+        off = np.eye(s_g.shape[0]) * eps
+        covmean = _sqrtm((s_g + off).dot(s_r + off))
+    if np.iscomplexobj(covmean):
+        covmean = covmean.real
+    return float(diff.dot(diff) + np.trace(s_g) + np.trace(s_r) - 2.0 * np.trace(covmean))
+
+
+def fid(generated: np.ndarray, reference: np.ndarray, *, eps: float = 1e-5) -> float:
+    """FID_k / FID_g of the protocol: z-score both with the reference stats, then Fréchet."""
+    r, g = normalize(reference, generated)
+    return frechet_distance(g, r, eps=eps)
+
+
+def average_pairwise_distance(features: np.ndarray) -> float:
+    """2/(N(N-1)) Σ_{i<j} ‖f_i - f_j‖₂ of a (N, D) set (Bailando calculate_avg_distance)."""
+    f = _mat(features, "features")
+    n = f.shape[0]
+    if n < 2:
+        return float("nan")
+    from scipy.spatial.distance import pdist
+
+    return float(pdist(f, metric="euclidean").sum() / (n * (n - 1) / 2.0))
+
+
+def diversity(generated: np.ndarray, reference: np.ndarray) -> float:
+    """Div_k / Div_g: mean pairwise distance of the generated set, z-scored with reference stats."""
+    _, g = normalize(reference, generated)
+    return average_pairwise_distance(g)
+
+
+def diversity_seed000(features: np.ndarray, *, reference: np.ndarray | None = None, n_samples: int = 40,
+                      seed: int = 0) -> float:
+    """Seed 000 §4.2 (3) Diversity: mean distance among ``n_samples`` randomly drawn dances.
+
+    features: (N, D) one row per generated dance (robodance uses the concatenated
+    kinetic + geometric vector). Sampled without replacement (all rows when N <=
+    n_samples) with ``numpy.random.default_rng(seed)``; z-scored with ``reference``
+    stats when given, else with the generated set's own.
+    """
+    f = _mat(features, "features")
+    f = normalize(reference if reference is not None else f, f)[1]
+    rng = np.random.default_rng(seed)
+    if f.shape[0] > n_samples:
+        f = f[rng.choice(f.shape[0], size=n_samples, replace=False)]
+    return average_pairwise_distance(f)
+
+
+def multimodality(features_by_song: Mapping[str, np.ndarray] | Sequence[np.ndarray], *,
+                  reference: np.ndarray | None = None) -> float:
+    """Multimodality: mean over songs of the mean pairwise distance between the dances of
+    that song (seed 000 §4.2 (3); Dancing2Music). Songs with fewer than 2 dances are
+    skipped; NaN when none has 2.
+
+    features_by_song: song -> (n_i, D). Z-scored with ``reference`` stats when given,
+    else with the pooled generated features.
+    """
+    groups = list(features_by_song.values()) if isinstance(features_by_song, Mapping) else list(features_by_song)
+    groups = [_mat(g, "features") for g in groups]
+    if not groups:
+        return float("nan")
+    pooled = np.concatenate(groups, axis=0)
+    ref = reference if reference is not None else pooled
+    vals = []
+    for g in groups:
+        if g.shape[0] >= 2:
+            vals.append(average_pairwise_distance(normalize(ref, g)[1]))
+    return float(np.mean(vals)) if vals else float("nan")
