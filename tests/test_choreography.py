@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from robodance.motion.skeleton import N_JOINTS, PARENTS, index
 from robodance.types import Move, MusicAnalysis
 
 FPS = 30.0
+SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 FRAME_RATE_HZ = 50.0
 MARK = index("l_wrist")      # carries the accent pulses
 PULSE_SIGMA_S = 0.04
@@ -186,10 +188,9 @@ def test_no_back_to_back_repeats_and_variety():
     assert len(set(names)) >= 5
 
 
-def test_accents_land_on_music_beats_under_tempo_drift():
-    """Every interior beat of every move (the wrist pulse) peaks within 1 frame of its music beat."""
-    song = drifting_song(40.0, 95.0, 150.0)
-    ch = run(song, seed=5, seam="none")
+def assert_accents_on_beats(ch) -> int:
+    """Every interior beat of every move (the wrist pulse) peaks within 1 frame of its music beat.
+    Returns the number of beats checked."""
     beats = ch.beats_s
     x = ch.poses.positions_m[:, MARK, 0] - NEUTRAL[MARK, 0]
     t = ch.poses.times_s
@@ -197,6 +198,7 @@ def test_accents_land_on_music_beats_under_tempo_drift():
     for s in ch.segments:
         if s.kind != "move":
             continue
+        assert s.start_s == beats[s.start_beat] and s.end_s == beats[s.end_beat]
         n_move_beats = round((s.end_beat - s.start_beat) / s.beat_ratio)
         for j in range(1, n_move_beats):
             pos = s.start_beat + j * s.beat_ratio
@@ -206,7 +208,34 @@ def test_accents_land_on_music_beats_under_tempo_drift():
             peak = win[np.argmax(x[win])]
             assert abs(t[peak] - tb) <= 1.0 / ch.poses.fps + 1e-9, (s, j, t[peak], tb)
             checked += 1
-    assert checked > 20
+    return checked
+
+
+def test_accents_land_on_music_beats_under_tempo_drift():
+    song = drifting_song(40.0, 95.0, 150.0)
+    ch = run(song, seed=5, seam="none")
+    assert assert_accents_on_beats(ch) > 20
+
+
+def test_accents_on_real_tempo_maps():
+    """The exact beat/bar annotations of real songs (tempo changes, 3/4, 5/4, 6/4)."""
+    folder = SHARED_DATA / "music" / "openmsx"
+    if not folder.is_dir():
+        pytest.skip(f"shared data not found at {folder} (it is absent on a fresh clone)")
+    files = sorted(folder.glob("*.beats.txt"))[::4]
+    assert files
+    lib = make_library()
+    for f in files:
+        beats = np.loadtxt(f, ndmin=1)
+        down = np.loadtxt(str(f).replace(".beats.txt", ".downbeats.txt"), ndmin=1)
+        bpb = int(np.median(np.diff(np.searchsorted(beats, down)))) if down.size > 1 else 4
+        song = make_analysis(beats, duration_s=float(beats[-1]) + 1.0, downbeats_s=down, beats_per_bar=bpb,
+                             tempo_bpm=60.0 / float(np.median(np.diff(beats))))
+        ch = run(song, lib, seed=0, seam="none")
+        assert np.isfinite(ch.poses.positions_m).all(), f.name
+        moves = [s for s in ch.segments if s.kind == "move"]
+        assert sum(s.end_s - s.start_s for s in moves) > 0.8 * (beats[-1] - beats[0]), f.name
+        assert assert_accents_on_beats(ch) > 10, f.name
 
 
 def test_warp_factor_near_one_and_half_time_mapping():
@@ -431,3 +460,11 @@ def test_with_the_builtin_library_if_available():
     assert np.isfinite(a.poses.positions_m).all()
     assert sum(s.kind == "move" for s in a.segments) > 5
     assert np.linalg.norm(a.poses.positions_m - b.poses.positions_m, axis=-1).mean() > 0.005
+
+
+def test_no_beat_sway_option_skips_the_tempo_grid():
+    song = make_analysis(np.zeros(0), duration_s=6.0, tempo_bpm=120.0, downbeats_s=np.zeros(0))
+    ch = run(song, no_beat="sway")
+    assert ch.beat_source == "none" and [s.kind for s in ch.segments] == ["hold"]
+    with pytest.raises(InputError, match="no_beat"):
+        ChoreographyOptions(no_beat="dance")

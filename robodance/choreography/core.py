@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from robodance.choreography.energy import EnergyScale, energy_scale, frame_energy, span_energy
-from robodance.choreography.grid import BeatGrid, beat_grid
-from robodance.choreography.rule import Plan, RuleWeights, plan_aligned, plan_unaligned
+from robodance.choreography.energy import EnergyCurve, energy_scale, frame_energy
+from robodance.choreography.grid import beat_grid
+from robodance.choreography.rule import Plan, plan_aligned, plan_unaligned
 from robodance.choreography.seams import Piece, assemble, idle_sway
 from robodance.choreography.warp import monotone_cubic, move_time_knots, sample_move
 from robodance.errors import InputError, MotionError
@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 METHODS = ("rule",)
 PLANNED_METHODS = ("graph", "alignment", "mdn")
 SEAMS = ("blend", "none")
+NO_BEAT = ("tempo", "sway")
 #: Beat period of the idle sway when the song has no beat grid at all.
 IDLE_PERIOD_S = 1.0
 
@@ -48,9 +49,13 @@ class ChoreographyOptions:
     seam_blend_s: width of each cross-fade window, seconds.
     temperature: softmax temperature of the seeded move choice (lower = greedier).
     max_time_warp: largest playback speed-up (and inverse slow-down) allowed after
-        beat mapping, e.g. 2.0 allows 0.5x..2x.
+        beat mapping: 1.5 allows 0.67x..1.5x. Because the beat ratios 0.5/1/2 are an
+        octave apart, any >= sqrt(2) leaves every move a feasible ratio.
     variety_window: a move used in the last this-many segments is penalised.
     idle_sway_rad: upper-body roll amplitude of holds and of the no-beat idle sway.
+    no_beat: what to dance when the song has fewer than 2 beats: "tempo" (moves on a
+        steady grid at ``analysis.tempo_bpm`` when it is 30-300 bpm, else sway) or
+        "sway" (only the gentle idle sway). Either way a warning is logged.
     """
 
     method: str = "rule"
@@ -58,9 +63,10 @@ class ChoreographyOptions:
     beat_align: bool = True
     seam_blend_s: float = 0.2
     temperature: float = 0.5
-    max_time_warp: float = 2.0
+    max_time_warp: float = 1.5
     variety_window: int = 3
     idle_sway_rad: float = 0.05
+    no_beat: str = "tempo"
 
     def __post_init__(self) -> None:
         self.validate()
@@ -71,6 +77,8 @@ class ChoreographyOptions:
             extra = " (planned, not implemented yet)" if self.method in PLANNED_METHODS else ""
             raise InputError(f"choreography method {self.method!r}{extra} is not available; "
                              f"use one of: {', '.join(METHODS)}")
+        if self.no_beat not in NO_BEAT:
+            raise InputError(f"no_beat {self.no_beat!r} is unknown; use one of: {', '.join(NO_BEAT)}")
         if self.seam not in SEAMS:
             raise InputError(f"seam {self.seam!r} is unknown; use one of: {', '.join(SEAMS)}")
         checks = [("seam_blend_s", self.seam_blend_s, 0.0, 5.0), ("temperature", self.temperature, 1e-3, 100.0),
@@ -197,12 +205,12 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
         raise InputError(f"neutral_pose_m must have shape ({N_JOINTS}, 3), found {neutral.shape}")
 
     rng = np.random.default_rng(seed)
-    grid = beat_grid(analysis)
+    grid = beat_grid(analysis, tempo_fallback=opts.no_beat == "tempo")
     notes = list(grid.notes)
     n_frames = max(1, math.ceil(dur * fps - 1e-9))
     end_s = max(dur, (n_frames - 1) / fps)
-    fe = frame_energy(analysis)
     fr = float(analysis.frame_rate_hz) if math.isfinite(analysis.frame_rate_hz) and analysis.frame_rate_hz > 0 else 1.0
+    curve = EnergyCurve(frame_energy(analysis), frame_rate_hz=fr)
     beats = grid.beats_s
 
     def neutral_piece(t0: float, t1: float) -> Piece:
@@ -223,29 +231,27 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
             notes.append(msg)
             log.warning(msg)
     else:
-        beat_e = span_energy(fe, frame_rate_hz=fr, starts_s=beats[:-1], ends_s=beats[1:])
+        beat_e = curve.mean(beats[:-1], beats[1:])
         scale = energy_scale(beat_e)
         if beats[0] > 0:
             pieces.append(neutral_piece(0.0, float(beats[0])))
             segs.append(SegmentChoice("intro", 0.0, float(beats[0]), -1, 0, None, 0.0, 1.0,
-                                      scale.level(float(span_energy(fe, frame_rate_hz=fr, starts_s=np.array([0.0]),
-                                                                    ends_s=beats[:1])[0]))))
+                                      scale.level(curve.mean1(0.0, float(beats[0])))))
         if opts.beat_align:
             plans = plan_aligned(beats, grid.is_downbeat(), grid.beats_per_bar, beat_e, scale, moves, rng=rng,
                                  temperature=opts.temperature, max_time_warp=opts.max_time_warp,
                                  variety_window=opts.variety_window)
         else:
-            plans = plan_unaligned(float(beats[0]), float(beats[-1]), fe, fr, scale, moves, rng=rng,
+            plans = plan_unaligned(float(beats[0]), float(beats[-1]), curve, scale, moves, rng=rng,
                                    temperature=opts.temperature, variety_window=opts.variety_window)
         for p in plans:
-            p_piece, seg = _realise(p, moves, beats, neutral, opts, sway_piece)
+            p_piece, seg = _realise(p, moves, beats, sway_piece)
             pieces.append(p_piece)
             segs.append(seg)
         if end_s > beats[-1]:
             pieces.append(neutral_piece(float(beats[-1]), end_s))
             segs.append(SegmentChoice("outro", float(beats[-1]), end_s, beats.size - 1, -1, None, 0.0, 1.0,
-                                      scale.level(float(span_energy(fe, frame_rate_hz=fr, starts_s=beats[-1:],
-                                                                    ends_s=np.array([end_s]))[0]))))
+                                      scale.level(curve.mean1(float(beats[-1]), end_s))))
 
     positions = assemble(pieces, n_frames=n_frames, fps=float(fps), seam=opts.seam, blend_s=opts.seam_blend_s,
                          neutral_m=neutral)
@@ -257,8 +263,7 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
                         seed=seed, options=opts, notes=tuple(notes))
 
 
-def _realise(p: Plan, moves: list[Move], beats: np.ndarray, neutral: np.ndarray, opts: ChoreographyOptions,
-             sway_piece) -> tuple[Piece, SegmentChoice]:
+def _realise(p: Plan, moves: list[Move], beats: np.ndarray, sway_piece) -> tuple[Piece, SegmentChoice]:
     """The Piece and SegmentChoice of one plan."""
     aligned = p.start_beat >= 0
     t0 = float(beats[p.start_beat]) if aligned else p.start_s

@@ -33,19 +33,36 @@ def frame_energy(analysis: MusicAnalysis) -> np.ndarray:
     return np.mean([t[:n] for t in terms], axis=0)
 
 
-def span_energy(energy: np.ndarray, *, frame_rate_hz: float, starts_s: np.ndarray, ends_s: np.ndarray) -> np.ndarray:
-    """(K,) float64 mean of ``energy`` (F,) over each [starts_s[k], ends_s[k]) in seconds.
+class EnergyCurve:
+    """Means of a per-frame energy (F,) float64 over time spans, O(1) per span (cumulative sum)."""
 
-    A span shorter than one frame takes the nearest frame. Empty ``energy`` gives zeros.
-    """
-    starts = np.asarray(starts_s, dtype=np.float64)
-    ends = np.asarray(ends_s, dtype=np.float64)
-    if energy.size == 0:
-        return np.zeros(starts.shape)
-    csum = np.concatenate(([0.0], np.cumsum(energy)))
-    i0 = np.clip(np.floor(starts * frame_rate_hz).astype(np.int64), 0, energy.size - 1)
-    i1 = np.clip(np.ceil(ends * frame_rate_hz).astype(np.int64), i0 + 1, energy.size)
-    return (csum[i1] - csum[i0]) / (i1 - i0)
+    def __init__(self, energy: np.ndarray, *, frame_rate_hz: float) -> None:
+        self.energy = np.asarray(energy, dtype=np.float64)
+        self.frame_rate_hz = float(frame_rate_hz)
+        self._csum = np.concatenate(([0.0], np.cumsum(self.energy)))
+
+    def mean(self, starts_s: np.ndarray, ends_s: np.ndarray) -> np.ndarray:
+        """(K,) float64 mean energy over each [starts_s[k], ends_s[k]) seconds.
+
+        A span shorter than one frame takes the nearest frame; empty energy gives zeros.
+        """
+        starts = np.atleast_1d(np.asarray(starts_s, dtype=np.float64))
+        ends = np.atleast_1d(np.asarray(ends_s, dtype=np.float64))
+        n = self.energy.size
+        if n == 0:
+            return np.zeros(starts.shape)
+        i0 = np.clip(np.floor(starts * self.frame_rate_hz).astype(np.int64), 0, n - 1)
+        i1 = np.clip(np.ceil(ends * self.frame_rate_hz).astype(np.int64), i0 + 1, n)
+        return (self._csum[i1] - self._csum[i0]) / (i1 - i0)
+
+    def mean1(self, start_s: float, end_s: float) -> float:
+        """Mean energy over one span [start_s, end_s) seconds."""
+        return float(self.mean(np.array([start_s]), np.array([end_s]))[0])
+
+
+def span_energy(energy: np.ndarray, *, frame_rate_hz: float, starts_s: np.ndarray, ends_s: np.ndarray) -> np.ndarray:
+    """(K,) float64 mean of ``energy`` (F,) over each [starts_s[k], ends_s[k]) in seconds."""
+    return EnergyCurve(energy, frame_rate_hz=frame_rate_hz).mean(starts_s, ends_s)
 
 
 @dataclass(frozen=True)

@@ -157,12 +157,12 @@ def _downbeat_indices(analysis: MusicAnalysis, beats: np.ndarray, beats_per_bar:
     return np.unique(np.asarray(filled, dtype=np.int64))
 
 
-def beat_grid(analysis: MusicAnalysis) -> BeatGrid:
+def beat_grid(analysis: MusicAnalysis, *, tempo_fallback: bool = True) -> BeatGrid:
     """Clean beat grid of ``analysis`` with bar starts, falling back when beats are missing.
 
     Fallbacks (each logged as a warning and listed in ``BeatGrid.notes``):
-    fewer than 2 beats and a tempo in 30-300 bpm -> a steady grid at that tempo;
-    no usable tempo either -> ``source="none"`` (the choreography plays an idle sway).
+    fewer than 2 beats and a tempo in 30-300 bpm (and ``tempo_fallback``) -> a steady
+    grid at that tempo; otherwise ``source="none"`` (the choreography plays an idle sway).
     Tempo changes need no special case: the grid is the song's own beat times and every
     later step works with local inter-beat intervals.
     """
@@ -175,11 +175,15 @@ def beat_grid(analysis: MusicAnalysis) -> BeatGrid:
     source = "analysis"
     if beats.size < 2:
         tempo = float(analysis.tempo_bpm)
-        if np.isfinite(tempo) and MIN_TEMPO_BPM <= tempo <= MAX_TEMPO_BPM:
+        if tempo_fallback and np.isfinite(tempo) and MIN_TEMPO_BPM <= tempo <= MAX_TEMPO_BPM:
             beats = _steady_grid(analysis, beats, 60.0 / tempo)
             source = "tempo"
             msg = (f"the song has fewer than 2 beats; dancing on a steady grid at {tempo:.1f} bpm "
                    f"({beats.size} beats)")
+        elif not tempo_fallback:
+            beats = np.zeros(0)
+            source = "none"
+            msg = "the song has fewer than 2 beats; the robot will only sway gently"
         else:
             beats = np.zeros(0)
             source = "none"

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robodance.choreography.energy import EnergyScale
+from robodance.choreography.energy import EnergyCurve, EnergyScale
 from robodance.types import Move
 
 BEAT_RATIOS = (0.5, 1.0, 2.0)
@@ -128,28 +128,27 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
     return plans
 
 
-def plan_unaligned(start_s: float, end_s: float, frame_energy: np.ndarray, frame_rate_hz: float,
-                   scale: EnergyScale, library: list[Move], *, rng: np.random.Generator, temperature: float,
-                   variety_window: int, weights: RuleWeights = RuleWeights()) -> list[Plan]:
+def plan_unaligned(start_s: float, end_s: float, curve: EnergyCurve, scale: EnergyScale, library: list[Move], *,
+                   rng: np.random.Generator, temperature: float, variety_window: int,
+                   weights: RuleWeights = RuleWeights()) -> list[Plan]:
     """Plans for ``beat_align=False``: moves back to back at their authored tempo from ``start_s``.
 
     No beat mapping, no warping (time_warp = 1): each move lasts n_beats * 60 / tempo_bpm s.
     Moves are chosen by energy and variety only; the time left before ``end_s`` that no
     move fits in is a hold. start_beat/end_beat are -1 (filled in by the caller).
     """
-    from robodance.choreography.energy import span_energy
-
     plans: list[Plan] = []
     history: list[int] = []
+    durs = np.asarray([mv.n_beats * 60.0 / mv.tempo_bpm for mv in library])
     t = start_s
     while True:
         cands = []
+        levels = scale.levels(curve.mean(np.full(durs.size, t), t + durs))
         for m, mv in enumerate(library):
-            dur = mv.n_beats * 60.0 / mv.tempo_bpm
+            dur = float(durs[m])
             if t + dur > end_s + 1e-6:
                 continue
-            e = span_energy(frame_energy, frame_rate_hz=frame_rate_hz, starts_s=np.array([t]), ends_s=np.array([t + dur]))
-            level = scale.level(float(e[0]))
+            level = int(levels[m])
             s = -weights.energy * abs(mv.energy - level)
             if m in history[-variety_window:]:
                 s -= weights.recent
@@ -163,6 +162,5 @@ def plan_unaligned(start_s: float, end_s: float, frame_energy: np.ndarray, frame
         history.append(m)
         t += dur
     if end_s - t > 1e-6:
-        e = span_energy(frame_energy, frame_rate_hz=frame_rate_hz, starts_s=np.array([t]), ends_s=np.array([end_s]))
-        plans.append(Plan(-1, -1, None, 0.0, 1.0, scale.level(float(e[0])), start_s=t, end_s=end_s))
+        plans.append(Plan(-1, -1, None, 0.0, 1.0, scale.level(curve.mean1(t, end_s)), start_s=t, end_s=end_s))
     return plans
