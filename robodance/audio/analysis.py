@@ -1,0 +1,125 @@
+"""Music analysis: beats, downbeats, tempo and the choreography's features.
+
+Everything is computed from one STFT on one frame grid: ANALYSIS_SAMPLE_RATE_HZ
+(22050 Hz) with hop ANALYSIS_HOP_LENGTH (512 samples), i.e. a frame rate of
+22050 / 512 = 43.07 Hz; frame ``i`` is centred at ``i / frame_rate_hz`` s.
+
+Features (seed 002 §2.1): onset strength (intensity, log-mel spectral flux),
+spectral flux (seed 002 eq. 4-5), RMS loudness, 13 MFCCs, log-mel spectrogram,
+chroma. Beats and tempo by robodance's tracker (:mod:`robodance.audio.beats`,
+Ellis DP, seed 002 eq. 6-8), downbeats by beat-synchronous accent analysis.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from robodance.audio.load import load_audio, resample, validate_samples
+from robodance.types import MusicAnalysis
+
+log = logging.getLogger(__name__)
+
+#: All analysis happens at this rate (input is resampled to it).
+ANALYSIS_SAMPLE_RATE_HZ = 22050
+#: STFT hop and window (samples at ANALYSIS_SAMPLE_RATE_HZ).
+ANALYSIS_HOP_LENGTH = 512
+ANALYSIS_N_FFT = 2048
+N_MELS = 128
+N_MFCC = 13
+MEL_FMAX_HZ = 11025.0
+#: Floor of the log-mel spectrogram below its maximum, dB.
+TOP_DB = 80.0
+
+
+def spectral_flux(magnitude: np.ndarray) -> np.ndarray:
+    """Spectral flux of seed 002 eq. 4-5.
+
+    magnitude: (n_bins, F) STFT magnitude |X_i(k)|. Each frame is normalised to
+    sum 1, ``E_i(k) = X_i(k) / sum_l X_i(l)`` (eq. 5), and
+    ``SF_i = sum_k (E_i(k) - E_{i-1}(k))**2`` (eq. 4). Returns (F,) float32 with
+    SF_0 = 0; silent frames (all-zero spectrum) have E = 0.
+    """
+    total = magnitude.sum(axis=0, keepdims=True)
+    e = np.where(total > 0, magnitude / np.where(total > 0, total, 1.0), 0.0)
+    sf = np.zeros(magnitude.shape[1], dtype=np.float64)
+    sf[1:] = np.sum(np.diff(e, axis=1) ** 2, axis=0)
+    return sf.astype(np.float32)
+
+
+def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
+    """Analyse a mono song.
+
+    samples: (N,) float mono, full scale +-1, at ``sample_rate_hz`` (resampled to
+    ANALYSIS_SAMPLE_RATE_HZ internally). Raises AudioError for empty, too short,
+    silent or non-finite input. Returns a MusicAnalysis with every field filled;
+    ``sample_rate_hz`` there is the analysis rate. A song without a steady beat
+    (noise, whale song) gets empty ``beats_s``/``downbeats_s``; its ``tempo_bpm``
+    is then the strongest periodicity found (not a beat grid).
+    """
+    import librosa
+
+    from robodance.audio import beats as bt
+
+    y = validate_samples(np.asarray(samples), sample_rate_hz=int(sample_rate_hz), source="the audio")
+    if int(sample_rate_hz) != ANALYSIS_SAMPLE_RATE_HZ:
+        y = resample(y, from_rate_hz=int(sample_rate_hz), to_rate_hz=ANALYSIS_SAMPLE_RATE_HZ)
+    sr = ANALYSIS_SAMPLE_RATE_HZ
+    frame_rate_hz = sr / ANALYSIS_HOP_LENGTH
+    duration_s = y.size / sr
+
+    stft = librosa.stft(y, n_fft=ANALYSIS_N_FFT, hop_length=ANALYSIS_HOP_LENGTH, center=True)
+    mag = np.abs(stft).astype(np.float32)
+    power = mag.astype(np.float64) ** 2
+    mel_fb = librosa.filters.mel(sr=sr, n_fft=ANALYSIS_N_FFT, n_mels=N_MELS, fmax=MEL_FMAX_HZ)
+    mel_power = mel_fb @ power
+    mel_db = 10.0 * np.log10(np.maximum(mel_power, 1e-10))
+    mel_db = np.maximum(mel_db, mel_db.max() - TOP_DB)
+    mel_freqs = librosa.mel_frequencies(n_mels=N_MELS, fmax=MEL_FMAX_HZ)
+
+    onset_all, onset_low = bt.band_onset_envelopes(mel_db, mel_frequencies_hz=mel_freqs, frame_rate_hz=frame_rate_hz)
+    flux = np.maximum(np.diff(mel_db, axis=1, prepend=mel_db[:, :1]), 0.0).mean(axis=0)
+    rms = librosa.feature.rms(S=mag, frame_length=ANALYSIS_N_FFT)[0]
+    mfcc = librosa.feature.mfcc(S=mel_db, n_mfcc=N_MFCC)
+    chroma = librosa.feature.chroma_stft(S=power, sr=sr, n_fft=ANALYSIS_N_FFT)
+
+    result = bt.track_beats(onset_all, onset_low, rms, frame_rate_hz=frame_rate_hz)
+    beat_frames = result.beat_frames
+    if beat_frames.size:
+        db_idx, beats_per_bar = bt.estimate_downbeats(
+            beat_frames, onset_low=onset_low, onset_all=onset_all, chroma=chroma
+        )
+    else:
+        db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
+    beats_s = beat_frames.astype(np.float64) / frame_rate_hz
+    tempo_bpm = result.tempo.tempo_bpm
+    if beats_s.size >= 2:
+        # Mean beat rate over the tracked beats (not the frame-quantised median interval).
+        tempo_bpm = float(60.0 * (beats_s.size - 1) / (beats_s[-1] - beats_s[0]))
+    log.info("analysed %.1f s: %.1f bpm, %d beats, %d/bar, periodicity %.2f (significance %.1f), phase "
+             "correction %s", duration_s, tempo_bpm, beats_s.size, beats_per_bar, result.tempo.confidence,
+             result.tempo.significance, result.phase_correction)
+
+    return MusicAnalysis(
+        duration_s=float(duration_s),
+        sample_rate_hz=sr,
+        tempo_bpm=float(tempo_bpm),
+        beats_s=beats_s,
+        downbeats_s=beats_s[db_idx],
+        beats_per_bar=int(beats_per_bar),
+        frame_rate_hz=float(frame_rate_hz),
+        onset_strength=flux.astype(np.float32),
+        spectral_flux=spectral_flux(mag),
+        rms=rms.astype(np.float32),
+        mfcc=mfcc.astype(np.float32),
+        mel=mel_db.astype(np.float32),
+        chroma=chroma.astype(np.float32),
+    )
+
+
+def analyze_file(path: str | Path) -> MusicAnalysis:
+    """Load a song file (any rate/channels, see load_audio) and analyse it."""
+    y, sr = load_audio(path, sample_rate_hz=ANALYSIS_SAMPLE_RATE_HZ)
+    return analyze(y, sample_rate_hz=sr)

@@ -1,0 +1,366 @@
+"""Beat, tempo and downbeat tracking on an onset-strength envelope.
+
+numpy/scipy only (no numba JIT): every function takes frame-rate-explicit arrays.
+The pipeline, called by :func:`robodance.audio.analysis.analyze`:
+
+1. **Onset envelopes** (:func:`band_onset_envelopes`): half-wave rectified
+   log-mel spectral flux, averaged over all mel bands and over the low band
+   (< 250 Hz: bass and kick), each detrended by a 1 s moving average.
+2. **Tempo** (:func:`estimate_tempo`): the product of a Fourier tempogram and an
+   autocorrelation tempogram, both averaged over ~9 s windows, times a dance
+   tempo prior (flat from 70 to 170 bpm, log-Gaussian tails). The Fourier part
+   has energy only at harmonics of the pulse (it rejects the 3:2 and 2:3 errors
+   an autocorrelation makes when the eighth-note level is strong, because 2/3 of
+   a beat is no harmonic of the tatum); the autocorrelation part has energy only
+   at multiples of the pulse period (it rejects the tatum the Fourier part
+   prefers). The idea of combining the two is from G. Peeters, "Template-based
+   estimation of time-varying tempo", EURASIP J. Adv. Signal Process. 2007.
+3. **Beats** (:func:`dp_beats`): Ellis's dynamic programming, seed 002 eq. 6-8:
+   ``C*(t) = O(t) + max_tau { alpha * F(t - tau, tau_p) + C*(tau) }`` with
+   ``F(dt, tau) = -(log(dt / tau))**2`` (D. Ellis, "Beat tracking by dynamic
+   programming", J. New Music Res. 2007; the seed's typesetting drops the
+   square, which the method needs so that too short and too long intervals are
+   both penalised).
+4. **Phase** (:func:`choose_phase`): the DP path maximises broadband onset
+   energy, which locks onto the off-beat when off-beats are louder (hi-hats,
+   "oom-pah" accompaniment, accented swung eighths). Swing is detected from
+   where the in-beat onsets sit (1/3 or 2/3 of the interval rather than 1/2):
+   the long note of a swung pair starts on the beat, so the path moves by 1/3
+   beat when the onsets follow it at 1/3. Otherwise the path and the path
+   shifted by half a beat are compared on a beat salience that counts the low
+   band twice (bass and kick mark the beat in most dance music).
+5. **Downbeats** (:func:`estimate_downbeats`): beat-synchronous low-band onset
+   and harmonic (chroma) change; the meter (3 or 4 beats per bar) is the lag of
+   the larger autocorrelation of that sequence (lags 3+6 against 4+8), the bar
+   phase is the beat position with the largest mean accent.
+6. **No beat**: when the tempogram's periodicity is not significantly above
+   what white noise gives (noise, whale song, free-time or strongly rubato
+   music) no beats are returned rather than a forced grid.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+log = logging.getLogger(__name__)
+
+#: Tempo search range, bpm.
+MIN_TEMPO_BPM = 40.0
+MAX_TEMPO_BPM = 240.0
+#: The dance tempo prior is flat on this range (bpm) with log-Gaussian tails.
+PRIOR_FLAT_BPM = (70.0, 170.0)
+PRIOR_TAIL_OCTAVES = 0.15
+#: Ellis DP tightness alpha (seed 002 eq. 6), on an envelope of unit std.
+DP_TIGHTNESS = 100.0
+#: Low band (Hz) whose onsets count extra for the beat phase and downbeats.
+LOW_BAND_HZ = 250.0
+LOW_BAND_WEIGHT = 2.0
+#: A beat needs periodicity this many standard errors above what noise gives.
+MIN_BEAT_SIGNIFICANCE = 5.0
+#: Onsets at 1/3 or 2/3 of the beat this much stronger than at 1/2 mean swing.
+SWING_RATIO = 1.5
+#: Beats in passages quieter than this (dB below the song's loudest frame) are dropped.
+QUIET_DB = 40.0
+
+_TEMPO_WINDOW_S = 8.9
+_TEMPO_HOP_S = 1.0
+_N_TEMPO_BINS = 600
+
+
+@dataclass(frozen=True)
+class TempoEstimate:
+    """Global tempo of a song.
+
+    tempo_bpm: the chosen beat rate. confidence: 0..1, the mean normalised
+    autocorrelation at the beat period (steady music 0.3-0.8). significance:
+    confidence divided by its standard error for white noise,
+    ``1 / sqrt(window_frames * n_independent_windows)``; noise gives < ~4.
+    """
+
+    tempo_bpm: float
+    confidence: float
+    significance: float
+
+
+@dataclass(frozen=True)
+class BeatResult:
+    """Beats of a song. beat_frames: (B,) int64 frame indices, increasing."""
+
+    beat_frames: np.ndarray
+    tempo: TempoEstimate
+    phase_correction: str       # "none" | "swing" | "half"
+
+
+def detrend(envelope: np.ndarray, *, frame_rate_hz: float, window_s: float = 1.0) -> np.ndarray:
+    """Subtract a moving average (``window_s`` s) and half-wave rectify; (F,) float64."""
+    w = max(1, int(round(window_s * frame_rate_hz)))
+    m = uniform_filter1d(envelope.astype(np.float64), w, mode="nearest")
+    return np.maximum(envelope - m, 0.0)
+
+
+def unit_std(x: np.ndarray) -> np.ndarray:
+    """Scale to unit standard deviation (unchanged if constant)."""
+    s = float(np.std(x))
+    return x / s if s > 0 else x.astype(np.float64)
+
+
+def band_onset_envelopes(
+    log_mel_db: np.ndarray, *, mel_frequencies_hz: np.ndarray, frame_rate_hz: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Broadband and low-band onset envelopes from a log-mel spectrogram.
+
+    log_mel_db: (n_mels, F) float log power in dB (floored 80 dB below its max).
+    mel_frequencies_hz: (n_mels,) band centre frequencies.
+    Returns ``(all_band, low_band)``: two (F,) float64 envelopes, detrended,
+    unit standard deviation, >= 0. Frame i is the flux from frame i-1 to i
+    (a log-compressed spectral flux, cf. seed 002 eq. 4).
+    """
+    flux = np.maximum(np.diff(log_mel_db, axis=1, prepend=log_mel_db[:, :1]), 0.0)
+    low = mel_frequencies_hz < LOW_BAND_HZ
+    if not np.any(low):
+        low = np.zeros_like(low)
+        low[0] = True
+    o_all = unit_std(detrend(flux.mean(axis=0), frame_rate_hz=frame_rate_hz))
+    o_low = unit_std(detrend(flux[low].mean(axis=0), frame_rate_hz=frame_rate_hz))
+    return o_all, o_low
+
+
+def _windows(n: int, *, frame_rate_hz: float) -> tuple[int, list[int]]:
+    w = min(n, int(round(_TEMPO_WINDOW_S * frame_rate_hz)))
+    h = max(1, int(round(_TEMPO_HOP_S * frame_rate_hz)))
+    starts = list(range(0, n - w + 1, h)) or [0]
+    return w, starts
+
+
+def tempo_prior(tempi_bpm: np.ndarray) -> np.ndarray:
+    """Dance tempo prior: 1 on PRIOR_FLAT_BPM, log-Gaussian tails, 0 outside the search range."""
+    lg = np.log2(tempi_bpm)
+    lo, hi = np.log2(PRIOR_FLAT_BPM[0]), np.log2(PRIOR_FLAT_BPM[1])
+    d = np.where(lg < lo, lo - lg, np.where(lg > hi, lg - hi, 0.0))
+    p = np.exp(-0.5 * (d / PRIOR_TAIL_OCTAVES) ** 2)
+    p[(tempi_bpm < MIN_TEMPO_BPM) | (tempi_bpm > MAX_TEMPO_BPM)] = 0.0
+    return p
+
+
+def tempograms(onset: np.ndarray, *, frame_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean Fourier and autocorrelation tempograms of an onset envelope.
+
+    onset: (F,) float envelope. Returns ``(tempi_bpm, fourier, acf)``, each
+    (_N_TEMPO_BINS,) float64 on a log-spaced tempo grid 30-300 bpm; ``fourier``
+    is the mean DFT magnitude of ~9 s Hann-windowed segments at each tempo,
+    ``acf`` the mean autocorrelation (each window normalised to 1 at lag 0) at
+    the lag of each tempo (linear interpolation), clipped at 0.
+    """
+    tempi = np.exp(np.linspace(np.log(30.0), np.log(300.0), _N_TEMPO_BINS))
+    x = onset.astype(np.float64)
+    w, starts = _windows(x.size, frame_rate_hz=frame_rate_hz)
+    win = np.hanning(w)
+    segs = np.stack([x[s:s + w] for s in starts], axis=1)              # (w, n_win)
+    segs = (segs - segs.mean(axis=0, keepdims=True)) * win[:, None]
+    # Fourier tempogram at exactly the grid tempi.
+    cyc_per_frame = tempi / 60.0 / frame_rate_hz
+    basis = np.exp(-2j * np.pi * np.outer(cyc_per_frame, np.arange(w)))  # (n_bins, w)
+    fourier = np.abs(basis @ segs).mean(axis=1)
+    # Autocorrelation tempogram via FFT.
+    nfft = 1 << int(np.ceil(np.log2(2 * w)))
+    spec = np.fft.rfft(segs, n=nfft, axis=0)
+    ac = np.fft.irfft(np.abs(spec) ** 2, n=nfft, axis=0)[:w]
+    ac0 = ac[0:1]
+    ac = np.where(ac0 > 0, ac / np.where(ac0 > 0, ac0, 1.0), 0.0).mean(axis=1)
+    lags = 60.0 * frame_rate_hz / tempi
+    i = np.floor(lags).astype(int)
+    frac = lags - i
+    valid = i + 1 < w
+    i = np.clip(i, 0, w - 2)
+    acf = np.where(valid, ac[i] * (1 - frac) + ac[i + 1] * frac, 0.0)
+    return tempi, fourier, np.maximum(acf, 0.0)
+
+
+def estimate_tempo(onset: np.ndarray, *, frame_rate_hz: float) -> TempoEstimate:
+    """Global tempo from the Fourier x autocorrelation tempogram product and the dance prior.
+
+    onset: (F,) float onset envelope at ``frame_rate_hz``.
+    """
+    tempi, fourier, acf = tempograms(onset, frame_rate_hz=frame_rate_hz)
+    f_max, a_max = float(fourier.max()), float(acf.max())
+    if f_max <= 0 or a_max <= 0:
+        return TempoEstimate(tempo_bpm=120.0, confidence=0.0, significance=0.0)
+    score = (fourier / f_max) * (acf / a_max) * tempo_prior(tempi)
+    k = int(np.argmax(score))
+    # Parabolic refinement on the log-tempo grid.
+    tempo = float(tempi[k])
+    if 0 < k < tempi.size - 1:
+        a, b, c = score[k - 1], score[k], score[k + 1]
+        den = a - 2 * b + c
+        if den < 0:
+            delta = 0.5 * (a - c) / den
+            step = np.log(tempi[1] / tempi[0])
+            tempo = float(np.exp(np.log(tempi[k]) + delta * step))
+    conf = float(np.clip(acf[k], 0.0, 1.0))
+    w, _ = _windows(onset.size, frame_rate_hz=frame_rate_hz)
+    n_independent = max(1.0, onset.size / max(w, 1))
+    stderr = 1.0 / np.sqrt(max(w, 1) * n_independent)
+    return TempoEstimate(tempo_bpm=tempo, confidence=conf, significance=conf / stderr)
+
+
+def dp_beats(onset: np.ndarray, *, period_frames: float, tightness: float = DP_TIGHTNESS) -> np.ndarray:
+    """Ellis dynamic-programming beat tracker, seed 002 eq. 6-8.
+
+    onset: (F,) float envelope O(t), unit std. period_frames: ideal beat interval
+    tau_p in frames. Maximises ``sum O(t_i) + alpha * sum F(t_i - t_{i-1}, tau_p)``
+    with ``F(dt, tau) = -(log(dt / tau))**2`` and alpha = ``tightness``.
+    Returns (B,) int64 increasing beat frames.
+    """
+    o = np.asarray(onset, dtype=np.float64)
+    n = o.size
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    p = float(period_frames)
+    offs = np.arange(max(1, int(round(p / 2))), int(round(2 * p)) + 1)
+    penalty = -tightness * np.log(offs / p) ** 2
+    score = o.copy()
+    back = np.full(n, -1, dtype=np.int64)
+    for t in range(int(offs[0]), n):
+        prev = t - offs
+        m = prev >= 0
+        cand = score[prev[m]] + penalty[m]
+        j = int(np.argmax(cand))
+        if cand[j] > 0:
+            score[t] = o[t] + cand[j]
+            back[t] = prev[m][j]
+    tail = np.arange(max(0, n - int(round(p))), n)
+    t = int(tail[np.argmax(score[tail])])
+    beats = [t]
+    while back[t] >= 0:
+        t = int(back[t])
+        beats.append(t)
+    return np.asarray(beats[::-1], dtype=np.int64)
+
+
+def _peak_near(x: np.ndarray, frames: np.ndarray, *, before: int = 1, after: int = 2) -> np.ndarray:
+    """(len(frames),) max of x in [f - before, f + after] for each frame."""
+    if frames.size == 0:
+        return np.zeros(0)
+    idx = np.clip(frames[:, None] + np.arange(-before, after + 1)[None, :], 0, x.size - 1)
+    return x[idx].max(axis=1)
+
+
+def choose_phase(
+    beat_frames: np.ndarray, *, onset: np.ndarray, salience: np.ndarray, swing_ratio: float = SWING_RATIO
+) -> tuple[np.ndarray, str]:
+    """Correct the DP path's phase: swung off-beat, or straight off-beat.
+
+    beat_frames: (B,) int frames from :func:`dp_beats`. onset: (F,) broadband
+    envelope. salience: (F,) beat salience (all-band + weighted low-band onset).
+
+    1. Swing: in a swung rhythm the beat starts the long note and the off-beat
+       eighth sits 2/3 through the beat, so a path on the beats sees onsets at
+       +2/3 of each interval, a path on the swung off-beats sees them at +1/3.
+       If onsets at +1/3 or +2/3 beat exceed ``swing_ratio`` times those at
+       +1/2 (the music swings) and +1/3 wins, the path moves by 1/3 beat.
+    2. Otherwise the path and the path shifted by half a beat are compared on
+       ``salience``; the stronger one wins.
+
+    Returns ``(frames, correction)`` with correction "none", "swing" or "half".
+    """
+    if beat_frames.size < 4:
+        return beat_frames, "none"
+    b = beat_frames
+    iv = np.diff(b).astype(np.float64)
+    at = {k: np.round(b[:-1] + iv * k).astype(np.int64) for k in (1 / 3, 1 / 2, 2 / 3)}
+    e13, e12, e23 = (float(_peak_near(onset, at[k], before=1, after=1).mean()) for k in (1 / 3, 1 / 2, 2 / 3))
+    if max(e13, e23) > swing_ratio * e12 and e13 > e23:
+        return at[1 / 3], "swing"
+    on = float(_peak_near(salience, b).mean())
+    off = float(_peak_near(salience, at[1 / 2]).mean())
+    if off > on:
+        return at[1 / 2], "half"
+    return b, "none"
+
+
+def drop_quiet_beats(beat_frames: np.ndarray, rms: np.ndarray, *, quiet_db: float = QUIET_DB) -> np.ndarray:
+    """Remove beats in passages more than ``quiet_db`` dB below the song's loudest frame.
+
+    rms: (F,) float RMS envelope on the same frame grid.
+    """
+    if beat_frames.size == 0:
+        return beat_frames
+    peak = float(rms.max())
+    if peak <= 0:
+        return beat_frames[:0]
+    smooth = uniform_filter1d(rms.astype(np.float64), 21, mode="nearest")
+    level_db = 20 * np.log10(np.maximum(smooth[np.clip(beat_frames, 0, rms.size - 1)], 1e-12) / peak)
+    return beat_frames[level_db > -quiet_db]
+
+
+def track_beats(
+    onset_all: np.ndarray,
+    onset_low: np.ndarray,
+    rms: np.ndarray,
+    *,
+    frame_rate_hz: float,
+) -> BeatResult:
+    """Tempo, DP beats, phase choice and quiet-passage trimming (module docstring steps 2-4, 6).
+
+    onset_all, onset_low, rms: (F,) float on one frame grid at ``frame_rate_hz``.
+    """
+    tempo = estimate_tempo(onset_all, frame_rate_hz=frame_rate_hz)
+    empty = np.zeros(0, dtype=np.int64)
+    if tempo.significance < MIN_BEAT_SIGNIFICANCE:
+        log.info("no steady beat (periodicity significance %.1f < %.1f)", tempo.significance, MIN_BEAT_SIGNIFICANCE)
+        return BeatResult(beat_frames=empty, tempo=tempo, phase_correction="none")
+    period = 60.0 * frame_rate_hz / tempo.tempo_bpm
+    frames = dp_beats(onset_all, period_frames=period)
+    salience = onset_all + LOW_BAND_WEIGHT * onset_low
+    frames, correction = choose_phase(frames, onset=onset_all, salience=salience)
+    frames = drop_quiet_beats(frames, rms)
+    return BeatResult(beat_frames=frames, tempo=tempo, phase_correction=correction)
+
+
+def estimate_downbeats(
+    beat_frames: np.ndarray,
+    *,
+    onset_low: np.ndarray,
+    onset_all: np.ndarray,
+    chroma: np.ndarray,
+) -> tuple[np.ndarray, int]:
+    """Choose meter (3 or 4 beats per bar) and bar phase from beat-synchronous accents.
+
+    beat_frames: (B,) int beat frames. onset_low, onset_all: (F,) envelopes.
+    chroma: (12, F) chroma. The accent of beat i is z(low-band onset at i) +
+    z(all-band onset at i) + z(chroma change into beat segment i) (harmonic
+    change happens at bar lines; bass and kick stress the "one"). Meter: the
+    larger of ac(3)+ac(6) and ac(4)+ac(8), the autocorrelation of the accent
+    sequence. Phase: the position k in the bar whose beats have the largest
+    mean accent. Returns ``(downbeat_indices into beat_frames, beats_per_bar)``.
+    """
+    b = np.asarray(beat_frames, dtype=np.int64)
+    if b.size < 8:
+        return np.arange(0, b.size, 4, dtype=np.int64), 4
+
+    def z(x: np.ndarray) -> np.ndarray:
+        s = x.std()
+        return (x - x.mean()) / s if s > 0 else np.zeros_like(x)
+
+    low = _peak_near(onset_low, b)
+    allb = _peak_near(onset_all, b)
+    edges = np.concatenate([b, [chroma.shape[1]]])
+    seg = np.stack([chroma[:, edges[i]:max(edges[i] + 1, edges[i + 1])].mean(axis=1) for i in range(b.size)])
+    seg = seg / np.maximum(np.linalg.norm(seg, axis=1, keepdims=True), 1e-9)
+    change = np.concatenate([[0.0], 1.0 - np.sum(seg[1:] * seg[:-1], axis=1)])
+    accent = z(low) + z(allb) + z(change)
+
+    def ac(lag: int) -> float:
+        if accent.size <= lag + 2:
+            return 0.0
+        x = accent - accent.mean()
+        return float(np.dot(x[:-lag], x[lag:]) / max(np.dot(x, x), 1e-12))
+
+    beats_per_bar = 3 if ac(3) + ac(6) > ac(4) + ac(8) else 4
+    means = [accent[k::beats_per_bar].mean() for k in range(beats_per_bar)]
+    k = int(np.argmax(means))
+    return np.arange(k, b.size, beats_per_bar, dtype=np.int64), beats_per_bar
