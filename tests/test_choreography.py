@@ -468,3 +468,39 @@ def test_no_beat_sway_option_skips_the_tempo_grid():
     assert ch.beat_source == "none" and [s.kind for s in ch.segments] == ["hold"]
     with pytest.raises(InputError, match="no_beat"):
         ChoreographyOptions(no_beat="dance")
+
+
+# ----------------------------------------------------------------------------- properties
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_LIB = make_library()
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(duration_s=st.floats(0.05, 12.0), bpm=st.floats(40.0, 220.0), jitter=st.floats(0.0, 0.3),
+       first_s=st.floats(0.0, 2.0), fps=st.sampled_from([24.0, 30.0, 50.0, 60.0]), seed=st.integers(0, 2**31),
+       bpb=st.sampled_from([2, 3, 4, 5, 6]), align=st.booleans(), seam=st.sampled_from(["blend", "none"]))
+def test_invariants_on_random_beat_grids(duration_s, bpm, jitter, first_s, fps, seed, bpb, align, seam):
+    rng = np.random.default_rng(seed)
+    period = 60.0 / bpm
+    steps = period * (1.0 + jitter * rng.uniform(-1, 1, size=int(duration_s / period * 2) + 2))
+    beats = first_s + np.concatenate(([0.0], np.cumsum(steps)))
+    beats = beats[beats < duration_s]
+    song = make_analysis(beats, duration_s=duration_s, tempo_bpm=bpm, beats_per_bar=bpb)
+    ch = run(song, _LIB, seed=seed, fps=fps, beat_align=align, seam=seam)
+    pos = ch.poses.positions_m
+    assert pos.shape == (max(1, math.ceil(duration_s * fps - 1e-9)), N_JOINTS, 3) and np.isfinite(pos).all()
+    assert ch.segments[0].start_s == 0.0
+    assert all(b.start_s == pytest.approx(a.end_s) for a, b in zip(ch.segments[:-1], ch.segments[1:]))
+    assert ch.segments[-1].end_s >= (pos.shape[0] - 1) / fps - 1e-9
+    names = [s.move_name for s in ch.segments if s.kind == "move"]
+    assert all(a != b for a, b in zip(names[:-1], names[1:])) or len(_LIB) == 1
+    if align:
+        for s in ch.segments:
+            if s.kind == "move":
+                assert s.start_s == ch.beats_s[s.start_beat] and s.end_s == ch.beats_s[s.end_beat]
+                assert 1 / 1.5 - 1e-9 <= s.time_warp <= 1.5 + 1e-9
+    if seam == "blend" or ch.segments[0].kind in ("intro", "hold"):
+        assert np.allclose(pos[0], NEUTRAL, atol=2e-2 if seam == "none" else 1e-5)
