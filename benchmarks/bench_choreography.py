@@ -1,6 +1,6 @@
 """Benchmark: choreograph() on a ~3-minute song, as a fraction of the song's duration.
 
-    python benchmarks/bench_choreography.py [--fps 50] [--repeats 5]
+    python benchmarks/bench_choreography.py [--fps 50] [--repeats 5] [--quality]
 
 Beats: the exact beat/downbeat annotations of the OpenMSX song closest to 180 s when
 ../shared/data is present (real tempo maps), else a synthetic 180 s song whose tempo
@@ -8,6 +8,10 @@ drifts 100 -> 140 bpm. Moves: robodance.motion.library.load_library() when it ex
 else 24 synthetic moves. Baselines measured in the same run: the song's duration
 (target: choreography well under 1 % of it) and the bare cost of sampling one move
 over every output frame (how much the planning/warping/blending adds on top).
+
+--quality also prints the Beat Hit Rate (robodance.eval.beats, +-0.1 s) over all 31
+OpenMSX tempo maps for beat_align on/off, and against the music beats shifted by half a
+beat (the control: a dance that ignores the beat scores about the same on both).
 """
 
 from __future__ import annotations
@@ -88,10 +92,34 @@ def best_of(fn, repeats: int) -> float:
     return best
 
 
+def quality(lib: list[Move], fps: float) -> None:
+    from robodance.eval.beats import beat_hit_rate, shift_beats
+
+    files = sorted(OPENMSX.glob("*.beats.txt")) if OPENMSX.is_dir() else []
+    if not files:
+        print(f"--quality needs the OpenMSX annotations in {OPENMSX}; skipped")
+        return
+    rows = {"aligned, blend": [], "aligned, no seams": [], "unaligned": [], "aligned vs half-beat shift": []}
+    for f in files:
+        b = np.loadtxt(f, ndmin=1)
+        d = np.loadtxt(str(f).replace(".beats.txt", ".downbeats.txt"), ndmin=1)
+        song = analysis_for(b, d, float(b[-1] + 1.0))
+        for key, opts in (("aligned, blend", ChoreographyOptions()), ("aligned, no seams", ChoreographyOptions(seam="none")),
+                          ("unaligned", ChoreographyOptions(beat_align=False))):
+            ch = choreograph(song, lib, seed=0, fps=fps, options=opts)
+            rows[key].append(beat_hit_rate(ch.poses.positions_m, b, fps=fps).hit_rate)
+            if key == "aligned, blend":
+                rows["aligned vs half-beat shift"].append(
+                    beat_hit_rate(ch.poses.positions_m, shift_beats(b), fps=fps).hit_rate)
+    for key, v in rows.items():
+        print(f"beat hit rate (+-0.1 s) {key:28s} {np.nanmean(v):.3f}  (mean of {len(v)} songs)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fps", type=float, default=50.0)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quality", action="store_true", help="also measure beat hit rate on the OpenMSX tempo maps")
     args = ap.parse_args()
     name, dur, beats, down = song_beats()
     song = analysis_for(beats, down, dur)
@@ -114,6 +142,8 @@ def main() -> None:
     warps = np.asarray([s.time_warp for s in ch.segments if s.kind == "move"])
     print(f"segments: {kinds.count('move')} moves, {kinds.count('hold')} holds; "
           f"time_warp median {np.median(warps):.3f}, range {warps.min():.3f}-{warps.max():.3f}")
+    if args.quality:
+        quality(lib, args.fps)
 
 
 if __name__ == "__main__":
