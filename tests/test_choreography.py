@@ -361,6 +361,9 @@ def test_bad_inputs_raise_clear_errors():
     song = steady_song(5.0)
     with pytest.raises(InputError, match="fps"):
         run(song, fps=0.0)
+    with pytest.raises(InputError, match="seed"):
+        run(song, seed=-1)
+    assert run(song, seed=np.int64(3), fps=np.int64(30)).poses.fps == 30.0
     with pytest.raises(InputError, match="empty"):
         run(song, [])
     bad = make_move("bad", seed=0)
@@ -504,3 +507,11 @@ def test_invariants_on_random_beat_grids(duration_s, bpm, jitter, first_s, fps, 
                 assert 1 / 1.5 - 1e-9 <= s.time_warp <= 1.5 + 1e-9
     if seam == "blend" or ch.segments[0].kind in ("intro", "hold"):
         assert np.allclose(pos[0], NEUTRAL, atol=2e-2 if seam == "none" else 1e-5)
+
+
+def test_segments_are_plain_json_data():
+    import dataclasses
+    import json
+    ch = run(drifting_song(12.0))
+    text = json.dumps([dataclasses.asdict(s) for s in ch.segments])
+    assert "move_name" in text

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -85,7 +86,7 @@ class ChoreographyOptions:
                   ("max_time_warp", self.max_time_warp, 1.0, 8.0), ("variety_window", self.variety_window, 0, 100),
                   ("idle_sway_rad", self.idle_sway_rad, 0.0, 0.5)]
         for name, val, lo, hi in checks:
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and lo <= val <= hi):
+            if not (isinstance(val, numbers.Real) and math.isfinite(val) and lo <= val <= hi):
                 raise InputError(f"ChoreographyOptions.{name}={val!r} is out of range; expected {lo}..{hi}")
 
 
@@ -192,9 +193,11 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
     option or empty library, MotionError for a malformed move.
     """
     opts = options or ChoreographyOptions()
-    opts.validate()  # also run at construction; repeated in case of object.__setattr__ tricks
-    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+    opts.validate()  # cheap; also covers options mutated after construction
+    if not (isinstance(fps, numbers.Real) and math.isfinite(fps) and fps > 0):
         raise InputError(f"fps must be a positive number of frames per second, found {fps!r}")
+    if not (isinstance(seed, numbers.Integral) and seed >= 0):
+        raise InputError(f"seed must be a non-negative integer, found {seed!r}")
     dur = float(analysis.duration_s)
     if not (math.isfinite(dur) and dur > 0):
         raise InputError(f"the song's duration_s must be positive, found {analysis.duration_s!r}")
@@ -204,7 +207,7 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
     if neutral.shape != (N_JOINTS, 3):
         raise InputError(f"neutral_pose_m must have shape ({N_JOINTS}, 3), found {neutral.shape}")
 
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(int(seed))
     grid = beat_grid(analysis, tempo_fallback=opts.no_beat == "tempo")
     notes = list(grid.notes)
     n_frames = max(1, math.ceil(dur * fps - 1e-9))
@@ -257,10 +260,10 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
                          neutral_m=neutral)
     n_moves = sum(s.kind == "move" for s in segs)
     log.info("choreographed %.1f s: %d segments (%d moves) on %d beats (%s), seed %d",
-             dur, len(segs), n_moves, beats.size, grid.source, seed)
+             dur, len(segs), n_moves, beats.size, grid.source, int(seed))
     return Choreography(poses=PoseSequence(positions_m=positions, fps=float(fps)), segments=tuple(segs),
                         beats_s=beats.copy(), downbeats_s=grid.downbeats_s.copy(), beat_source=grid.source,
-                        seed=seed, options=opts, notes=tuple(notes))
+                        seed=int(seed), options=opts, notes=tuple(notes))
 
 
 def _realise(p: Plan, moves: list[Move], beats: np.ndarray, sway_piece) -> tuple[Piece, SegmentChoice]:
@@ -271,7 +274,7 @@ def _realise(p: Plan, moves: list[Move], beats: np.ndarray, sway_piece) -> tuple
     b0 = p.start_beat if aligned else _nearest_beat(beats, t0)
     b1 = p.end_beat if aligned else _nearest_beat(beats, t1)
     if p.move is None:
-        return sway_piece(t0, t1, beats), SegmentChoice("hold", t0, t1, b0, b1, None, 0.0, 1.0, p.level)
+        return sway_piece(t0, t1, beats), SegmentChoice("hold", t0, t1, int(b0), int(b1), None, 0.0, 1.0, int(p.level))
     mv = moves[p.move]
     if aligned:
         kt, ktau = move_time_knots(beats, start_beat=p.start_beat, beat_ratio=p.beat_ratio,
@@ -279,5 +282,6 @@ def _realise(p: Plan, moves: list[Move], beats: np.ndarray, sway_piece) -> tuple
         piece = Piece(t0, t1, lambda t, mv=mv, kt=kt, ktau=ktau: sample_move(mv, monotone_cubic(t, kt, ktau)))
     else:
         piece = Piece(t0, t1, lambda t, mv=mv, t0=t0: sample_move(mv, t - t0))
-    seg = SegmentChoice("move", t0, t1, b0, b1, mv.name, p.beat_ratio, p.time_warp, p.level, int(mv.energy))
+    seg = SegmentChoice("move", t0, t1, int(b0), int(b1), mv.name, float(p.beat_ratio), float(p.time_warp),
+                        int(p.level), int(mv.energy))
     return piece, seg
