@@ -1,0 +1,164 @@
+"""robodance.sim.simulate: standing, falling, self-collision, determinism, rate checks."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from robodance.errors import SimulationError
+from robodance.robot.profile import load_profile
+from robodance.sim.demo import arm_dance, hold
+from robodance.sim.simulate import support_margin, simulate
+from robodance.types import JointTrajectory
+
+ROBOTS = ["op3", "sts_kit"]
+RATE_HZ = 100.0
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def profile(request):
+    return load_profile(request.param)
+
+
+def _pose(profile, **deg):
+    q = np.array(profile.stand_pose_rad)
+    for name, v in deg.items():
+        q[profile.joint_names.index(name)] = math.radians(v)
+    return q
+
+
+def test_standing_still_passes_every_check(profile):
+    res = simulate(hold(profile, duration_s=5.0, rate_hz=RATE_HZ), profile, settle_s=0.5)
+    bad = [(c.name, c.status, c.value, c.detail) for c in res.checks if c.status != "PASS"]
+    assert not bad, bad
+    assert res.verdict == "PASS"
+    names = {c.name for c in res.checks}
+    assert {"fall", "tilt_max_deg", "self_collision", "joint_limit", "torque_saturation", "tracking_rms_rad",
+            "tracking_max_rad", "foot_slip_m", "com_margin_m"} <= names
+    assert res.joint_positions_rad.shape == (500, profile.n_joints)
+    assert res.qpos.shape[0] == res.n_preroll + 500 == res.state_times_s.shape[0]
+    assert res.torso_height_m.shape == res.torso_tilt_rad.shape == (res.qpos.shape[0],)
+    # the torso stays at its stand height and the CoM well inside the feet
+    assert abs(res.torso_height_m[-1] - res.stand_height_m) < 0.01
+    assert res.check("com_margin_m").value > 0.02
+    assert res.realtime_factor > 0 and res.wall_time_s > 0
+
+
+def test_arm_dance_keeps_the_robot_standing(profile):
+    traj = arm_dance(profile, duration_s=8.0, rate_hz=RATE_HZ, tempo_bpm=120.0)
+    res = simulate(traj, profile, settle_s=0.5)
+    for name in ("fall", "tilt_max_deg", "self_collision", "joint_limit", "foot_slip_m", "com_margin_m",
+                 "torque_saturation"):
+        assert res.check(name).status == "PASS", res.check(name)
+    assert res.check("tracking_rms_rad").status != "FAIL"
+    # the arms really moved
+    j = profile.joint_names.index("l_sho_pitch")
+    assert np.ptp(res.joint_positions_rad[:, j]) > 0.3
+
+
+def test_slamming_the_hips_throws_the_robot_over(profile):
+    bent = _pose(profile, l_hip_pitch=-72, r_hip_pitch=72, l_knee=0, r_knee=0, l_ank_pitch=0, r_ank_pitch=0)
+    pos = np.tile(np.array(profile.stand_pose_rad), (300, 1))
+    pos[20:] = bent
+    res = simulate(JointTrajectory(profile.joint_names, RATE_HZ, pos), profile, settle_s=0.3)
+    assert res.check("fall").status == "FAIL"
+    assert "fell at t" in res.check("fall").detail
+    assert res.verdict == "FAIL"
+    assert res.torso_tilt_rad.max() > math.radians(45)
+
+
+def test_forearm_into_the_torso_is_a_self_collision(profile):
+    pose = _pose(profile, l_sho_pitch=0, l_sho_roll=89, l_el=-89)
+    res = simulate(hold(profile, pose, duration_s=1.5, rate_hz=RATE_HZ), profile, settle_s=0.2)
+    c = res.check("self_collision")
+    assert c.status == "FAIL", c
+    assert "l_el_link" in c.detail
+
+
+def test_same_seed_same_result_other_seed_differs():
+    p = load_profile("op3")
+    traj = arm_dance(p, duration_s=2.0, rate_hz=RATE_HZ)
+    a = simulate(traj, p, seed=3, settle_s=0.2)
+    b = simulate(traj, p, seed=3, settle_s=0.2)
+    c = simulate(traj, p, seed=4, settle_s=0.2)
+    assert np.array_equal(a.qpos, b.qpos)
+    assert a.checks == b.checks
+    assert not np.array_equal(a.qpos, c.qpos)
+
+
+def test_control_rate_must_be_a_whole_number_of_physics_steps():
+    p = load_profile("op3")
+    with pytest.raises(SimulationError, match="whole multiple"):
+        simulate(hold(p, duration_s=0.5, rate_hz=30.0), p, settle_s=0.0)
+    # 50 Hz and 125 Hz divide a 2 ms timestep
+    for rate in (50.0, 125.0):
+        res = simulate(hold(p, duration_s=0.5, rate_hz=rate), p, settle_s=0.0)
+        assert res.rate_hz == rate and res.joint_positions_rad.shape[0] == int(0.5 * rate)
+
+
+def test_joint_order_is_taken_from_the_names():
+    p = load_profile("sts_kit")
+    traj = arm_dance(p, duration_s=1.0, rate_hz=RATE_HZ)
+    perm = np.random.default_rng(0).permutation(p.n_joints)
+    shuffled = JointTrajectory(tuple(traj.joint_names[i] for i in perm), RATE_HZ, traj.positions_rad[:, perm])
+    a = simulate(traj, p, settle_s=0.1)
+    b = simulate(shuffled, p, settle_s=0.1)
+    assert np.array_equal(a.qpos, b.qpos)
+    wrong = JointTrajectory(("head_pan",) + traj.joint_names[1:-1] + ("tail",), RATE_HZ, traj.positions_rad)
+    with pytest.raises(SimulationError, match="unknown"):
+        simulate(wrong, p, settle_s=0.1)
+
+
+def test_commands_go_through_the_safety_function():
+    """A jump beyond the velocity limit is slewed; NaN goals are held and FAIL the report."""
+    p = load_profile("op3")
+    j = p.joint_names.index("head_pan")
+    pos = np.tile(np.array(p.stand_pose_rad), (100, 1))
+    pos[50:, j] = 1.2
+    res = simulate(JointTrajectory(p.joint_names, RATE_HZ, pos), p, settle_s=0.0)
+    vel = np.diff(res.commanded_rad[:, j]) * RATE_HZ
+    assert np.abs(vel).max() <= p.joint("head_pan").max_velocity_rad_s + 1e-9
+    assert res.check("safety_clamps").status == "WARN"
+    assert any(c.joint == "head_pan" and c.kind.startswith("clamp") for c in res.safety_changes)
+    pos[60:70, j] = np.nan
+    res = simulate(JointTrajectory(p.joint_names, RATE_HZ, pos), p, settle_s=0.0)
+    assert res.check("safety_clamps").status == "FAIL"
+    assert np.isfinite(res.commanded_rad).all()
+
+
+def test_missing_model_and_bad_settle_raise(tmp_path):
+    p = load_profile("op3")
+    gone = replace(p, mjcf=str(tmp_path / "nope.xml"))
+    with pytest.raises(SimulationError, match="not found"):
+        simulate(hold(p, duration_s=0.1, rate_hz=RATE_HZ), gone, settle_s=0.0)
+    with pytest.raises(SimulationError, match="settle_s"):
+        simulate(hold(p, duration_s=0.1, rate_hz=RATE_HZ), p, settle_s=-1.0)
+
+
+def test_diverging_model_raises(tmp_path):
+    """An absurdly stiff actuator with explicit Euler integration blows up -> SimulationError."""
+    p = load_profile("op3")
+    xml = p.mjcf_path().read_text()
+    xml = xml.replace('integrator="implicitfast"', 'integrator="Euler"').replace('kp="21.1"', 'kp="1e9"')
+    xml = xml.replace('forcerange="-4.1 4.1"', 'forcerange="-1e12 1e12"').replace('armature="0.045"', 'armature="0"')
+    xml = xml.replace('damping="1.084"', 'damping="0"')
+    f = tmp_path / "unstable.xml"
+    f.write_text(xml)
+    with pytest.raises(SimulationError, match="diverged"):
+        simulate(arm_dance(p, duration_s=2.0, rate_hz=RATE_HZ), replace(p, mjcf=str(f)), settle_s=0.2)
+
+
+def test_support_margin_geometry():
+    sq = np.array([[[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [9, 9]]], float)
+    ok = np.array([[True, True, True, True, True, False]])
+    m = support_margin(np.repeat(sq, 3, 0), np.repeat(ok, 3, 0), np.array([[0.5, 0.5], [0.9, 0.5], [1.5, 0.5]]))
+    np.testing.assert_allclose(m, [0.5, 0.1, -0.5], atol=1e-12)
+    # a segment, a single point, nothing
+    seg = np.array([[[0, 0], [1, 0], [0.5, 0]]], float)
+    assert math.isclose(support_margin(seg, np.ones((1, 3), bool), np.array([[0.5, 0.2]]))[0], -0.2, abs_tol=1e-12)
+    pt = np.zeros((1, 2, 2))
+    assert math.isclose(support_margin(pt, np.array([[True, False]]), np.array([[3.0, 4.0]]))[0], -5.0)
+    assert support_margin(pt, np.zeros((1, 2), bool), np.array([[0.0, 0.0]]))[0] == -np.inf
