@@ -371,6 +371,22 @@ def simulate(
     """
     import mujoco
 
+    previous_handler = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_mujoco_warning)     # to logging, not ./MUJOCO_LOG.TXT
+    try:
+        return _simulate(traj, profile, seed=seed, settle_s=settle_s, ramp_s=ramp_s, thresholds=thresholds)
+    finally:
+        mujoco.set_mju_user_warning(previous_handler)
+
+
+def _mujoco_warning(msg: str) -> None:
+    log.warning("MuJoCo: %s", msg.strip())
+
+
+def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle_s: float,
+              ramp_s: float | None, thresholds: SimThresholds) -> SimResult:
+    import mujoco
+
     wall0 = time.perf_counter()
     if not (math.isfinite(settle_s) and settle_s >= 0):
         raise SimulationError(f"settle_s must be a finite number >= 0, found {settle_s}")
