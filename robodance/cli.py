@@ -194,6 +194,8 @@ def _print_report(rep) -> None:
 
 
 def _write_outputs(out: Path, dance, rep) -> None:
+    from dataclasses import asdict
+
     from robodance.fileio import atomic_write_json, atomic_write_npz
 
     out.mkdir(parents=True, exist_ok=True)
@@ -207,7 +209,7 @@ def _write_outputs(out: Path, dance, rep) -> None:
         "beats_s": [round(float(b), 6) for b in dance.analysis.beats_s],
         "downbeats_s": [round(float(b), 6) for b in dance.analysis.downbeats_s],
         "seed": dance.seed,
-        "segments": [getattr(s, "move", str(s)) for s in getattr(dance.choreography, "segments", ())],
+        "segments": [asdict(s) for s in dance.choreography.segments],
     })
     p = dance.poses
     import numpy as np

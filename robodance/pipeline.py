@@ -133,7 +133,8 @@ def make_dance(
     with _timed(timings, "retarget", progress):
         raw = retarget(chor.poses, profile)
     with _timed(timings, "limits", progress):
-        traj, report = enforce_limits(raw, profile, beats_s=analysis.beats_s, rate_hz=rate)
+        # the choreography's beats include its fallback grid for songs with no detected beat
+        traj, report = enforce_limits(raw, profile, beats_s=chor.beats_s, rate_hz=rate)
     return Dance(
         song_path=song_path, audio_path=audio_path, analysis=analysis, choreography=chor,
         poses=chor.poses, raw_trajectory=raw, trajectory=traj, limit_report=report,

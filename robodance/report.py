@@ -142,7 +142,7 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
 def build_report(dance, sim_result=None) -> CheckReport:
     """Combine trajectory checks and (optionally) simulation checks into a CheckReport."""
     checks = trajectory_checks(dance.trajectory, dance.profile, limit_report=dance.limit_report,
-                               downbeats_s=dance.analysis.downbeats_s)
+                               downbeats_s=dance.choreography.downbeats_s)
     extra: dict[str, object] = {
         "robot": dance.profile.name,
         "seed": dance.seed,
