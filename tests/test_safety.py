@@ -77,9 +77,25 @@ def test_step_goal_is_reached_without_overshoot_under_limits(dt):
     assert prev[2] == pytest.approx(1.2)
     assert peak <= 1.2 + 1e-9
     accs = np.array(accs)
-    # the acceleration limit holds on all ticks but the final snap onto the goal
-    assert np.sort(accs)[-2] <= LIM.max_acceleration_rad_s2[2] * (1 + 1e-6)
-    assert accs.max() <= LIM.max_acceleration_rad_s2[2] * 1.15
+    # the acceleration limit holds on every tick but the single arrival tick
+    over = np.flatnonzero(accs > LIM.max_acceleration_rad_s2[2] * (1 + 1e-6))
+    assert len(over) <= 1, accs[over]
+
+
+@pytest.mark.parametrize("speed", [0.5, 2.0, 3.2])
+def test_feasible_streamed_trajectory_passes_untouched(speed):
+    t = np.arange(0, 4, 0.01)
+    q = np.zeros((len(t), N))
+    q[:, 2] = 0.6 * np.sin(2 * np.pi * t * speed / (2 * np.pi * 0.6))  # peak speed = `speed`
+    q[:, 2] = np.clip(q[:, 2], -1, 1)
+    acc = np.abs(np.diff(q[:, 2], 2)).max() / 0.01**2
+    assert acc < LIM.max_acceleration_rad_s2[2]
+    prev, v = q[0], np.zeros(N)
+    v[2] = (q[1, 2] - q[0, 2]) / 0.01
+    for k in range(1, len(t)):
+        r = safe_command(q[k], previous_rad=prev, previous_velocity_rad_s=v, dt_s=0.01, limits=LIM)
+        assert r.changes == (), (k, r.changes)
+        prev, v = r.command_rad, r.velocity_rad_s
 
 
 def test_out_of_range_goal_is_clamped_and_reported():

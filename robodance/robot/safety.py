@@ -91,9 +91,11 @@ def safe_command(
     Returns the command, always inside [min_rad, max_rad] and finite, whose velocity
     (command - previous) / dt_s stays within the velocity limit and changes by at most
     max_acceleration * dt_s from the previous velocity, with two stated exceptions: when
-    the previous command lay outside the position range the range wins, and the final
-    tick of a braking approach snaps onto the goal rather than overshoot it (seen up to
-    ~12 % above the acceleration limit on that one tick).
+    the previous command lay outside the position range the range wins, and a joint
+    slewing toward a far goal snaps onto the goal on its arrival tick rather than
+    overshoot it (the one tick where the acceleration limit yields; position and speed
+    limits never do). A goal reachable within the limits this tick passes unchanged,
+    so a feasible streamed trajectory goes through untouched.
     """
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, got {dt_s}")
@@ -115,24 +117,28 @@ def safe_command(
 
     # 1. position range
     clipped = np.clip(target, limits.min_rad, limits.max_rad)
-    # 2. velocity needed to reach it this tick, limited by speed and by braking
-    #    distance (|v| <= sqrt(2 a d)) so a slewing joint decelerates into the goal.
+    # 2. pass: a goal reachable this tick within the speed and acceleration limits is
+    #    sent as it is (a feasible streamed trajectory goes through untouched).
     vmax, amax = limits.max_velocity_rad_s, limits.max_acceleration_rad_s2
     dist = clipped - prev
     v_want = dist / dt_s
-    # discrete-time braking bound: the distance covered while slowing by amax*dt_s
-    # per tick from v is v**2/(2 amax) + v*dt_s/2; solve for v.
+    tol = 1e-9
+    passes = (np.abs(v_want) <= vmax + tol) & (np.abs(v_want - prev_v) <= amax * dt_s + tol)
+    # 3. slew: otherwise move toward the goal at the limits, capping speed by the
+    #    discrete-time braking bound so the joint decelerates into the goal instead of
+    #    overshooting it. Distance covered while slowing by amax*dt_s per tick from v is
+    #    v**2/(2 amax) + v*dt_s/2; solve for v.
     v_brake = amax * (np.sqrt(0.25 * dt_s**2 + 2.0 * np.abs(dist) / amax) - 0.5 * dt_s)
     v_cap = np.minimum(vmax, v_brake)
     v_speed = np.clip(v_want, -v_cap, v_cap)
-    # 3. acceleration
     v = np.clip(v_speed, prev_v - amax * dt_s, prev_v + amax * dt_s)
     v = np.clip(v, -vmax, vmax)
-    cmd = prev + v * dt_s
-    # never step past the (clipped) goal because of the acceleration floor
-    overshoot = np.sign(cmd - clipped) == np.sign(prev - clipped) * -1
-    overshoot &= np.abs(cmd - prev) > np.abs(dist)
-    cmd = np.where(overshoot, clipped, cmd)
+    slew = prev + v * dt_s
+    # never step past (or away from) the goal because of the acceleration floor: snap
+    # onto it instead. This arrival tick is the one place the acceleration limit yields.
+    past = (np.sign(clipped - slew) != np.sign(dist)) | (dist == 0.0)
+    slew = np.where(past, clipped, slew)
+    cmd = np.where(passes, clipped, slew)
     # the range always wins (only binds when the previous command was outside it)
     cmd = np.clip(cmd, limits.min_rad, limits.max_rad)
     v = (cmd - prev) / dt_s
