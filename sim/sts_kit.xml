@@ -12,12 +12,11 @@
   <visual>
     <global offwidth="1920" offheight="1080" azimuth="150" elevation="-20"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
-    <quality shadowsize="2048"/>
   </visual>
   <asset>
     <texture name="sky" type="skybox" builtin="gradient" rgb1="0.35 0.45 0.6" rgb2="0.05 0.05 0.1" width="256" height="256"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.22 0.24 0.27" rgb2="0.30 0.32 0.35" width="256" height="256" mark="edge" markrgb="0.5 0.5 0.5"/>
-    <material name="grid" texture="grid" texrepeat="8 8" texuniform="true" reflectance="0.1"/>
+    <material name="grid" texture="grid" texrepeat="8 8" texuniform="true" reflectance="0"/>
     <material name="shell" rgba="0.85 0.86 0.88 1"/>
     <material name="servo" rgba="0.12 0.12 0.13 1"/>
     <material name="accent" rgba="0.95 0.45 0.1 1"/>
@@ -36,7 +35,7 @@
     </default>
   </default>
   <worldbody>
-    <light name="sun" pos="0 0 3" dir="0.3 0.2 -1" directional="true" diffuse="0.6 0.6 0.6" castshadow="true"/>
+    <light name="sun" pos="0 0 3" dir="0.3 0.2 -1" directional="true" diffuse="0.6 0.6 0.6" castshadow="false"/>
     <geom name="floor" type="plane" size="0 0 0.05" material="grid" friction="1 0.005 0.0001"/>
     <camera name="overview" pos="1.4 -1.4 0.8" xyaxes="0.7071 0.7071 0 -0.1893 0.1893 0.9635"/>
     <body name="body_link" childclass="robot" pos="0 0 0.4">
@@ -44,7 +43,7 @@
       <site name="imu" pos="0 0 0.05" size="0.005"/>
       <camera name="track" mode="trackcom" pos="0.85 -0.65 0.12" xyaxes="0.6075 0.7944 0 -0.0885 0.0677 0.9938"/>
       <camera name="front" mode="trackcom" pos="1.0 0 0.05" xyaxes="0 1 0 0 0 1"/>
-      <light name="spot" mode="trackcom" pos="0 -0.3 1.2" dir="0 0.25 -1" diffuse="0.5 0.5 0.5"/>
+      <light name="spot" mode="trackcom" pos="0 -0.3 1.2" dir="0 0.25 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
       <geom name="torso" class="collision" type="box" pos="-0.005 0 0.072" size="0.042 0.055 0.062" mass="0.8"/>
       <geom name="chest_badge" class="mass" type="box" pos="0.037 0 0.092" size="0.002 0.025 0.02" mass="0.0001" material="accent"/>
       <geom name="pelvis" class="mass" type="box" pos="0 0 -0.005" size="0.03 0.055 0.012" mass="0.15"/>

@@ -224,14 +224,13 @@ def build_xml(spec: HumanoidSpec, profile: RobotProfile) -> str:
     w.open("<visual>")
     w('<global offwidth="1920" offheight="1080" azimuth="150" elevation="-20"/>')
     w('<headlight ambient="0.35 0.35 0.35" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>')
-    w('<quality shadowsize="2048"/>')
     w.close("</visual>")
     w.open("<asset>")
     w('<texture name="sky" type="skybox" builtin="gradient" rgb1="0.35 0.45 0.6" rgb2="0.05 0.05 0.1" '
       'width="256" height="256"/>')
     w('<texture name="grid" type="2d" builtin="checker" rgb1="0.22 0.24 0.27" rgb2="0.30 0.32 0.35" '
       'width="256" height="256" mark="edge" markrgb="0.5 0.5 0.5"/>')
-    w('<material name="grid" texture="grid" texrepeat="8 8" texuniform="true" reflectance="0.1"/>')
+    w('<material name="grid" texture="grid" texrepeat="8 8" texuniform="true" reflectance="0"/>')
     w('<material name="shell" rgba="0.85 0.86 0.88 1"/>')
     w('<material name="servo" rgba="0.12 0.12 0.13 1"/>')
     w('<material name="accent" rgba="0.95 0.45 0.1 1"/>')
@@ -252,7 +251,7 @@ def build_xml(spec: HumanoidSpec, profile: RobotProfile) -> str:
     w.close("</default>")
 
     w.open("<worldbody>")
-    w('<light name="sun" pos="0 0 3" dir="0.3 0.2 -1" directional="true" diffuse="0.6 0.6 0.6" castshadow="true"/>')
+    w('<light name="sun" pos="0 0 3" dir="0.3 0.2 -1" directional="true" diffuse="0.6 0.6 0.6" castshadow="false"/>')
     w('<geom name="floor" type="plane" size="0 0 0.05" material="grid" friction="1 0.005 0.0001"/>')
     w('<camera name="overview" pos="1.4 -1.4 0.8" xyaxes="'
       + _look_xyaxes((1.4, -1.4, 0.8), (0.0, 0.0, 0.25)) + '"/>')
@@ -263,7 +262,8 @@ def build_xml(spec: HumanoidSpec, profile: RobotProfile) -> str:
     w(f'<camera name="track" mode="trackcom" pos="{_v(*cam_pos)}" xyaxes="'
       + _look_xyaxes(cam_pos, (0.0, 0.0, 0.0)) + '"/>')
     w('<camera name="front" mode="trackcom" pos="1.0 0 0.05" xyaxes="0 1 0 0 0 1"/>')
-    w('<light name="spot" mode="trackcom" pos="0 -0.3 1.2" dir="0 0.25 -1" diffuse="0.5 0.5 0.5"/>')
+    w('<light name="spot" mode="trackcom" pos="0 -0.3 1.2" dir="0 0.25 -1" diffuse="0.5 0.5 0.5" '
+      'castshadow="false"/>')
     w(f'<geom name="torso" class="collision" type="box" pos="{_v(*s.torso_pos)}" size="{_v(*s.torso_half)}" '
       f'mass="{_f(s.torso_mass)}"/>')
     w(f'<geom name="chest_badge" class="mass" type="box" pos="{_v(s.torso_pos[0] + s.torso_half[0], 0, s.torso_pos[2] + 0.02)}" '

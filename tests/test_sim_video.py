@@ -1,0 +1,90 @@
+"""Headless video (osmesa/egl) with the song muxed in, and the live viewer's no-display path."""
+
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+
+import robodance.sim  # noqa: F401  (selects the headless GL back-end before mujoco loads)
+from robodance.errors import InputError, RobodanceError
+from robodance.robot.profile import load_profile
+from robodance.sim.demo import arm_dance
+from robodance.sim.simulate import load_model, simulate
+
+
+@pytest.fixture(scope="module")
+def op3_result():
+    p = load_profile("op3")
+    return p, simulate(arm_dance(p, duration_s=1.0, rate_hz=100.0), p, settle_s=0.2)
+
+
+def _renderer_or_skip(model, w, h):
+    from robodance.sim.video import make_renderer
+
+    try:
+        return make_renderer(model, width=w, height=h)
+    except RobodanceError as e:
+        pytest.skip(f"no OpenGL renderer on this machine (install libosmesa6): {e}")
+
+
+def test_rendered_frame_shows_the_robot(op3_result):
+    import mujoco
+
+    p, res = op3_result
+    m = load_model(p)
+    r = _renderer_or_skip(m, 160, 120)
+    try:
+        d = mujoco.MjData(m)
+        d.qpos[:] = res.qpos[-1]
+        mujoco.mj_forward(m, d)
+        r.update_scene(d, camera="track")
+        img = r.render()
+    finally:
+        r.close()
+    assert img.shape == (120, 160, 3) and img.dtype == np.uint8
+    # the robot (light shell) is in the middle of the picture, not at the corners
+    centre = img[40:80, 60:100].astype(float)
+    assert centre.max() > 180 and img.std() > 10
+
+
+def test_video_has_frames_and_the_song(op3_result, short_song, tmp_path):
+    import imageio_ffmpeg
+
+    from robodance.sim.video import render_video
+
+    p, res = op3_result
+    _renderer_or_skip(load_model(p), 16, 16).close()
+    out = render_video(res, p, out_path=tmp_path / "dance.mp4", fps=10, width=160, height=120,
+                       audio_path=short_song)
+    assert out.is_file() and out.stat().st_size > 1000
+    probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(out)],
+                           capture_output=True, text=True).stderr
+    assert "Video: h264" in probe and "Audio: aac" in probe
+    frames = imageio_ffmpeg.read_frames(str(out))
+    meta = next(frames)
+    assert tuple(meta["size"]) == (160, 120)
+    n = sum(1 for _ in frames)
+    expected = int(np.floor(res.state_times_s[-1] * 10 + 1e-9)) + 1
+    assert abs(n - expected) <= 1
+
+
+def test_raw_qpos_needs_its_rate(op3_result, tmp_path):
+    from robodance.sim.video import render_video
+
+    p, res = op3_result
+    with pytest.raises(InputError, match="qpos_rate_hz"):
+        render_video(res.qpos, p, out_path=tmp_path / "x.mp4", fps=10)
+    with pytest.raises(InputError, match="qpos must be"):
+        render_video(res.qpos[:, :5], p, out_path=tmp_path / "x.mp4", fps=10, qpos_rate_hz=100.0)
+
+
+def test_view_live_without_display_returns_false(op3_result, monkeypatch):
+    from robodance.sim import viewer
+
+    p, res = op3_result
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(viewer.sys, "platform", "linux")
+    assert viewer.view_live(res, p) is False
