@@ -43,6 +43,12 @@ class BusSpec:
     protocol: float              # 2.0 / 1.0 for Dynamixel; 0 (STS, LE) / 1 (SCS, BE) for Feetech
     baud: int
     rate_hz: float               # default streaming rate
+    # live streaming (robodance.hardware); all optional in the TOML [bus] table
+    return_delay_us: int = 0     # servo Return Delay Time written before streaming (0 = reply at once)
+    watchdog_ms: int = 100       # X-series Bus Watchdog while streaming (0 = off; other models have none)
+    max_clamp_change_rad: float = 0.1745   # safe stop when the clamp must move a command more (max_clamp_change_deg)
+    ramp_speed_rad_s: float = 0.3          # speed of the ramp to the first pose and to the sit pose
+    sit_pose_rad: tuple[tuple[str, float], ...] = ()   # on_stop = "sit": joint -> angle ([bus] sit_pose_deg)
 
 
 @dataclass(frozen=True)
@@ -130,7 +136,16 @@ def parse_profile(raw: dict, *, source: str = "") -> RobotProfile:
             protocol=float(_req(bus_t, "protocol", f"{where} [bus]")),
             baud=int(_req(bus_t, "baud", f"{where} [bus]")),
             rate_hz=float(bus_t.get("rate_hz", 100.0)),
+            return_delay_us=int(bus_t.get("return_delay_us", 0)),
+            watchdog_ms=int(bus_t.get("watchdog_ms", 100)),
+            max_clamp_change_rad=math.radians(float(bus_t.get("max_clamp_change_deg", 10.0))),
+            ramp_speed_rad_s=float(bus_t.get("ramp_speed_rad_s", 0.3)),
+            sit_pose_rad=tuple((str(k), math.radians(float(v))) for k, v in dict(bus_t.get("sit_pose_deg", {})).items()),
         )
+        if not (0 <= bus.return_delay_us <= 508 and 0 <= bus.watchdog_ms <= 2540
+                and bus.max_clamp_change_rad > 0 and bus.ramp_speed_rad_s > 0):
+            raise ProfileError(f"{where} [bus]: return_delay_us must be 0-508, watchdog_ms 0-2540, "
+                               "max_clamp_change_deg and ramp_speed_rad_s positive")
         if bus.kind not in ("dynamixel", "feetech"):
             raise ProfileError(f"{where}: bus kind must be 'dynamixel' or 'feetech', found {bus.kind!r}")
         joints = []
@@ -181,6 +196,11 @@ def parse_profile(raw: dict, *, source: str = "") -> RobotProfile:
         on_stop = str(robot.get("on_stop", "hold"))
         if on_stop not in ("hold", "sit", "torque_off"):
             raise ProfileError(f"{where}: on_stop must be 'hold', 'sit' or 'torque_off', found {on_stop!r}")
+        unknown_sit = {k for k, _ in bus.sit_pose_rad} - set(names)
+        if unknown_sit:
+            raise ProfileError(f"{where} [bus] sit_pose_deg: unknown joints {sorted(unknown_sit)}")
+        if on_stop == "sit" and not bus.sit_pose_rad:
+            raise ProfileError(f"{where}: on_stop = 'sit' needs a [bus] sit_pose_deg table (joint = degrees)")
         return RobotProfile(
             name=str(_req(robot, "name", f"{where} [robot]")),
             description=str(robot.get("description", "")),

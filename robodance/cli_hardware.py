@@ -1,0 +1,270 @@
+"""CLI layer of the live hardware path: ``emulate``, ``calibrate``, ``play --port``, ``check --port``.
+
+The lead's cli.py calls :func:`add_parsers`, :func:`play_on_port` and :func:`check_port`.
+Heavy imports (SDKs, numpy-heavy modules) happen inside the handlers so
+``robodance --help`` stays fast. This module prints; the libraries only log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import threading
+
+
+def _err(msg: str) -> None:
+    print(f"robodance: error: {msg}", file=sys.stderr, flush=True)
+
+
+def _warn(msg: str) -> None:
+    print(f"robodance: warning: {msg}", file=sys.stderr, flush=True)
+
+
+def _say(msg: str) -> None:
+    print(msg, flush=True)
+
+
+# ---------------------------------------------------------------------------
+# parsers
+
+
+def add_parsers(subparsers) -> None:
+    """Add the ``emulate`` and ``calibrate`` subcommands."""
+    p = subparsers.add_parser(
+        "emulate", help="serve an emulated servo bus on a pseudo-terminal (prints its path first)",
+        description="Emulate the servo bus of a robot on a pseudo-terminal: the first line printed is the port "
+                    "path to pass as --port; serves until Ctrl-C.")
+    p.add_argument("--robot", required=True, help="built-in robot name or profile .toml")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault, e.g. 'silent:id=5,after=10', 'drop:id=3,count=2', "
+                        "'alert:id=4,error=overheat,after=5', 'corrupt:id=2,after=5', 'vanish:after=20', "
+                        "'latency:ms=40' (repeatable; ';' separates several)")
+    p.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
+    p.add_argument("--pose", choices=("stand", "zero"), default="stand",
+                   help="where the emulated servos are at power-on (default: stand)")
+    p.set_defaults(func=cmd_emulate)
+
+    c = subparsers.add_parser(
+        "calibrate", help="record each joint's zero offset into the robot's calibration file",
+        description="Switch torque off, let you pose the robot in its zero pose (every joint at 0 in the MJCF "
+                    "convention), and record the offsets that 'robodance play --port' then uses. An existing "
+                    "calibration file is backed up first.")
+    c.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
+    c.add_argument("--robot", required=True, help="built-in robot name or profile .toml")
+    c.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
+    c.add_argument("--output", default=None, help="calibration file (default: the per-robot file in the config dir)")
+    c.add_argument("--yes", action="store_true", help="do not ask for confirmation (the robot is already posed)")
+    c.set_defaults(func=cmd_calibrate)
+
+
+# ---------------------------------------------------------------------------
+# emulate
+
+
+def cmd_emulate(args) -> int:
+    from robodance.errors import RobodanceError
+    from robodance.hardware.clock import MonotonicClock
+    from robodance.hardware.emulator import EmulatedBus, Fault, serve_pty
+    from robodance.robot.profile import load_profile
+
+    try:
+        profile = load_profile(args.robot)
+        faults = [f for spec in args.fault for f in Fault.parse(spec)]
+        pose = None if args.pose == "stand" else [0.0] * profile.n_joints
+        bus = EmulatedBus.from_profile(profile, clock=MonotonicClock(), baud=args.baud, faults=faults, pose_rad=pose)
+    except RobodanceError as e:
+        _err(str(e))
+        return e.exit_code
+    stop = threading.Event()
+
+    def handler(signum, frame):
+        stop.set()
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        serve_pty(bus, on_ready=lambda path: print(path, flush=True), stop=stop.is_set)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    if bus.vanished:
+        print("emulated port vanished (fault)", file=sys.stderr, flush=True)
+    return 0
+
+
+# ---------------------------------------------------------------------------
+# play
+
+
+class _StopFlag:
+    def __init__(self) -> None:
+        self._ev = threading.Event()
+        self.signum = None
+
+    def set(self, signum: int) -> None:
+        if self.signum is None:
+            self.signum = signum
+        self._ev.set()
+
+    def is_set(self) -> bool:
+        return self._ev.is_set()
+
+
+def _install_signals(flag: _StopFlag):
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def handler(signum, frame):
+        flag.set(signum)
+
+    return {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+
+def _restore_signals(old) -> None:
+    for s, h in old.items():
+        signal.signal(s, h)
+
+
+def _calibration(args, profile):
+    from robodance.hardware import calibration
+
+    cal = calibration.load_for(profile, getattr(args, "calibration", None))
+    if cal is None:
+        _warn(f"no calibration for robot {profile.name!r} (run 'robodance calibrate --port PORT --robot "
+              f"{profile.name}'); using the profile's offsets")
+        return None
+    _say(f"using calibration {cal.source}")
+    return cal.offsets_rad
+
+
+def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, stop_flag=None) -> int:
+    """Stream ``dance`` (``.trajectory``, ``.profile``, ``.audio_path``) to the servos on ``args.port``.
+
+    Keyword arguments are for tests and the benchmark (an in-process emulated port, a
+    virtual clock, a player); the CLI passes none. Returns the exit code: 0 done,
+    1 unsafe command, 2 bad input, 3 hardware fault, 130 Ctrl-C, 143 SIGTERM.
+    """
+    from robodance.errors import RobodanceError
+    from robodance.hardware.audio_out import open_player
+    from robodance.hardware.clock import MonotonicClock
+    from robodance.hardware.live import open_profile_bus, run_live
+
+    profile = dance.profile
+    clock = clock or MonotonicClock()
+    flag = stop_flag or _StopFlag()
+    old = _install_signals(flag) if stop_flag is None else {}
+    try:
+        cal = _calibration(args, profile)
+        if player is None:
+            player, warning = open_player(getattr(dance, "audio_path", None),
+                                          no_audio=bool(getattr(args, "no_audio", False)), clock=clock)
+            if warning:
+                _warn(warning)
+        bus = open_profile_bus(profile, args.port, baud=getattr(args, "baud", None), serial_factory=serial_factory,
+                               clock=clock if getattr(clock, "virtual", False) else None)
+        result = run_live(profile, dance.trajectory, bus=bus, clock=clock, audio=player,
+                          rate_hz=getattr(args, "rate_hz", None), calibration_rad=cal,
+                          log_path=getattr(args, "log", None), stop_flag=flag, on_progress=_say)
+    except RobodanceError as e:
+        _err(str(e))
+        return e.exit_code
+    finally:
+        _restore_signals(old)
+    if result.exit_code == 0:
+        _say(f"dance completed: {result.dance_ticks} ticks, {result.missed_deadlines} missed deadlines; "
+             f"{result.torque}")
+    else:
+        _err(f"dance stopped: {result.message}; {result.torque}")
+    if getattr(args, "log", None):
+        _say(f"run log: {args.log}")
+    return result.exit_code
+
+
+# ---------------------------------------------------------------------------
+# check
+
+
+def check_port(args, profile, *, serial_factory=None, clock=None) -> int:
+    """Verify the bus without moving anything. Exit 0 when ready, 3 when not."""
+    from robodance.errors import RobodanceError
+    from robodance.hardware.check import check_bus, format_report
+
+    try:
+        report = check_bus(profile, args.port, baud=getattr(args, "baud", None), serial_factory=serial_factory,
+                           clock=clock, calibration_path=getattr(args, "calibration", None))
+    except RobodanceError as e:
+        _err(str(e))
+        return e.exit_code
+    print(format_report(report), flush=True)
+    return 0 if report.ok else 3
+
+
+# ---------------------------------------------------------------------------
+# calibrate
+
+
+def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
+    from pathlib import Path
+
+    from robodance.errors import RobodanceError
+    from robodance.hardware import calibration
+    from robodance.hardware.joint_map import JointMap
+    from robodance.hardware.live import bus_check_message, open_profile_bus, verify_bus
+    from robodance.robot.profile import load_profile
+
+    try:
+        profile = load_profile(args.robot)
+        out = Path(args.output) if args.output else calibration.default_path(profile.name)
+        jm = JointMap.from_profile(profile)
+        bus = open_profile_bus(profile, args.port, baud=args.baud, serial_factory=serial_factory, clock=clock, jmap=jm)
+        bus.open()
+        try:
+            chk = verify_bus(bus, profile)
+            if not chk.ok:
+                _err(bus_check_message(chk, profile, bus))
+                return 3
+            if not args.yes:
+                print("Torque will be switched OFF on every servo: hold or support the robot now.", flush=True)
+                if not _confirm(ask, "Press Enter to switch torque off (Ctrl-C to abort): "):
+                    return 130
+            failed = bus.set_torque(False)
+            if failed:
+                _err(f"servos {failed} did not acknowledge torque off")
+                return 3
+            if not args.yes:
+                print(f"Pose {profile.name} in its zero pose: every joint at 0 deg as in its MJCF "
+                      "(arms straight down, legs straight).", flush=True)
+                if not _confirm(ask, "Press Enter to record the offsets: "):
+                    return 130
+            r = bus.read_positions_rad()
+            if r.missing:
+                _err(f"servos {list(r.missing)} did not report their position")
+                return 3
+            offsets = calibration.compute_offsets(profile, r.servo_rad)
+            ticks = dict(zip(profile.joint_names, bus.rad_to_ticks(r.servo_rad).tolist()))
+        finally:
+            bus.close()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        backup = calibration.save(out, profile, offsets, present_ticks=ticks, port=args.port)
+    except RobodanceError as e:
+        _err(str(e))
+        return e.exit_code
+    except KeyboardInterrupt:
+        _err("calibration aborted; nothing was written")
+        return 130
+    if backup is not None:
+        print(f"previous calibration backed up to {backup}")
+    worst = max(offsets.items(), key=lambda kv: abs(kv[1]))
+    print(f"calibration written to {out} ({len(offsets)} joints; largest offset {worst[0]} "
+          f"{math.degrees(worst[1]):+.1f} deg)")
+    return 0
+
+
+def _confirm(ask, prompt: str) -> bool:
+    try:
+        ask(prompt)
+        return True
+    except EOFError:
+        _err("no terminal to confirm on; pose the robot first and re-run with --yes")
+        return False

@@ -1,0 +1,357 @@
+"""The servo-bus interface, in SI units, and the SDK-backed base both drivers share.
+
+A bus is opened for the servos of one robot (``servos``: (id, ServoModel) pairs in
+the profile's joint order); positions cross the interface as *servo angles in
+radians* (0 = the servo's centre tick), arrays (n,) float64 in that order. Ticks and
+raw bytes stay inside the drivers (dynamixel.py, feetech.py).
+
+Calls (all raise HardwareError subclasses, never SDK result codes):
+
+* ``open()``, ``close()``
+* ``ping(id) -> ServoInfo | None``, ``scan(ids) -> {id: ServoInfo}``
+* ``read_positions_rad() -> PositionReadout`` (blocking, every servo)
+* ``write_goals_rad(servo_rad)`` (ONE sync write of every goal, no reply)
+* ``set_torque(on)``, ``read_status(id) -> HardwareStatus``
+* streaming: ``request_positions(indices)`` then, one tick later,
+  ``collect_positions() -> PositionReadout`` — the request goes out after the goal
+  write and the replies arrive while the loop sleeps, so a read never blocks the
+  loop, and a missing reply costs nothing (servo-buses.md §5.3).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from robodance.errors import HardwareError
+from robodance.hardware import sdk_fixes, tables
+from robodance.hardware.tables import ServoModel
+
+log = logging.getLogger(__name__)
+
+
+class PortLostError(HardwareError):
+    """The serial port failed or disappeared."""
+
+
+class ServoSilentError(HardwareError):
+    """A servo stopped answering."""
+
+
+class ServoFaultError(HardwareError):
+    """A servo reported a hardware error (overload, overheat, voltage, ...)."""
+
+
+@dataclass(frozen=True)
+class ServoInfo:
+    servo_id: int
+    model_number: int
+    model_name: str | None          # None: a model number robodance does not know
+
+
+@dataclass(frozen=True)
+class HardwareStatus:
+    servo_id: int
+    error_bits: int                 # protocol-specific flags (X: register 70; P1/Feetech: error byte)
+    errors: tuple[str, ...]
+    voltage_v: float | None
+    temperature_c: float | None
+
+
+@dataclass(frozen=True, eq=False)
+class PositionReadout:
+    """servo_rad: (n,) float64, NaN where no valid reply came. ``missing``: ids asked but
+    silent or corrupt; ``hardware_errors``: {id: error byte} of replies with hardware flags."""
+
+    servo_rad: np.ndarray
+    requested: tuple[int, ...]
+    missing: tuple[int, ...]
+    hardware_errors: dict[int, int] = field(default_factory=dict)
+
+
+class SdkBus:
+    """Shared logic over the vendor SDK objects (port handler, packet handler, groups)."""
+
+    protocol = ""
+    _ID_IDX = _ERR_IDX = _PARAM_IDX = 0
+
+    def __init__(self, port_name: str, *, baud: int, servos: Sequence[tuple[int, ServoModel]],
+                 serial_factory=None, clock=None, stream_margin_ms: float = 3.0, retries: int = 2) -> None:
+        self.port_name = port_name
+        self.baud = int(baud)
+        self.servos = tuple((int(i), m) for i, m in servos)
+        for i, m in self.servos:
+            if m.protocol != self.protocol:
+                raise HardwareError(f"servo {i} is a {m.name} ({m.protocol}); this bus speaks {self.protocol}")
+        self.ids = tuple(i for i, _ in self.servos)
+        self.index = {i: k for k, i in enumerate(self.ids)}
+        self._serial_factory = serial_factory
+        self._clock = clock
+        self._stream_margin_ms = stream_margin_ms
+        self.retries = retries
+        self.port = None
+        self.ph = None
+        self._sync_write = None
+        self._pending: tuple[int, ...] = ()
+        self._pending_reg: tables.Register | None = None
+        models = [m for _, m in self.servos]
+        self._center = np.array([m.center_tick for m in models], dtype=np.float64)
+        self._tpr = np.array([m.ticks_per_rad for m in models], dtype=np.float64)
+        self._tmin = np.array([m.min_tick for m in models], dtype=np.int64)
+        self._tmax = np.array([m.max_tick for m in models], dtype=np.int64)
+        self._goal_reg = models[0].reg("goal_position") if models else None
+        self._pos_reg = models[0].reg("present_position") if models else None
+        for m in models:
+            if m.reg("goal_position") != self._goal_reg or m.reg("present_position") != self._pos_reg:
+                raise HardwareError("servos on one bus must share the goal/present position registers")
+        self.tx_bytes = 0
+
+    # ---- protocol hooks ------------------------------------------------------
+    def _sdk(self):
+        raise NotImplementedError
+
+    def _new_packet_handler(self):
+        raise NotImplementedError
+
+    def _rx_packet(self):
+        raise NotImplementedError
+
+    def _request(self, ids: tuple[int, ...], reg: tables.Register) -> int:
+        raise NotImplementedError
+
+    def hardware_flags(self, servo_id: int, err: int) -> int:
+        """The hardware-error part of a status error byte (0: none)."""
+        raise NotImplementedError
+
+    def _encode_goal(self, ticks: int) -> list[int]:
+        raise NotImplementedError
+
+    # ---- lifecycle -----------------------------------------------------------
+    def open(self) -> None:
+        sdk = self._sdk()
+        self.port = sdk_fixes.make_port_handler(
+            sdk.PortHandler, self.port_name, serial_factory=self._serial_factory, clock=self._clock,
+            feetech=self.protocol in (tables.STS, tables.SCS), stream_margin_ms=self._stream_margin_ms,
+        )
+        self.port.baudrate = self.baud
+        try:
+            ok = self.port.openPort()
+        except (OSError, ValueError) as e:     # serial.SerialException is an OSError
+            raise PortLostError(
+                f"cannot open {self.port_name}: {e}; check the cable, that no other program uses the port, "
+                "and your permission (Linux: add yourself to the 'dialout' group)"
+            ) from None
+        if not ok:
+            raise HardwareError(
+                f"the SDK refuses {self.baud} baud on {self.port_name}; use one of its rates "
+                "(Dynamixel: 57600, 115200, 1000000, 2000000, 3000000, 4000000; Feetech: 115200, 500000, 1000000)"
+            )
+        self.ph = self._new_packet_handler()
+        self._sync_write = self._sdk().GroupSyncWrite(self.port, self.ph, self._goal_reg.addr, self._goal_reg.size)
+        for i, m in self.servos:
+            self._sync_write.addParam(i, [0] * self._goal_reg.size)
+        log.info("opened %s at %d baud (%s, %d servos)", self.port_name, self.baud, self.protocol, len(self.ids))
+
+    def close(self) -> None:
+        if self.port is not None and self.port.is_open:
+            try:
+                self.port.closePort()
+            except Exception:            # closing a vanished port: nothing left to do
+                pass
+
+    def __enter__(self):
+        self.open()
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def set_stream_timeouts(self, on: bool) -> None:
+        self.port.timeout_mode = sdk_fixes.STREAM if on else sdk_fixes.SETUP
+
+    def recover(self) -> None:
+        """Make the port usable after an exception mid-transaction (busy flag, stale RX)."""
+        if self.port is not None:
+            self.port.recover()
+        self._pending = ()
+
+    def _lost(self, e: Exception) -> PortLostError:
+        return PortLostError(f"the port {self.port_name} failed or disappeared ({e}); check the USB cable and the power")
+
+    def _call(self, fn, *args):
+        try:
+            return fn(*args)
+        except OSError as e:                 # SerialException included
+            self.recover()
+            raise self._lost(e) from None
+
+    # ---- conversions -----------------------------------------------------------
+    def rad_to_ticks(self, servo_rad: np.ndarray) -> np.ndarray:
+        t = np.rint(self._center + np.asarray(servo_rad, dtype=np.float64) * self._tpr).astype(np.int64)
+        return np.clip(t, self._tmin, self._tmax)
+
+    def ticks_to_rad(self, ticks: np.ndarray) -> np.ndarray:
+        return (np.asarray(ticks, dtype=np.float64) - self._center) / self._tpr
+
+    def model_of(self, servo_id: int) -> ServoModel:
+        return self.servos[self.index[servo_id]][1]
+
+    # ---- single-servo access -------------------------------------------------------
+    def _ok(self, comm: int) -> bool:
+        return comm == self._sdk().COMM_SUCCESS
+
+    def read_bytes(self, servo_id: int, addr: int, length: int, *, retries: int | None = None) -> tuple[bytes | None, int]:
+        """(data, error byte); data None when no valid reply after the retries."""
+        for _ in range(1 + (self.retries if retries is None else retries)):
+            data, comm, err = self._call(self.ph.readTxRx, self.port, servo_id, addr, length)
+            if self._ok(comm) and len(data) == length:
+                return bytes(data), err
+        return None, 0
+
+    def write_bytes(self, servo_id: int, addr: int, data: list[int], *, retries: int | None = None) -> int:
+        """Write with acknowledgement; returns the status error byte. Raises ServoSilentError."""
+        for _ in range(1 + (self.retries if retries is None else retries)):
+            comm, err = self._call(self.ph.writeTxRx, self.port, servo_id, addr, len(data), list(data))
+            if self._ok(comm):
+                return err
+        raise ServoSilentError(f"servo {servo_id} did not acknowledge a write to address {addr} on {self.port_name}")
+
+    def read(self, servo_id: int, name: str, *, signed: bool = False) -> int | None:
+        m = self.model_of(servo_id) if servo_id in self.index else None
+        if m is None:
+            raise KeyError(servo_id)
+        r = m.reg(name)
+        data, _ = self.read_bytes(servo_id, r.addr, r.size)
+        if data is None:
+            return None
+        kind = m.position_signed_kind if name in ("present_position", "goal_position") else ("int" if signed else None)
+        return m.decode(data, signed_kind=kind)
+
+    def write(self, servo_id: int, name: str, value: int) -> int:
+        m = self.model_of(servo_id)
+        r = m.reg(name)
+        kind = m.position_signed_kind if name in ("present_position", "goal_position") else ("int" if value < 0 else None)
+        return self.write_bytes(servo_id, r.addr, m.encode(value, r.size, signed_kind=kind))
+
+    # ---- discovery ---------------------------------------------------------------------
+    def ping(self, servo_id: int) -> ServoInfo | None:
+        raise NotImplementedError
+
+    def scan(self, ids: Iterable[int]) -> dict[int, ServoInfo]:
+        found = {}
+        for i in ids:
+            info = self.ping(i)
+            if info is not None:
+                found[i] = info
+        return found
+
+    def broadcast_scan(self) -> dict[int, ServoInfo] | None:
+        """Every servo on the bus in one transaction, where the protocol can (P2); else None."""
+        return None
+
+    # ---- positions ------------------------------------------------------------------------
+    def read_positions_rad(self) -> PositionReadout:
+        """Blocking read of every present position (setup timeouts, with retries)."""
+        ticks = np.zeros(len(self.ids), dtype=np.float64)
+        missing = []
+        hw = {}
+        for k, (i, m) in enumerate(self.servos):
+            data, err = self.read_bytes(i, self._pos_reg.addr, self._pos_reg.size)
+            if data is None:
+                ticks[k] = np.nan
+                missing.append(i)
+                continue
+            ticks[k] = m.decode_position(data)
+            if self.hardware_flags(i, err):
+                hw[i] = err
+        return PositionReadout(self.ticks_to_rad(ticks), self.ids, tuple(missing), hw)
+
+    def write_goals_rad(self, servo_rad: np.ndarray) -> None:
+        """One sync write of every goal position (servo angles, rad, (n,))."""
+        ticks = self.rad_to_ticks(servo_rad)
+        sw = self._sync_write
+        enc = self._encode_goal
+        for i, t in zip(self.ids, ticks.tolist()):
+            sw.changeParam(i, enc(t))
+        comm = self._call(sw.txPacket)
+        if comm is not None and not self._ok(comm):
+            raise PortLostError(f"the goal sync write failed on {self.port_name} "
+                                f"({self.ph.getTxRxResult(comm)}); check the port")
+
+    def request_positions(self, indices: Sequence[int] | None = None) -> None:
+        """Send a read request for the present position of servos ``indices`` (default all);
+        the replies are collected by :meth:`collect_positions`."""
+        ids = self.ids if indices is None else tuple(self.ids[k] for k in indices)
+        comm = self._call(self._request, ids, self._pos_reg)
+        if not self._ok(comm):
+            self.recover()
+            raise PortLostError(f"the position request failed on {self.port_name} ({self.ph.getTxRxResult(comm)})")
+        self._pending = ids
+
+    def collect_positions(self) -> PositionReadout:
+        """Parse the replies to the last request with the SDK's own packet parser; never waits
+        beyond the (stream) packet timeout that started when the request was sent."""
+        n = len(self.ids)
+        ticks = np.full(n, np.nan)
+        want = set(self._pending)
+        got: set[int] = set()
+        hw: dict[int, int] = {}
+        size = self._pos_reg.size
+        timeout = self._sdk().COMM_RX_TIMEOUT
+        for _ in range(2 * len(want) + 2):
+            if not want - got:
+                break
+            pkt, comm = self._call(self._rx_packet)
+            if comm == timeout:
+                break
+            if not self._ok(comm):
+                continue
+            sid = pkt[self._ID_IDX]
+            if sid not in want or len(pkt) < self._PARAM_IDX + size:
+                continue
+            k = self.index[sid]
+            m = self.servos[k][1]
+            ticks[k] = m.decode_position(pkt[self._PARAM_IDX:self._PARAM_IDX + size])
+            got.add(sid)
+            err = pkt[self._ERR_IDX]
+            if self.hardware_flags(sid, err):
+                hw[sid] = err
+        self.port.is_using = False
+        requested = self._pending
+        self._pending = ()
+        missing = tuple(i for i in requested if i not in got)
+        return PositionReadout(self.ticks_to_rad(ticks), requested, missing, hw)
+
+    # ---- torque, status -------------------------------------------------------------------
+    def set_torque(self, on: bool, ids: Iterable[int] | None = None) -> list[int]:
+        """Torque on/off with acknowledged writes; returns the ids that did not answer."""
+        failed = []
+        for i in (self.ids if ids is None else ids):
+            try:
+                self.write(i, "torque_enable", 1 if on else 0)
+            except ServoSilentError:
+                failed.append(i)
+        return failed
+
+    def read_status(self, servo_id: int) -> HardwareStatus:
+        raise NotImplementedError
+
+    # ---- timing estimates (bytes on the wire, 10 bits per byte) ------------------------------
+    def byte_time_s(self, n_bytes: int) -> float:
+        return n_bytes * 10.0 / self.baud
+
+    def write_bytes_per_tick(self) -> int:
+        raise NotImplementedError
+
+    def read_bytes_per_servo(self) -> int:
+        raise NotImplementedError
+
+    def request_overhead_bytes(self) -> int:
+        raise NotImplementedError
+
+    def max_read_group(self) -> int:
+        """How many servos one pipelined position request may cover (protocol limit)."""
+        return len(self.ids)

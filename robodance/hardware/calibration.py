@@ -1,0 +1,127 @@
+"""Per-robot calibration files: each joint's measured zero offset.
+
+``servo_rad = sign * joint_rad + offset_rad + calibration_rad`` — the calibration is
+recorded with torque off while the user holds the robot in its zero pose (every joint
+angle 0 in the MJCF convention): ``calibration_rad = measured_servo_rad - offset_rad``.
+
+File (JSON, format 1)::
+
+    {"format": 1, "robot": "op3", "created": "...", "port": "/dev/ttyUSB0",
+     "joints": {"l_knee": {"servo_id": 14, "offset_rad": 0.0123, "present_ticks": 2056}, ...}}
+
+Default location: ``$ROBODANCE_CALIBRATION_DIR/<robot>.json``, else
+``$XDG_CONFIG_HOME/robodance/calibration/<robot>.json`` (``~/.config`` by default).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from robodance.errors import HardwareError, ProfileError
+from robodance.hardware.files import atomic_write_text, backup_existing
+from robodance.robot.profile import RobotProfile
+
+FORMAT = 1
+MAX_OFFSET_RAD = math.radians(30.0)
+
+
+def calibration_dir() -> Path:
+    env = os.environ.get("ROBODANCE_CALIBRATION_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "robodance" / "calibration"
+
+
+def default_path(robot_name: str) -> Path:
+    return calibration_dir() / f"{robot_name}.json"
+
+
+@dataclass(frozen=True)
+class Calibration:
+    robot: str
+    offsets_rad: dict[str, float]
+    source: str = ""
+
+
+def compute_offsets(profile: RobotProfile, measured_servo_rad: np.ndarray) -> dict[str, float]:
+    """Calibration offsets from servo angles measured in the zero pose ((n,) rad).
+
+    Raises HardwareError when a reading is missing or an offset exceeds 30 deg (a wrong
+    pose, a wrong sign or a servo mounted a horn-tooth off)."""
+    out = {}
+    bad = []
+    for j, v in zip(profile.joints, np.asarray(measured_servo_rad, dtype=np.float64)):
+        if not math.isfinite(v):
+            raise HardwareError(f"no position reading for joint {j.name!r} (servo {j.servo_id}); check the servo and retry")
+        off = float(v - j.offset_rad)
+        if abs(off) > MAX_OFFSET_RAD:
+            bad.append(f"{j.name} (servo {j.servo_id}): {math.degrees(off):+.1f} deg")
+        out[j.name] = off
+    if bad:
+        raise HardwareError(
+            "calibration offsets above 30 deg: " + "; ".join(bad)
+            + ". Check that the robot is in its zero pose, the joint signs and offset_deg in the profile"
+        )
+    return out
+
+
+def save(path: str | os.PathLike, profile: RobotProfile, offsets_rad: dict[str, float], *,
+         present_ticks: dict[str, int] | None = None, port: str = "") -> Path | None:
+    """Write the calibration atomically; an existing file is first copied to a timestamped
+    backup, whose path is returned (None when there was none). The folder must exist."""
+    path = Path(path)
+    doc = {
+        "format": FORMAT,
+        "robot": profile.name,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "port": port,
+        "joints": {
+            j.name: {"servo_id": j.servo_id, "offset_rad": round(float(offsets_rad[j.name]), 9),
+                     **({"present_ticks": int(present_ticks[j.name])} if present_ticks and j.name in present_ticks else {})}
+            for j in profile.joints if j.name in offsets_rad
+        },
+    }
+    backup = backup_existing(path)
+    atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
+    return backup
+
+
+def load(path: str | os.PathLike, profile: RobotProfile) -> Calibration:
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ProfileError(f"calibration file {path} cannot be read ({e}); re-run 'robodance calibrate' "
+                           "or restore its backup") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT or not isinstance(doc.get("joints"), dict):
+        raise ProfileError(f"calibration file {path} is not a robodance calibration (format {FORMAT})")
+    if doc.get("robot") != profile.name:
+        raise ProfileError(f"calibration file {path} is for robot {doc.get('robot')!r}, not {profile.name!r}")
+    offsets = {}
+    for name, entry in doc["joints"].items():
+        if name not in profile.joint_names:
+            raise ProfileError(f"calibration file {path} names joint {name!r}, which robot {profile.name!r} lacks")
+        try:
+            v = float(entry["offset_rad"])
+        except (KeyError, TypeError, ValueError):
+            raise ProfileError(f"calibration file {path}: joint {name!r} has no valid offset_rad") from None
+        if not math.isfinite(v) or abs(v) > MAX_OFFSET_RAD:
+            raise ProfileError(f"calibration file {path}: joint {name!r} offset {v} rad is not plausible")
+        offsets[name] = v
+    return Calibration(profile.name, offsets, str(path))
+
+
+def load_for(profile: RobotProfile, path: str | os.PathLike | None = None) -> Calibration | None:
+    """The calibration at ``path``, or at the default location when it exists, else None."""
+    if path is not None:
+        return load(path, profile)
+    p = default_path(profile.name)
+    return load(p, profile) if p.exists() else None

@@ -1,0 +1,150 @@
+"""Dynamixel driver on the unmodified ``dynamixel_sdk`` (Protocol 2.0 X series; Protocol 1.0 AX/MX).
+
+SDK defects are worked around in sdk_fixes.py only: the P2 packet handler comes from
+``sdk_fixes.protocol2_packet_handler()`` (TX byte stuffing), the P1 bulk read goes
+through ``sdk_fixes.bulk_read_tx`` (TypeError in GroupBulkRead). Reads are unsigned
+in the SDK; positions are decoded here (two's complement int32 on X, uint16 on P1).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from robodance.hardware import sdk_fixes, tables
+from robodance.hardware.bus import HardwareStatus, SdkBus, ServoInfo
+
+
+class DynamixelBus(SdkBus):
+    def __init__(self, port_name: str, *, protocol: float, **kw) -> None:
+        if protocol not in (1.0, 2.0):
+            raise ValueError(f"Dynamixel protocol must be 1.0 or 2.0, got {protocol}")
+        self.protocol = tables.DXL2 if protocol == 2.0 else tables.DXL1
+        if self.protocol == tables.DXL2:
+            self._ID_IDX, self._ERR_IDX, self._PARAM_IDX = 4, 8, 9
+        else:
+            self._ID_IDX, self._ERR_IDX, self._PARAM_IDX = 2, 4, 5
+        super().__init__(port_name, **kw)
+        self._bulk = None
+        self._rr = 0
+
+    def _sdk(self):
+        import dynamixel_sdk
+
+        return dynamixel_sdk
+
+    def _new_packet_handler(self):
+        if self.protocol == tables.DXL2:
+            return sdk_fixes.protocol2_packet_handler()
+        from dynamixel_sdk.protocol1_packet_handler import Protocol1PacketHandler
+
+        return Protocol1PacketHandler()
+
+    def _rx_packet(self):
+        if self.protocol == tables.DXL2:
+            return self.ph.rxPacket(self.port, False)
+        return self.ph.rxPacket(self.port)
+
+    @property
+    def _all_mx(self) -> bool:
+        return all(m.name != "AX-12A" for _, m in self.servos)
+
+    def _request(self, ids, reg) -> int:
+        if self.protocol == tables.DXL2:
+            return self.ph.syncReadTx(self.port, reg.addr, reg.size, list(ids), len(ids), False)
+        if len(ids) > 1:
+            # P1 has no sync read; MX has bulk read (through the SDK-bug workaround)
+            from dynamixel_sdk import GroupBulkRead
+
+            if self._bulk is None or tuple(self._bulk.data_dict) != tuple(ids):
+                self._bulk = GroupBulkRead(self.port, self.ph)
+                for i in ids:
+                    self._bulk.addParam(i, reg.addr, reg.size)
+            return sdk_fixes.bulk_read_tx(self._bulk)
+        return self.ph.readTx(self.port, ids[0], reg.addr, reg.size)
+
+    def max_read_group(self) -> int:
+        if self.protocol == tables.DXL1 and not self._all_mx:
+            return 1            # AX: no sync/bulk read, one pipelined read per tick
+        return len(self.ids)
+
+    def _encode_goal(self, t: int) -> list[int]:
+        if self.protocol == tables.DXL2:
+            return [t & 0xFF, (t >> 8) & 0xFF, (t >> 16) & 0xFF, (t >> 24) & 0xFF]
+        return [t & 0xFF, (t >> 8) & 0xFF]
+
+    def hardware_flags(self, servo_id: int, err: int) -> int:
+        if self.protocol == tables.DXL2:
+            return err & tables.DXL2_ALERT
+        return err & tables.DXL1_HARDWARE_MASK
+
+    # ---- discovery
+    def ping(self, servo_id: int) -> ServoInfo | None:
+        number, comm, _ = self._call(self.ph.ping, self.port, servo_id)
+        if not self._ok(comm):
+            return None
+        m = tables.model_by_number(self.protocol, number)
+        return ServoInfo(servo_id, number, m.name if m else None)
+
+    def broadcast_scan(self) -> dict[int, ServoInfo] | None:
+        if self.protocol != tables.DXL2:
+            return None
+        data, comm = self._call(self.ph.broadcastPing, self.port)
+        if not self._ok(comm):
+            return {}
+        out = {}
+        for i, (number, _fw) in data.items():
+            m = tables.model_by_number(self.protocol, number)
+            out[i] = ServoInfo(i, number, m.name if m else None)
+        return out
+
+    def broadcast_torque_off(self) -> None:
+        """Emergency: one broadcast write of Torque Enable = 0 (no reply; P2 and P1)."""
+        addr = self.servos[0][1].reg("torque_enable").addr
+        self._call(self.ph.write1ByteTxOnly, self.port, 0xFE, addr, 0)
+
+    # ---- status
+    def read_status(self, servo_id: int) -> HardwareStatus:
+        m = self.model_of(servo_id)
+        if self.protocol == tables.DXL2:
+            data, err = self.read_bytes(servo_id, 144, 3)           # voltage (2), temperature (1)
+            hw, _ = self.read_bytes(servo_id, m.reg("hardware_error_status").addr, 1)
+            if data is None or hw is None:
+                from robodance.hardware.bus import ServoSilentError
+
+                raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
+            bits = hw[0]
+            return HardwareStatus(servo_id, bits, tables.error_names(bits, tables.DXL2_HW_ERROR_BITS),
+                                  (data[0] | data[1] << 8) * m.voltage_unit_v, float(data[2]))
+        data, err = self.read_bytes(servo_id, m.reg("present_voltage").addr, 2)   # voltage, temperature
+        if data is None:
+            from robodance.hardware.bus import ServoSilentError
+
+            raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
+        bits = err & tables.DXL1_HARDWARE_MASK
+        return HardwareStatus(servo_id, bits, tables.error_names(bits, tables.DXL1_ERROR_BITS),
+                              data[0] * m.voltage_unit_v, float(data[1]))
+
+    def reboot(self, servo_id: int) -> bool:
+        if self.protocol != tables.DXL2:
+            return False
+        comm, _ = self._call(self.ph.reboot, self.port, servo_id)
+        return self._ok(comm)
+
+    # ---- timing
+    def write_bytes_per_tick(self) -> int:
+        n, size = len(self.ids), self._goal_reg.size
+        return (14 + n * (1 + size)) if self.protocol == tables.DXL2 else (8 + n * (1 + size))
+
+    def read_bytes_per_servo(self) -> int:
+        size = self._pos_reg.size
+        return (11 + size) if self.protocol == tables.DXL2 else (6 + size)
+
+    def request_overhead_bytes(self) -> int:
+        return 14 if self.protocol == tables.DXL2 else 7
+
+    def request_bytes_per_servo(self) -> int:
+        return 1 if self.protocol == tables.DXL2 else 3
+
+
+def make_bus(port_name: str, *, protocol: float, baud: int, servos: Sequence, **kw) -> DynamixelBus:
+    return DynamixelBus(port_name, protocol=protocol, baud=baud, servos=servos, **kw)

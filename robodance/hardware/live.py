@@ -1,0 +1,687 @@
+"""Going live: verify the bus, configure it, ramp in, stream the dance, stop safely.
+
+:func:`run_live` is the whole live path (DESIGN.md §4, servo-buses.md §8):
+
+1. scan and verify the expected IDs and models (:func:`verify_bus`);
+2. configure the servos for streaming (return delay, speed/acceleration caps, the
+   X-series bus watchdog) without writing EEPROM while torque is on
+   (:func:`configure_for_streaming`);
+3. read the present pose, latch it as the goal, torque on;
+4. ramp (minimum jerk, bounded speed) to the first frame;
+5. stream at a fixed rate, each tick sampling the trajectory at the song's playback
+   position, every command through :func:`robodance.robot.safety.safe_command`;
+6. stop: at the end, on a signal, a silent servo, a hardware error, a lost port, or a
+   command the clamp would change by more than ``max_clamp_change_rad``: decelerate,
+   then hold / sit / torque off as the profile says (``on_stop``).
+
+Each tick: collect the replies to the previous tick's position request (they arrived
+while the loop slept), check them (a missing reply gets one immediate retry with a
+stream timeout; a second miss is a silent servo), clamp, ONE sync write of every goal,
+then send the next position request. A silent servo therefore stops the dance within
+two control periods and never stalls a tick for the SDK's 34 ms.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from robodance.errors import HardwareError, ProfileError
+from robodance.hardware import tables
+from robodance.hardware.bus import (PortLostError, SdkBus, ServoFaultError, ServoInfo, ServoSilentError)
+from robodance.hardware.files import atomic_write_text
+from robodance.hardware.joint_map import JointMap
+from robodance.robot.profile import RobotProfile
+from robodance.robot.safety import JointLimits, safe_command
+from robodance.types import JointTrajectory
+
+log = logging.getLogger(__name__)
+
+EXIT_OK = 0
+EXIT_SAFETY = 1
+EXIT_HARDWARE = 3
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
+
+PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
+
+
+# ---------------------------------------------------------------------------
+# opening a bus for a profile
+
+
+def open_profile_bus(profile: RobotProfile, port: str, *, baud: int | None = None, serial_factory=None,
+                     clock=None, stream_margin_ms: float = 3.0, jmap: JointMap | None = None) -> SdkBus:
+    """Make (not yet open) the right driver for ``profile`` on ``port``."""
+    jm = jmap or JointMap.from_profile(profile)
+    servos = list(zip(jm.servo_ids, jm.models))
+    kw = dict(baud=int(baud or profile.bus.baud), servos=servos, serial_factory=serial_factory, clock=clock,
+              stream_margin_ms=stream_margin_ms)
+    if profile.bus.kind == "dynamixel":
+        from robodance.hardware.dynamixel import DynamixelBus
+
+        return DynamixelBus(port, protocol=profile.bus.protocol, **kw)
+    from robodance.hardware.feetech import FeetechBus
+
+    return FeetechBus(port, protocol_end=int(profile.bus.protocol), **kw)
+
+
+# ---------------------------------------------------------------------------
+# verification
+
+
+@dataclass(frozen=True)
+class BusCheck:
+    expected: tuple[int, ...]
+    found: dict[int, ServoInfo]
+    missing: tuple[int, ...]
+    unexpected: tuple[int, ...]
+    wrong_model: tuple[tuple[int, str, str], ...]     # (id, expected model, found model)
+
+    @property
+    def ok(self) -> bool:
+        return not self.missing and not self.wrong_model
+
+
+def _ranges(ids) -> str:
+    ids = sorted(ids)
+    if not ids:
+        return "none"
+    out, start, prev = [], ids[0], ids[0]
+    for i in ids[1:] + [None]:
+        if i is not None and i == prev + 1:
+            prev = i
+            continue
+        out.append(f"{start}" if start == prev else f"{start}-{prev}")
+        if i is not None:
+            start = prev = i
+    return ", ".join(out)
+
+
+def verify_bus(bus: SdkBus, profile: RobotProfile, *, full_scan_on_missing: bool = True) -> BusCheck:
+    """Ping every expected servo and compare its model with the profile."""
+    expected = tuple(j.servo_id for j in profile.joints)
+    found = bus.scan(expected)
+    extra = bus.broadcast_scan()
+    if extra is None and full_scan_on_missing and len(found) < len(expected):
+        # no broadcast ping: look for what IS there, with short timeouts
+        bus.set_stream_timeouts(True)
+        try:
+            extra = bus.scan(i for i in range(0, 253) if i not in expected)
+        finally:
+            bus.set_stream_timeouts(False)
+    extra = extra or {}
+    unexpected = tuple(sorted(i for i in extra if i not in expected))
+    all_found = dict(found)
+    for i in unexpected:
+        all_found[i] = extra[i]
+    wrong = []
+    for j in profile.joints:
+        info = found.get(j.servo_id)
+        if info is not None and (info.model_name or f"model #{info.model_number}").lower() != j.servo_model.lower():
+            wrong.append((j.servo_id, j.servo_model, info.model_name or f"unknown model #{info.model_number}"))
+    missing = tuple(i for i in expected if i not in found)
+    return BusCheck(expected, all_found, missing, unexpected, tuple(wrong))
+
+
+def bus_check_message(check: BusCheck, profile: RobotProfile, bus: SdkBus) -> str:
+    parts = []
+    names = {j.servo_id: j.name for j in profile.joints}
+    if check.missing:
+        parts.append(
+            f"servo{'s' if len(check.missing) > 1 else ''} "
+            + ", ".join(f"{i} ({names[i]})" for i in check.missing)
+            + f" did not answer at {bus.baud} baud on {bus.port_name}; found IDs {_ranges(check.found)}; "
+            "check the IDs, the baud rate, the wiring and the power"
+        )
+    for i, exp, got in check.wrong_model:
+        parts.append(f"servo {i} ({names[i]}) is a {got}, the profile expects a {exp}")
+    if check.unexpected:
+        parts.append(f"unexpected servo IDs on the bus: {_ranges(check.unexpected)} (not in robot {profile.name!r})")
+    return "; ".join(parts)
+
+
+# ---------------------------------------------------------------------------
+# configuration
+
+
+def _ceil_units(value: float, unit: float, max_units: int) -> int:
+    return int(min(max_units, max(1, math.ceil(value / unit))))
+
+
+def configure_for_streaming(bus: SdkBus, profile: RobotProfile, *, rate_hz: float) -> list[str]:
+    """Write the streaming settings; returns warnings. EEPROM only while torque is off."""
+    warnings = []
+    rd_units = int(round(profile.bus.return_delay_us / 2))
+    for j in profile.joints:
+        i, m = j.servo_id, bus.model_of(j.servo_id)
+        torque = bus.read(i, "torque_enable")
+        if torque is None:
+            raise ServoSilentError(f"servo {i} ({j.name}) stopped answering during configuration")
+        rd = bus.read(i, "return_delay")
+        if rd is not None and rd != rd_units:
+            if torque and m.protocol == tables.DXL2:
+                warnings.append(f"servo {i} ({j.name}): torque is on, so its Return Delay stays {rd * 2} us "
+                                f"(wanted {rd_units * 2} us); slower reads")
+            else:
+                if m.protocol == tables.STS:
+                    bus.unlock_eeprom(i, True)
+                bus.write(i, "return_delay", rd_units)
+                if m.protocol == tables.STS:
+                    bus.unlock_eeprom(i, False)
+        if m.protocol == tables.DXL2:
+            mode = bus.read(i, "operating_mode")
+            if mode not in (3, 4):
+                if torque:
+                    raise HardwareError(f"servo {i} ({j.name}) is in operating mode {mode}, not position (3), and its "
+                                        "torque is on; switch it off (or power-cycle) and retry")
+                bus.write(i, "operating_mode", 3)
+            dm = bus.read(i, "drive_mode")
+            if dm is not None and dm & 0x0C:
+                if torque:
+                    warnings.append(f"servo {i} ({j.name}): Drive Mode {dm:#x} has time-based profile or "
+                                    "torque-on-by-goal set; clear bits 2 and 3 with torque off")
+                else:
+                    bus.write(i, "drive_mode", dm & ~0x0C)
+            if profile.bus.watchdog_ms:
+                bus.write(i, "bus_watchdog", 0)       # clear a tripped watchdog (re-armed after torque on)
+        # the servo's own speed / acceleration caps: a backstop above the software clamp
+        bus.write(i, m.speed_register, _ceil_units(1.5 * j.max_velocity_rad_s, m.speed_unit_rad_s, m.speed_max_units))
+        if m.accel_register:
+            bus.write(i, m.accel_register,
+                      _ceil_units(2.0 * j.max_acceleration_rad_s2, m.accel_unit_rad_s2, m.accel_max_units))
+    return warnings
+
+
+def arm_watchdog(bus: SdkBus, profile: RobotProfile, *, rate_hz: float) -> int:
+    """Arm the X-series bus watchdog (needs torque on); returns the timeout in ms (0: none)."""
+    if not profile.bus.watchdog_ms:
+        return 0
+    units = max(1, min(127, math.ceil(max(profile.bus.watchdog_ms, 5000.0 / rate_hz) / 20.0)))
+    armed = 0
+    for i, m in bus.servos:
+        if m.has_watchdog:
+            bus.write(i, "bus_watchdog", units)
+            armed = units * 20
+    return armed
+
+
+# ---------------------------------------------------------------------------
+# run log
+
+
+class RunLog:
+    """Per-tick record of a live run, written atomically as one JSON file."""
+
+    def __init__(self, profile: RobotProfile, *, rate_hz: float, port: str, baud: int) -> None:
+        self.meta = {"robot": profile.name, "joints": list(profile.joint_names),
+                     "servo_ids": [j.servo_id for j in profile.joints], "rate_hz": rate_hz, "port": port,
+                     "baud": baud, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        self.rows_t: list[float] = []
+        self.rows_phase: list[int] = []
+        self.rows_song: list[float] = []
+        self.rows_late: list[float] = []
+        self.rows_bus: list[float] = []
+        self.rows_cpu: list[float] = []
+        self.rows_cmd: list[np.ndarray] = []
+        self.rows_present: list[np.ndarray] = []
+        self.faults: list[dict] = []
+        self.summary: dict = {}
+
+    def tick(self, *, t_s, phase, song_s, late_s, bus_s, cpu_s, command_rad, present_rad) -> None:
+        self.rows_t.append(t_s)
+        self.rows_phase.append(phase)
+        self.rows_song.append(song_s)
+        self.rows_late.append(late_s)
+        self.rows_bus.append(bus_s)
+        self.rows_cpu.append(cpu_s)
+        self.rows_cmd.append(command_rad)
+        self.rows_present.append(present_rad)
+
+    def fault(self, *, t_s: float, tick: int, kind: str, message: str, servo_id: int | None = None,
+              joint: str | None = None) -> None:
+        self.faults.append({"t_s": round(t_s, 6), "tick": tick, "kind": kind, "servo_id": servo_id,
+                            "joint": joint, "message": message})
+
+    @staticmethod
+    def _arr(rows: list[np.ndarray], n: int, nd: int = 6):
+        if not rows:
+            return []
+        a = np.round(np.vstack(rows), nd)
+        return [[None if not math.isfinite(v) else v for v in r] for r in a.tolist()]
+
+    def to_json(self) -> dict:
+        n = len(self.meta["joints"])
+
+        def col(v, nd=6):
+            return [None if (x is None or not math.isfinite(x)) else round(x, nd) for x in v]
+
+        return {"meta": self.meta, "summary": self.summary, "faults": self.faults,
+                "ticks": {"t_s": col(self.rows_t), "phase": self.rows_phase, "song_s": col(self.rows_song),
+                          "late_s": col(self.rows_late, 7), "bus_s": col(self.rows_bus, 7),
+                          "cpu_s": col(self.rows_cpu, 7),
+                          "commanded_rad": self._arr(self.rows_cmd, n), "present_rad": self._arr(self.rows_present, n)},
+                "phases": {"0": "ramp", "1": "dance", "2": "stop"}}
+
+    def write(self, path: str | Path) -> Path:
+        return atomic_write_text(path, json.dumps(self.to_json(), allow_nan=False) + "\n")
+
+
+# ---------------------------------------------------------------------------
+# the live run
+
+
+@dataclass(frozen=True)
+class LiveResult:
+    exit_code: int
+    reason: str          # completed | interrupted | terminated | servo_silent | hardware_error | port_lost | clamp_bound
+    message: str
+    ticks: int
+    dance_ticks: int
+    missed_deadlines: int
+    stop_t_s: float | None = None            # run clock time of the first stop command
+    detect_t_s: float | None = None          # run clock time the fault was detected
+    torque: str = ""                         # what was done with torque at the end
+    warnings: tuple[str, ...] = ()
+    period_jitter_s: dict = field(default_factory=dict)
+
+
+class _Stop(Exception):
+    def __init__(self, reason: str, message: str, exit_code: int) -> None:
+        super().__init__(message)
+        self.reason, self.message, self.exit_code = reason, message, exit_code
+
+
+def sample_trajectory(traj: JointTrajectory, t_s: float) -> np.ndarray:
+    """(n,) joint angles at time ``t_s`` (linear interpolation, held at the ends)."""
+    f = (t_s - traj.t0_s) * traj.rate_hz
+    T = traj.n_frames
+    if f <= 0:
+        return traj.positions_rad[0].astype(np.float64)
+    if f >= T - 1:
+        return traj.positions_rad[T - 1].astype(np.float64)
+    i = int(f)
+    a = f - i
+    p = traj.positions_rad
+    return (1.0 - a) * p[i] + a * p[i + 1]
+
+
+def _min_jerk(s: float) -> float:
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+def read_group_size(bus: SdkBus, rate_hz: float, *, bus_share: float = 0.7) -> int:
+    """How many position replies fit in one period beside the goal write (servo-buses.md §6)."""
+    period = 1.0 / rate_hz
+    budget = bus_share * period - bus.byte_time_s(bus.write_bytes_per_tick() + bus.request_overhead_bytes())
+    per = bus.byte_time_s(bus.read_bytes_per_servo() + bus.request_bytes_per_servo())
+    rd = 0.0
+    g = int(budget // (per + rd)) if budget > 0 else 1
+    return max(1, min(g, bus.max_read_group()))
+
+
+class LiveRun:
+    """State of one live run (see the module docstring). Use :func:`run_live`."""
+
+    def __init__(self, bus: SdkBus, profile: RobotProfile, jmap: JointMap, *, rate_hz: float, clock,
+                 audio, runlog: RunLog | None, stop_flag=None, health_hz: float = 20.0) -> None:
+        self.bus, self.profile, self.jmap = bus, profile, jmap
+        self.rate_hz = float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.clock = clock
+        self.audio = audio
+        self.log = runlog
+        self.stop_flag = stop_flag
+        self.limits = JointLimits.from_profile(profile)
+        self.n = profile.n_joints
+        self.prev = np.zeros(self.n)
+        self.prev_v = np.zeros(self.n)
+        self.present = np.full(self.n, np.nan)
+        self.tick_index = 0
+        self.missed = 0
+        self.t_run0 = clock.now_s()
+        self.next_deadline = None
+        self.group = read_group_size(bus, self.rate_hz)
+        self._rr = 0
+        self.pending = False
+        self.health_every = max(1, int(round(self.rate_hz / health_hz)))
+        self._health_rr = 0
+        self.dance_ticks = 0
+        self.detect_t = None
+        self.stop_t = None
+        self.port_dead = False
+        self.silent: set[int] = set()
+        self.names = {j.servo_id: j.name for j in profile.joints}
+        self.warnings: list[str] = []
+        self.tick_starts: list[float] = []
+
+    # -- helpers
+    def now(self) -> float:
+        return self.clock.now_s() - self.t_run0
+
+    def _fault(self, kind: str, message: str, servo_id: int | None = None) -> None:
+        log.warning("%s", message)
+        if self.log is not None:
+            self.log.fault(t_s=self.now(), tick=self.tick_index, kind=kind, message=message, servo_id=servo_id,
+                           joint=self.names.get(servo_id) if servo_id is not None else None)
+
+    def _wait_tick(self) -> float:
+        """Sleep to the next deadline; returns how late the tick starts (s). Skips missed deadlines."""
+        if self.next_deadline is None:
+            self.next_deadline = self.clock.now_s()
+        self.clock.sleep_until(self.next_deadline)
+        now = self.clock.now_s()
+        late = now - self.next_deadline
+        if late > self.dt:
+            skipped = int(late // self.dt)
+            self.missed += skipped
+            self.next_deadline += skipped * self.dt
+        self.tick_starts.append(now)
+        self.next_deadline += self.dt
+        return late
+
+    def _check_readout(self) -> None:
+        """Collect last tick's replies; retry misses once; raise _Stop on silence or hardware error."""
+        if not self.pending:
+            return
+        r = self.bus.collect_positions()
+        self.pending = False
+        fin = np.isfinite(r.servo_rad)
+        if fin.any():
+            self.present = np.where(fin, self.jmap.servo_rad_to_joint(r.servo_rad), self.present)
+        for sid in r.missing:
+            if sid in self.silent:
+                continue
+            pos = self.bus._pos_reg
+            data, err = self.bus.read_bytes(sid, pos.addr, pos.size, retries=0)
+            k = self.bus.index[sid]
+            if data is None:
+                self.silent.add(sid)
+                self.detect_t = self.now()
+                raise _Stop("servo_silent",
+                            f"servo {sid} ({self.names[sid]}) stopped answering on {self.bus.port_name} "
+                            f"(no reply twice in a row at tick {self.tick_index}); check its cable and power",
+                            EXIT_HARDWARE)
+            self._fault("missed_reply", f"servo {sid} ({self.names[sid]}) missed one reply (recovered on retry)", sid)
+            m = self.bus.model_of(sid)
+            servo_rad = (m.decode_position(data) - m.center_tick) / m.ticks_per_rad
+            self.present[k] = (servo_rad - self.jmap.offset_rad[k]) * self.jmap.sign[k]
+            if self.bus.hardware_flags(sid, err):
+                r.hardware_errors[sid] = err
+        for sid, err in r.hardware_errors.items():
+            self.detect_t = self.now()
+            try:
+                st = self.bus.read_status(sid)
+                what = ", ".join(st.errors) or f"error flags {err:#04x}"
+                extra = (f" ({st.voltage_v:.1f} V, {st.temperature_c:.0f} C)"
+                         if st.voltage_v is not None and st.temperature_c is not None else "")
+            except HardwareError:
+                what, extra = f"hardware alert (error byte {err:#04x})", ""
+            raise _Stop("hardware_error", f"servo {sid} ({self.names[sid]}) reports {what}{extra}; "
+                        "let it cool down / check the supply and the load, then power-cycle or reboot it",
+                        EXIT_HARDWARE)
+
+    def _health(self) -> None:
+        if self.tick_index % self.health_every:
+            return
+        ids = [i for i in self.bus.ids if i not in self.silent]
+        if not ids:
+            return
+        sid = ids[self._health_rr % len(ids)]
+        self._health_rr += 1
+        try:
+            st = self.bus.read_status(sid)
+        except ServoSilentError:
+            return                               # a persistent silence is caught by the position replies
+        if st.error_bits:
+            self.detect_t = self.now()
+            raise _Stop("hardware_error", f"servo {sid} ({self.names[sid]}) reports {', '.join(st.errors)} "
+                        f"({st.voltage_v:.1f} V, {st.temperature_c:.0f} C); check the supply and the load, "
+                        "then power-cycle or reboot it", EXIT_HARDWARE)
+
+    def _request(self) -> None:
+        n = self.n
+        if self.group >= n:
+            idx = None
+        else:
+            idx = [(self._rr + k) % n for k in range(self.group)]
+            self._rr = (self._rr + self.group) % n
+        if idx is not None:
+            idx = [k for k in idx if self.bus.ids[k] not in self.silent] or None
+            if idx is None:
+                return
+        elif self.silent:
+            idx = [k for k in range(n) if self.bus.ids[k] not in self.silent]
+        self.bus.request_positions(idx)
+        self.pending = True
+
+    def tick(self, goal_rad: np.ndarray, *, phase: int, song_s: float = float("nan"), read: bool = True,
+             check_clamp: bool = False) -> None:
+        late = self._wait_tick()
+        c0 = time.thread_time()
+        b0 = time.perf_counter()
+        if self.stop_flag is not None and self.stop_flag.is_set() and phase != PHASE_STOP:
+            self.detect_t = self.now()
+            sig = getattr(self.stop_flag, "signum", 2)
+            raise _Stop("interrupted" if sig == 2 else "terminated",
+                        "interrupted (Ctrl-C)" if sig == 2 else "terminated (SIGTERM)",
+                        EXIT_SIGINT if sig == 2 else EXIT_SIGTERM)
+        if read:
+            self._check_readout()
+            self._health()
+        bus_s = time.perf_counter() - b0
+        sc = safe_command(goal_rad, previous_rad=self.prev, previous_velocity_rad_s=self.prev_v, dt_s=self.dt,
+                          limits=self.limits)
+        if check_clamp and (sc.rejected or sc.max_change_rad > self.profile.bus.max_clamp_change_rad):
+            self.detect_t = self.now()
+            worst = max(sc.changes, key=lambda c: abs(c.command_rad - c.goal_rad) if math.isfinite(c.goal_rad) else 1e9)
+            raise _Stop("clamp_bound",
+                        f"the dance asked joint {worst.joint} for {math.degrees(worst.goal_rad):.1f} deg but the safety "
+                        f"clamp ({worst.kind}) allows {math.degrees(worst.command_rad):.1f} deg: a change above "
+                        f"{math.degrees(self.profile.bus.max_clamp_change_rad):.1f} deg; the trajectory is not within "
+                        "the robot's limits (run 'robodance check' on the song)", EXIT_SAFETY)
+        b1 = time.perf_counter()
+        self.bus.write_goals_rad(self.jmap.joint_to_servo_rad(sc.command_rad))
+        if read:
+            self._request()
+        bus_s += time.perf_counter() - b1
+        self.prev, self.prev_v = sc.command_rad, sc.velocity_rad_s
+        if phase == PHASE_STOP and self.stop_t is None:
+            self.stop_t = self.now()
+        if phase == PHASE_DANCE:
+            self.dance_ticks += 1
+        cpu = time.thread_time() - c0
+        if self.log is not None:
+            self.log.tick(t_s=self.now(), phase=phase, song_s=song_s, late_s=late, bus_s=bus_s, cpu_s=cpu,
+                          command_rad=sc.command_rad, present_rad=self.present.copy())
+        self.tick_index += 1
+
+    # -- phases
+    def start_pose(self) -> np.ndarray:
+        r = self.bus.read_positions_rad()
+        if r.missing:
+            raise ServoSilentError("servos " + ", ".join(f"{i} ({self.names[i]})" for i in r.missing)
+                                   + " did not report their position; check them and retry")
+        for sid, err in r.hardware_errors.items():
+            st = self.bus.read_status(sid)
+            raise ServoFaultError(f"servo {sid} ({self.names[sid]}) reports {', '.join(st.errors) or hex(err)} "
+                                  "before the start; power-cycle or reboot it")
+        joint = self.jmap.servo_rad_to_joint(r.servo_rad)
+        tol = math.radians(3.0)
+        out = []
+        for k, j in enumerate(self.profile.joints):
+            if joint[k] < j.min_rad - tol or joint[k] > j.max_rad + tol:
+                out.append(f"{j.name} at {math.degrees(joint[k]):.1f} deg (limits {math.degrees(j.min_rad):.0f}.."
+                           f"{math.degrees(j.max_rad):.0f})")
+        if out:
+            raise HardwareError("joints outside their limits before the start: " + "; ".join(out)
+                                + ". Pose the robot inside its limits by hand (or check the calibration) and retry")
+        self.present = joint
+        return np.clip(joint, self.limits.min_rad, self.limits.max_rad)
+
+    def torque_on_at(self, pose_rad: np.ndarray) -> None:
+        """Latch the present pose as the goal, then torque on (pypot's order)."""
+        self.bus.write_goals_rad(self.jmap.joint_to_servo_rad(pose_rad))
+        failed = self.bus.set_torque(True)
+        if failed:
+            raise ServoSilentError("servos " + ", ".join(str(i) for i in failed) + " did not acknowledge torque on")
+        self.prev = pose_rad.astype(np.float64).copy()
+        self.prev_v = np.zeros(self.n)
+
+    def ramp(self, target_rad: np.ndarray, *, phase: int) -> None:
+        start = self.prev.copy()
+        dist = float(np.max(np.abs(target_rad - start))) if self.n else 0.0
+        T = max(0.5, dist / self.profile.bus.ramp_speed_rad_s)
+        steps = int(math.ceil(T * self.rate_hz))
+        for k in range(1, steps + 1):
+            s = _min_jerk(k / steps)
+            self.tick(start + (target_rad - start) * s, phase=phase, read=(phase != PHASE_STOP))
+        # settle: let the clamp bring the velocity to zero
+        for _ in range(int(self.rate_hz)):
+            if np.max(np.abs(self.prev_v)) < 1e-6 and np.max(np.abs(self.prev - target_rad)) < 1e-9:
+                break
+            self.tick(target_rad, phase=phase, read=(phase != PHASE_STOP))
+
+    def dance(self, traj: JointTrajectory) -> None:
+        t_end = traj.t0_s + (traj.n_frames - 1) / traj.rate_hz
+        self.audio.start()
+        try:
+            while True:
+                song = self.audio.position_s()
+                self.tick(sample_trajectory(traj, song), phase=PHASE_DANCE, song_s=song, check_clamp=True)
+                if song >= t_end:
+                    break
+        finally:
+            self.audio.stop()
+
+    def decelerate(self) -> None:
+        """Bring every joint to rest within its acceleration limit (commands through the clamp)."""
+        v = self.prev_v
+        a = self.limits.max_acceleration_rad_s2
+        stop_at = np.clip(self.prev + v * np.abs(v) / (2 * a), self.limits.min_rad, self.limits.max_rad)
+        for _ in range(int(2 * self.rate_hz)):
+            self.tick(stop_at, phase=PHASE_STOP, read=False)
+            if np.max(np.abs(self.prev_v)) < 1e-3 and np.max(np.abs(self.prev - stop_at)) < 1e-6:
+                break
+
+    def finish(self, *, armed_watchdog: bool) -> str:
+        """Apply the profile's on_stop policy after the motion has stopped; returns what was done."""
+        p = self.profile
+        alive = [i for i in self.bus.ids if i not in self.silent]
+        if p.on_stop == "sit":
+            sit = dict(p.bus.sit_pose_rad)
+            target = np.array([sit.get(j.name, p.stand_pose_rad[k]) for k, j in enumerate(p.joints)])
+            self.ramp(np.clip(target, self.limits.min_rad, self.limits.max_rad), phase=PHASE_STOP)
+            failed = self.bus.set_torque(False, alive)
+            return "sat down, torque off" + (f" (servos {failed} did not answer)" if failed else "")
+        if p.on_stop == "torque_off":
+            failed = self.bus.set_torque(False, alive)
+            return "torque off" + (f" (servos {failed} did not answer)" if failed else "")
+        if armed_watchdog:
+            for i, m in self.bus.servos:
+                if m.has_watchdog and i in alive:
+                    try:
+                        self.bus.write(i, "bus_watchdog", 0)
+                    except ServoSilentError:
+                        pass
+        return "holding the last pose, torque on"
+
+
+def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus, clock, audio,
+             rate_hz: float | None = None, calibration_rad: dict[str, float] | None = None,
+             log_path: str | Path | None = None, stop_flag=None, on_progress=None) -> LiveResult:
+    """The whole live path on an (unopened) ``bus``. Never raises for hardware faults once the
+    servos are powered: returns a LiveResult with the exit code and one clear message.
+    Setup problems before torque-on (missing IDs, bad models) raise HardwareError."""
+    if tuple(trajectory.joint_names) != profile.joint_names:
+        raise ProfileError(f"the trajectory's joints {trajectory.joint_names[:3]}... do not match robot "
+                           f"{profile.name!r} ({profile.joint_names[:3]}...)")
+    rate = float(rate_hz or profile.bus.rate_hz)
+    if not 1.0 <= rate <= 1000.0:
+        raise ProfileError(f"control rate {rate} Hz is outside 1-1000 Hz")
+    say = on_progress or (lambda msg: log.info("%s", msg))
+    jmap = JointMap.from_profile(profile, calibration_rad=calibration_rad)
+    runlog = RunLog(profile, rate_hz=rate, port=bus.port_name, baud=bus.baud) if log_path else None
+    result: LiveResult | None = None
+    run = None
+    bus.open()
+    try:
+        check = verify_bus(bus, profile)
+        if not check.ok:
+            raise HardwareError(bus_check_message(check, profile, bus))
+        warnings = []
+        if check.unexpected:
+            warnings.append(bus_check_message(BusCheck(check.expected, check.found, (), check.unexpected, ()),
+                                              profile, bus))
+        say(f"found {len(check.expected)} servos ({profile.name}) on {bus.port_name} at {bus.baud} baud")
+        warnings += configure_for_streaming(bus, profile, rate_hz=rate)
+        run = LiveRun(bus, profile, jmap, rate_hz=rate, clock=clock, audio=audio, runlog=runlog, stop_flag=stop_flag)
+        run.warnings = warnings
+        for w in warnings:
+            say("warning: " + w)
+        start = run.start_pose()
+        run.torque_on_at(start)
+        armed = arm_watchdog(bus, profile, rate_hz=rate)
+        bus.set_stream_timeouts(True)
+        say(f"ramping to the first pose, then dancing at {rate:g} Hz"
+            + (f" (reading {run.group} of {run.n} servos per tick)" if run.group < run.n else ""))
+        reason, message, code = "completed", "dance completed", EXIT_OK
+        try:
+            run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
+            run.dance(trajectory)
+        except _Stop as s:
+            reason, message, code = s.reason, s.message, s.exit_code
+        except PortLostError as e:
+            run.port_dead = True
+            run.detect_t = run.now()
+            reason, message, code = "port_lost", str(e), EXIT_HARDWARE
+        except HardwareError as e:
+            run.detect_t = run.now()
+            reason, message, code = "hardware_error", str(e), EXIT_HARDWARE
+        torque = "unknown (port lost)"
+        if not run.port_dead:
+            try:
+                bus.recover()
+                if reason != "completed":
+                    run.decelerate()
+                torque = run.finish(armed_watchdog=bool(armed))
+            except PortLostError as e:
+                run.port_dead = True
+                torque = "unknown (port lost during the stop)"
+                message += f"; then {e}"
+        if run.port_dead:
+            torque = ("unknown: the port is gone; X-series servos stop on their bus watchdog "
+                      f"within {armed} ms" if armed else "unknown: the port is gone; the servos keep their last goal")
+        jit = _jitter(run.tick_starts, run.dt)
+        result = LiveResult(code, reason, message, run.tick_index, run.dance_ticks, run.missed, run.stop_t,
+                            run.detect_t, torque, tuple(warnings), jit)
+        return result
+    finally:
+        try:
+            bus.close()
+        finally:
+            if runlog is not None:
+                if result is not None:
+                    runlog.summary = {"exit_code": result.exit_code, "reason": result.reason,
+                                      "message": result.message, "ticks": result.ticks,
+                                      "dance_ticks": result.dance_ticks, "missed_deadlines": result.missed_deadlines,
+                                      "stop_t_s": result.stop_t_s, "detect_t_s": result.detect_t_s,
+                                      "torque": result.torque, "period_jitter_s": result.period_jitter_s}
+                else:
+                    runlog.summary = {"exit_code": EXIT_HARDWARE, "reason": "setup_failed",
+                                      "message": "the run ended before or while starting (see the error)"}
+                runlog.write(log_path)
+
+
+def _jitter(starts: list[float], dt: float) -> dict:
+    if len(starts) < 3:
+        return {}
+    d = np.abs(np.diff(np.asarray(starts)) - dt)
+    return {"p50": float(np.percentile(d, 50)), "p99": float(np.percentile(d, 99)), "max": float(d.max())}
