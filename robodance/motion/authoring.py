@@ -529,7 +529,7 @@ def move_specs() -> tuple[MoveSpec, ...]:
     add("head_nod", 1, bpm(36), 4, ("head", "knees"),
         _bounce_keys(4, {"head_pitch": 20}, {"head_pitch": -5}, depth_m=0.01), "ease",
         "head nods down on every beat with a tiny knee dip")
-    add("head_tilt", 1, bpm(42), 4, ("head", "arms"),
+    add("head_tilt", 1, bpm(42), 4, ("head",),
         [K(0), K(1, head_roll=20, l_sho_roll=55), K(2, head_roll=-20, r_sho_roll=55),
          K(3, head_roll=20, l_sho_roll=55), K(4)], "spline", "head tilts side to side")
     add("head_turn_look", 1, bpm(45), 4, ("head", "arms"),
@@ -538,7 +538,7 @@ def move_specs() -> tuple[MoveSpec, ...]:
         "look left with a hand shading the eyes, then right")
 
     # --- knees and weight shifts ---------------------------------------------
-    add("knee_bounce", 1, bpm(30), 4, ("knees", "arms"),
+    add("knee_bounce", 1, bpm(30), 4, ("knees",),
         _bounce_keys(4, B(30, 40, 50), B(20, 45, 35), depth_m=0.035), "ease",
         "knees bounce down on every beat")
     add("bounce_arms_out", 2, bpm(30), 4, ("knees", "arms"),
@@ -589,12 +589,18 @@ def move_specs() -> tuple[MoveSpec, ...]:
          K(6, pelvis_dy=0.0, **B(20, 50, 30)), K(6.5, pelvis_dy=-0.035),
          K(7, pelvis_dy=-0.035, l_foot_lift=0.02, **B(40, 30, 60)), K(7.5, pelvis_dy=-0.02), K(8)],
         "ease", "tiny in-place steps: shift, lift the free foot 2 cm, put it down")
-    add("march_arms", 3, bpm(30), 8, ("step", "weight_shift", "arms"),
-        [K(0)] + [K(b, pelvis_dy=(0.03 if b % 2 else -0.03),
-                    **({"r_foot_lift": 0.015} if b % 2 else {"l_foot_lift": 0.015}),
-                    **(L(80, 15, 30) if b % 2 else L(-45, 15, 20)),
-                    **(R(-45, 15, 20) if b % 2 else R(80, 15, 30))) for b in range(1, 8)] + [K(8)],
-        "spline", "tiny marching steps in place with big arm swings")
+    march = [K(0)]
+    for b in range(1, 8):
+        right = b % 2 == 1  # odd beats lift the right foot, weight on the left
+        march.append(K(b - 0.25, l_foot_lift=0.0, r_foot_lift=0.0))
+        march.append(K(b, L(80, 15, 30) if right else L(-45, 15, 20), R(-45, 15, 20) if right else R(80, 15, 30),
+                       pelvis_dy=0.03 if right else -0.03,
+                       r_foot_lift=0.015 if right else 0.0, l_foot_lift=0.0 if right else 0.015))
+        march.append(K(b + 0.25, l_foot_lift=0.0, r_foot_lift=0.0))
+    march.append(K(8))
+    add("march_arms", 3, bpm(30), 8, ("step", "weight_shift", "arms"), march, "spline",
+        "tiny marching steps in place (1.5 cm, a quarter beat either side of the beat) with big arm swings",
+        sparse=True)
 
     # --- a few 2-beat accents --------------------------------------------------
     add("hit_pose_up", 3, bpm(26), 2, ("arms", "head", "knees"),
