@@ -79,12 +79,15 @@ class FootSkating:
 
 def foot_skating(positions_m: np.ndarray, *, fps: float, legacy: bool = True, scale: float = 1.0,
                  ankle_height_m: float = 0.08, toe_height_m: float = 0.05,
-                 slide_m_per_frame: float = 0.01) -> FootSkating:
+                 slide_m_per_frame: float = 0.01, adapt_to_first_frame: bool = False) -> FootSkating:
     """Foot-skating ratio of one motion (LODGE metric/foot_skating.py), lower is better.
 
     positions_m: (T, 19, 3) canonical metres (Z up) at ``fps``; resampled to 30 fps.
     ``scale`` multiplies the three human-sized thresholds (use body height / 1.7 m
-    for a small robot). NaN per foot without contact frames.
+    for a small robot). ``adapt_to_first_frame``: raise each contact threshold to the
+    first frame's (grounded) ankle/toe height + 0.02·scale m, for skeletons whose ankle
+    joint stands higher than SMPL's (robot keypoints scaled to human height put the
+    ankle at ~0.1 m). NaN per foot without contact frames.
     """
     p = _prep(positions_m, fps).copy()
     lt, rt = p[0, _L_TOE, 2], p[0, _R_TOE, 2]
@@ -94,7 +97,11 @@ def foot_skating(positions_m: np.ndarray, *, fps: float, legacy: bool = True, sc
     vel[:-1] = p[1:] - p[:-1]
     out = []
     for ankle, toe in ((_L_ANKLE, _L_TOE), (_R_ANKLE, _R_TOE)):
-        contact = (p[:, ankle, 2] <= ankle_height_m * scale) & (p[:, toe, 2] <= toe_height_m * scale)
+        a_thr, t_thr = ankle_height_m * scale, toe_height_m * scale
+        if adapt_to_first_frame:
+            a_thr = max(a_thr, p[0, ankle, 2] + 0.02 * scale)
+            t_thr = max(t_thr, p[0, toe, 2] + 0.02 * scale)
+        contact = (p[:, ankle, 2] <= a_thr) & (p[:, toe, 2] <= t_thr)
         v = vel[:, [ankle, toe], :2]                                   # (T, 2, 2)
         tang = np.abs(v.mean(axis=-1)) if legacy else np.linalg.norm(v, axis=-1)
         slide = np.any(tang > slide_m_per_frame * scale, axis=-1) & contact

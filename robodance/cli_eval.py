@@ -1,0 +1,119 @@
+"""``robodance eval``: generate (or load) dances, compute the metrics, write a report.
+
+    robodance eval SONG... [--seeds N] [--dance DIR] [--reference PATH...] [--out DIR] [--json]
+
+Heavy modules are imported inside the handler so ``robodance --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+EXIT_OK = 0
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "eval", help="evaluate dances: beat alignment, FID/diversity, SSIM, foot contact (human and robot)",
+        description="Generate dances for each SONG (or load saved ones with --dance), compute BAS "
+                    "(Bailando and FACT conventions), Beat Hit Rate, FID_k/FID_g and Div_k/Div_g against "
+                    "real reference clips, Diversity/Multimodality, SSIM, PFC and foot skating, on the "
+                    "human dance and on the robot's motion, and write report.md/report.json/PNGs.")
+    p.add_argument("songs", nargs="*", metavar="SONG", help="audio files to dance to")
+    p.add_argument("--seeds", type=int, default=1, help="dances per song, seeds 0..N-1 (default 1)")
+    p.add_argument("--dance", action="append", type=Path, default=[], metavar="DIR",
+                   help="a folder written by 'robodance play --out DIR' (repeatable)")
+    p.add_argument("--reference", nargs="+", type=Path, default=None, metavar="PATH",
+                   help="real reference motions (files or folders) for FID; "
+                        "default: the dance clips in ../shared/data/motion when present")
+    p.add_argument("--out", type=Path, default=None, help="write report.md, report.json and PNG plots here")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--robot", default="op3", help="robot profile (default op3)")
+    p.add_argument("--no-sim", action="store_true",
+                   help="robot side from the commanded trajectory (base fixed) instead of the MuJoCo simulation")
+    p.add_argument("--controls", nargs="+", default=[], choices=["half_beat", "random"],
+                   help="also score the controls: dances against beats shifted by half a beat; random segments")
+    p.add_argument("--modern", action="store_true",
+                   help="physically correct features (legacy=False) instead of the public code's quirks")
+    p.add_argument("--clip-s", type=float, default=20.0, help="feature clip per dance, seconds (protocol: 20)")
+    p.add_argument("--hit-tolerance-s", type=float, default=0.1, help="Beat Hit Rate tolerance, seconds (0.1)")
+    # ablation switches of the choreography stages (seed papers' Table 1/2)
+    p.add_argument("--method", default=None, help="choreography retrieval method (ablation)")
+    p.add_argument("--seam", default=None, help="seam treatment between segments (ablation)")
+    p.add_argument("--no-beat-align", action="store_true", help="ablation: no temporal alignment to the beats")
+    p.set_defaults(func=handler)
+    return p
+
+
+def _options(args):
+    if args.method is None and args.seam is None and not args.no_beat_align:
+        return None
+    from dataclasses import replace
+
+    from robodance.choreography import ChoreographyOptions
+    from robodance.errors import InputError
+
+    kw = {}
+    if args.method is not None:
+        kw["method"] = args.method
+    if args.seam is not None:
+        kw["seam"] = args.seam
+    if args.no_beat_align:
+        kw["beat_align"] = False
+    try:
+        return replace(ChoreographyOptions(), **kw)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"invalid choreography option: {e}") from None
+
+
+def handler(args) -> int:
+    import sys
+
+    from robodance.errors import InputError
+    from robodance.eval.evaluate import EvalConfig
+    from robodance.eval.report import (dumps, markdown_table, plot_beat_grid, plot_metrics_per_song,
+                                       write_report)
+    from robodance.eval.run import run_eval
+
+    if args.clip_s is not None and args.clip_s <= 0:
+        raise InputError(f"--clip-s must be > 0, got {args.clip_s}")
+    if args.hit_tolerance_s <= 0:
+        raise InputError(f"--hit-tolerance-s must be > 0, got {args.hit_tolerance_s}")
+    for s in args.songs:
+        if not Path(s).is_file():
+            raise InputError(f"song file {s!r} does not exist")
+    config = EvalConfig(legacy=not args.modern, clip_s=args.clip_s, hit_tolerance_s=args.hit_tolerance_s)
+
+    def progress(stage: str) -> None:
+        if not args.json:
+            print(f"  {stage}...", file=sys.stderr, flush=True)
+
+    report, pairs = run_eval(args.songs, seeds=args.seeds, dance_dirs=args.dance, robot=args.robot,
+                             simulate=not args.no_sim, options=_options(args), controls=args.controls,
+                             reference_paths=args.reference, config=config, progress=progress)
+    figures = []
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        seen = set()
+        from robodance.eval.robot_fk import scale_to_height
+
+        for p in pairs:
+            if p.song in seen:
+                continue
+            seen.add(p.song)
+            robot = scale_to_height(p.robot_m, height_m=config.scale_robot_to_m) if p.robot_m is not None else None
+            safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in p.song)
+            figures.append(plot_beat_grid(args.out / f"beats_{safe}.png", human_m=p.human_m, human_fps=p.human_fps,
+                                          beats_s=p.beats_s, robot_m=robot, robot_fps=p.robot_fps,
+                                          title=f"{p.song} (seed {p.seed}): beat grid over motion speed"))
+        figures.append(plot_metrics_per_song(args.out / "metrics_per_song.png", report))
+        figures = [f for f in figures if f is not None]
+        md, js = write_report(args.out, report, figures=figures)
+    if args.json:
+        print(dumps(report))
+    else:
+        print(markdown_table(report))
+        if args.out is not None:
+            print(f"wrote {md}, {js}" + (f" and {len(figures)} PNG plots" if figures else ""))
+    return EXIT_OK

@@ -1,0 +1,256 @@
+"""Per-dance and per-set evaluation: every metric on the human dance and on the robot.
+
+    m = evaluate_motion(poses_m, fps=50.0, beats_s=beats)            # one motion
+    d = evaluate_dance(human=..., robot=..., beats_s=..., song=..., seed=...)
+    s = evaluate_set([d, ...], reference=reference_features(...))    # FID, Div, MM
+
+A *motion* is a canonical-skeleton array (T, 19, 3) at a frame rate. A *dance* pairs
+the human-skeleton choreography with the robot's motion (FK of the simulated or
+commanded joint angles, :mod:`robodance.eval.robot_fk`) on the same clock, so each
+metric appears twice and the cost of retargeting, limits and physics is visible.
+
+Settings that change numbers live in :class:`EvalConfig` and are written into every
+report; never compare rows made with different settings.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from robodance.errors import InputError
+from robodance.eval import beats as B
+from robodance.eval import distribution as D
+from robodance.eval import physics as P
+from robodance.eval.features import MotionFeatures, motion_features
+from robodance.eval.ssim import skeleton_ssim
+
+log = logging.getLogger(__name__)
+
+HUMAN_HEIGHT_M = 1.7
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Everything that changes a number. Written into every report."""
+
+    legacy: bool = True            # reproduce the public code's quirks (dance-metrics.md §7)
+    clip_s: float | None = 20.0    # features on the first clip_s s of each dance (protocol: 20 s)
+    hit_tolerance_s: float = 0.1   # Beat Hit Rate alignment tolerance (seed papers leave it open)
+    ssim_sample_hz: float = 10.0   # SSIM frames per second
+    ssim_size_px: int = 64
+    diversity_samples: int = 40    # seed 000 Diversity: dances sampled
+    fid_eps: float = 1e-5          # Bailando's εI fallback
+    scale_robot_to_m: float = HUMAN_HEIGHT_M   # robot keypoints scaled to this standing height
+
+
+@dataclass(frozen=True, eq=False)
+class MotionMetrics:
+    """All per-motion metrics of one motion against one song's beats."""
+
+    bas_bailando: float
+    bas_fact: float
+    beat_hit: B.BeatHit
+    pfc: float
+    foot_skating: P.FootSkating
+    features: MotionFeatures
+    duration_s: float
+    fps: float
+
+    def summary(self) -> dict:
+        """Flat JSON-able dict of the scalar metrics."""
+        return {
+            "bas_bailando": self.bas_bailando, "bas_fact": self.bas_fact,
+            "beat_hit_rate": self.beat_hit.hit_rate, "beat_coverage": self.beat_hit.coverage,
+            "n_motion_beats": self.beat_hit.n_motion_beats, "n_music_beats": self.beat_hit.n_music_beats,
+            "pfc": self.pfc, "foot_skating": self.foot_skating.ratio,
+            "duration_s": self.duration_s, "fps": self.fps,
+        }
+
+
+def evaluate_motion(positions_m: np.ndarray, *, fps: float, beats_s: np.ndarray,
+                    config: EvalConfig = EvalConfig(), skate_scale: float = 1.0,
+                    adapt_contact: bool = False) -> MotionMetrics:
+    """Every per-motion metric. positions_m: (T, 19, 3) canonical metres at ``fps``;
+    beats_s: (B,) music beat times, seconds, on the motion's clock (frame 0 = 0 s).
+    adapt_contact: foot-contact thresholds follow the first frame's foot heights (robot side)."""
+    p = np.asarray(positions_m, dtype=np.float64)
+    beats = np.asarray(beats_s, dtype=np.float64)
+    return MotionMetrics(
+        bas_bailando=B.bas_bailando(p, beats, fps=fps, legacy=config.legacy),
+        bas_fact=B.bas_fact(p, beats, fps=fps, legacy=config.legacy),
+        beat_hit=B.beat_hit_rate(p, beats, fps=fps, tolerance_s=config.hit_tolerance_s),
+        pfc=P.pfc(p, fps=fps),
+        foot_skating=P.foot_skating(p, fps=fps, legacy=config.legacy, scale=skate_scale,
+                                    adapt_to_first_frame=adapt_contact),
+        features=motion_features(p, fps=fps, legacy=config.legacy, clip_s=config.clip_s),
+        duration_s=float((p.shape[0] - 1) / fps),
+        fps=float(fps),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class DanceEval:
+    """One dance: the human-skeleton metrics, the robot's, and their SSIM.
+
+    robot is None when no robot motion was given; robot_source says which
+    ("sim": FK of simulated qpos, "trajectory": FK of commanded angles, base fixed).
+    """
+
+    song: str
+    seed: int
+    variant: str
+    beats_s: np.ndarray
+    human: MotionMetrics
+    robot: MotionMetrics | None = None
+    robot_source: str = ""
+    ssim: dict[str, float] = field(default_factory=dict)
+
+
+def evaluate_dance(*, human_m: np.ndarray, human_fps: float, beats_s: np.ndarray, song: str, seed: int = 0,
+                   robot_m: np.ndarray | None = None, robot_fps: float | None = None, robot_source: str = "",
+                   variant: str = "pipeline", config: EvalConfig = EvalConfig()) -> DanceEval:
+    """Evaluate a dance (human poses) and, when given, the robot's motion of it.
+
+    human_m: (T, 19, 3) canonical metres at human_fps; robot_m: (T', 19, 3) robot-scale
+    keypoints at robot_fps, same clock. The robot is scaled to ``config.scale_robot_to_m``
+    standing height for the scale-dependent metrics; BAS and Beat Hit Rate are scale-free.
+    """
+    from robodance.eval.robot_fk import scale_to_height, standing_height_m
+
+    hm = evaluate_motion(human_m, fps=human_fps, beats_s=beats_s, config=config)
+    rm, ss = None, {}
+    if robot_m is not None:
+        if robot_fps is None:
+            raise InputError("robot_fps is required with robot_m")
+        scaled = scale_to_height(robot_m, height_m=config.scale_robot_to_m)
+        rm = evaluate_motion(scaled, fps=robot_fps, beats_s=beats_s, config=config, adapt_contact=True)
+        ss = skeleton_ssim(human_m, robot_m, fps_a=human_fps, fps_b=robot_fps,
+                           sample_hz=config.ssim_sample_hz, size_px=config.ssim_size_px)
+        log.debug("robot standing height %.3f m scaled to %.2f m", standing_height_m(robot_m),
+                  config.scale_robot_to_m)
+    return DanceEval(song=song, seed=seed, variant=variant, beats_s=np.asarray(beats_s, dtype=np.float64),
+                     human=hm, robot=rm, robot_source=robot_source, ssim=ss)
+
+
+# ------------------------------------------------------------------ reference features
+
+@dataclass(frozen=True, eq=False)
+class ReferenceFeatures:
+    """Features of the real reference motions. kinetic: (N, 72); geometric: (N, 32)."""
+
+    kinetic: np.ndarray
+    geometric: np.ndarray
+    names: tuple[str, ...]
+    config: EvalConfig
+
+    @property
+    def n(self) -> int:
+        return int(self.kinetic.shape[0])
+
+
+def reference_features(motions: Sequence[tuple[str, np.ndarray, float]], *, config: EvalConfig = EvalConfig(),
+                       window_s: float | None = None, hop_s: float | None = None) -> ReferenceFeatures:
+    """Features of reference motions, each cut into windows of ``window_s`` (default
+    config.clip_s) with hop ``hop_s`` (default half a window); a motion shorter than a
+    window is used whole. motions: (name, (T, 19, 3) canonical metres, fps)."""
+    w = window_s if window_s is not None else config.clip_s
+    kin, geo, names = [], [], []
+    for name, pos, fps in motions:
+        pos = np.asarray(pos, dtype=np.float64)
+        n = pos.shape[0]
+        if w is None or n <= int(round(w * fps)):
+            starts = [0]
+        else:
+            wf = int(round(w * fps))
+            hf = max(1, int(round((hop_s if hop_s is not None else w / 2) * fps)))
+            starts = list(range(0, n - wf + 1, hf))
+        for s in starts:
+            seg = pos[s:] if w is None else pos[s: s + int(round(w * fps))]
+            if seg.shape[0] < 4:
+                continue
+            f = motion_features(seg, fps=fps, legacy=config.legacy, clip_s=None)
+            kin.append(f.kinetic)
+            geo.append(f.geometric)
+            names.append(f"{name}@{s / fps:.1f}s")
+    if not kin:
+        raise InputError("no usable reference motion (each needs at least 4 frames)")
+    return ReferenceFeatures(np.stack(kin), np.stack(geo), tuple(names), config)
+
+
+# ------------------------------------------------------------------ set metrics
+
+def _nanmean(xs) -> float:
+    a = np.asarray([x for x in xs if x is not None], dtype=np.float64)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else float("nan")
+
+
+def _safe(fn, *a, **k) -> float:
+    try:
+        return float(fn(*a, **k))
+    except InputError as e:
+        log.info("metric not computable: %s", e)
+        return float("nan")
+
+
+def set_metrics(evals: Sequence[DanceEval], *, side: str, reference: ReferenceFeatures | None,
+                config: EvalConfig = EvalConfig()) -> dict[str, float]:
+    """Aggregate metrics of one side ("human" or "robot") over a set of dances.
+
+    Per-dance metrics are averaged (NaNs skipped); FID_k/FID_g and Div_k/Div_g use the
+    reference statistics (NaN without a reference); seed 000's Diversity (40 sampled
+    dances) and Multimodality (dances of the same song) use the concatenated kinetic +
+    geometric features.
+    """
+    ms = [getattr(e, side) for e in evals if getattr(e, side) is not None]
+    out: dict[str, float] = {"n_dances": float(len(ms))}
+    if not ms:
+        return out
+    for key in ("bas_bailando", "bas_fact", "pfc"):
+        out[key] = _nanmean(getattr(m, key) for m in ms)
+    out["beat_hit_rate"] = _nanmean(m.beat_hit.hit_rate for m in ms)
+    out["beat_coverage"] = _nanmean(m.beat_hit.coverage for m in ms)
+    out["foot_skating"] = _nanmean(m.foot_skating.ratio for m in ms)
+    kin = np.stack([m.features.kinetic for m in ms]).astype(np.float64)
+    geo = np.stack([m.features.geometric for m in ms]).astype(np.float64)
+    if reference is not None:
+        out["fid_k"] = _safe(D.fid, kin, reference.kinetic, eps=config.fid_eps)
+        out["fid_g"] = _safe(D.fid, geo, reference.geometric, eps=config.fid_eps)
+        out["div_k"] = _safe(D.diversity, kin, reference.kinetic)
+        out["div_g"] = _safe(D.diversity, geo, reference.geometric)
+        ref_all = np.concatenate([reference.kinetic, reference.geometric], axis=1).astype(np.float64)
+    else:
+        ref_all = None
+    both = np.concatenate([kin, geo], axis=1)
+    out["diversity_seed000"] = _safe(D.diversity_seed000, both, reference=ref_all,
+                                     n_samples=config.diversity_samples)
+    groups: dict[str, list[np.ndarray]] = defaultdict(list)
+    for e, row in zip([e for e in evals if getattr(e, side) is not None], both):
+        groups[e.song].append(row)
+    out["multimodality"] = _safe(D.multimodality, {k: np.stack(v) for k, v in groups.items()}, reference=ref_all)
+    if side == "robot":
+        out["ssim_front"] = _nanmean(e.ssim.get("front") for e in evals if e.ssim)
+        out["ssim_side"] = _nanmean(e.ssim.get("side") for e in evals if e.ssim)
+    return out
+
+
+def reference_row(reference: ReferenceFeatures, config: EvalConfig = EvalConfig()) -> dict[str, float]:
+    """The GT row (dance-metrics.md §1 step 6): Div_k/Div_g of the reference itself."""
+    ref_all = np.concatenate([reference.kinetic, reference.geometric], axis=1).astype(np.float64)
+    return {
+        "n_dances": float(reference.n),
+        "div_k": _safe(D.diversity, reference.kinetic, reference.kinetic),
+        "div_g": _safe(D.diversity, reference.geometric, reference.geometric),
+        "diversity_seed000": _safe(D.diversity_seed000, ref_all, reference=ref_all,
+                                   n_samples=config.diversity_samples),
+    }
+
+
+def config_dict(config: EvalConfig) -> dict:
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(config).items()}

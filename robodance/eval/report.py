@@ -1,0 +1,258 @@
+"""Evaluation report: Markdown + JSON tables, PNG plots.
+
+Rows are (variant, side): variant is "pipeline" or a control ("half_beat": the same
+dances scored against beats moved by half a beat; "random": library segments chosen
+at random), side is "human" (the choreography on the canonical skeleton) or "robot"
+(FK of the robot's motion, scaled to human height). The reference ("GT") row comes
+from the real clips. Caveats that make absolute numbers incomparable with published
+ones are written into the report itself.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from robodance.eval.evaluate import (DanceEval, EvalConfig, ReferenceFeatures, config_dict, reference_row,
+                                     set_metrics)
+
+log = logging.getLogger(__name__)
+
+#: (key, column header, format)
+COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("bas_bailando", "BAS (Bailando) ↑", "{:.4f}"),
+    ("bas_fact", "BAS (FACT) ↑", "{:.4f}"),
+    ("beat_hit_rate", "Beat Hit Rate ↑", "{:.1%}"),
+    ("beat_coverage", "Beat Coverage", "{:.2f}"),
+    ("fid_k", "FID_k ↓", "{:.2f}"),
+    ("fid_g", "FID_g ↓", "{:.2f}"),
+    ("div_k", "Div_k →", "{:.2f}"),
+    ("div_g", "Div_g →", "{:.2f}"),
+    ("diversity_seed000", "Diversity (seed 000) ↑", "{:.2f}"),
+    ("multimodality", "Multimodality ↑", "{:.2f}"),
+    ("ssim_front", "SSIM front ↑", "{:.3f}"),
+    ("ssim_side", "SSIM side ↑", "{:.3f}"),
+    ("pfc", "PFC ↓", "{:.3f}"),
+    ("foot_skating", "Foot skating ↓", "{:.3f}"),
+)
+
+CAVEATS = (
+    "Features go through robodance's 19-joint skeleton mapped onto SMPL-24 "
+    "(robodance.eval.smpl: belly/spine/collars interpolated, hands extrapolated): absolute "
+    "FID_k/FID_g/Div numbers are NOT comparable to published AIST++ numbers; compare rows of "
+    "this report only.",
+    "Reference set: the real clips listed below, windowed; far fewer samples than feature "
+    "dimensions, so covariances are rank-deficient and FID is noisy.",
+    "Robot rows: forward kinematics of the robot's motion, keypoints scaled uniformly to the "
+    "human standing height for FID/Div/PFC/skating; BAS and Beat Hit Rate are scale-free; "
+    "SSIM compares each skeleton normalised by its own height.",
+    "PFC depends strongly on clip length (dance-metrics.md §6): these are whole dances.",
+    "BAS (Bailando) averages over music beats (rewards many speed minima); BAS (FACT) over "
+    "motion beats. They are different metrics and must not be compared with each other.",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class EvalReport:
+    """Aggregated tables of one evaluation run."""
+
+    config: EvalConfig
+    rows: dict[str, dict[str, dict[str, float]]]          # variant -> side -> metric -> value
+    reference: dict[str, float] | None
+    reference_names: tuple[str, ...]
+    dances: tuple[DanceEval, ...]
+    notes: tuple[str, ...] = ()
+
+    def to_json(self) -> dict:
+        def num(v):
+            if isinstance(v, (float, np.floating)):
+                return None if not math.isfinite(float(v)) else round(float(v), 6)
+            return v
+
+        def clean(d):
+            return {k: num(v) for k, v in d.items()}
+
+        return {
+            "config": config_dict(self.config),
+            "rows": {var: {side: clean(m) for side, m in sides.items()} for var, sides in self.rows.items()},
+            "reference": clean(self.reference) if self.reference else None,
+            "reference_clips": list(self.reference_names),
+            "dances": [
+                {"song": d.song, "seed": d.seed, "variant": d.variant, "robot_source": d.robot_source,
+                 "human": clean(d.human.summary()),
+                 "robot": clean(d.robot.summary()) if d.robot else None,
+                 "ssim": clean(d.ssim)}
+                for d in self.dances
+            ],
+            "caveats": list(CAVEATS),
+            "notes": list(self.notes),
+        }
+
+
+def build_report(dances: Sequence[DanceEval], *, reference: ReferenceFeatures | None,
+                 config: EvalConfig = EvalConfig(), notes: Sequence[str] = ()) -> EvalReport:
+    """Aggregate per-variant, per-side metrics over ``dances``."""
+    rows: dict[str, dict[str, dict[str, float]]] = {}
+    for var in dict.fromkeys(d.variant for d in dances):
+        sub = [d for d in dances if d.variant == var]
+        rows[var] = {"human": set_metrics(sub, side="human", reference=reference, config=config)}
+        if any(d.robot is not None for d in sub):
+            rows[var]["robot"] = set_metrics(sub, side="robot", reference=reference, config=config)
+    return EvalReport(
+        config=config, rows=rows,
+        reference=reference_row(reference, config) if reference is not None else None,
+        reference_names=reference.names if reference is not None else (),
+        dances=tuple(dances), notes=tuple(notes),
+    )
+
+
+def _fmt(v, fmt: str) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return fmt.format(v)
+
+
+def markdown_table(report: EvalReport) -> str:
+    """The main table: one row per (variant, side) plus the reference row."""
+    head = "| variant | side | n | " + " | ".join(c[1] for c in COLUMNS) + " |"
+    sep = "|---|---|---|" + "---|" * len(COLUMNS)
+    lines = [head, sep]
+    if report.reference:
+        r = report.reference
+        lines.append("| reference (real clips) | human | " + f"{int(r['n_dances'])} | "
+                     + " | ".join(_fmt(r.get(k), f) for k, _, f in COLUMNS) + " |")
+    for var, sides in report.rows.items():
+        for side, m in sides.items():
+            lines.append(f"| {var} | {side} | {int(m.get('n_dances', 0))} | "
+                         + " | ".join(_fmt(m.get(k), f) for k, _, f in COLUMNS) + " |")
+    return "\n".join(lines)
+
+
+def to_markdown(report: EvalReport, *, figures: Sequence[str] = ()) -> str:
+    c = report.config
+    out = ["# robodance evaluation", ""]
+    out.append(f"Settings: legacy={c.legacy} (public-code quirks {'on' if c.legacy else 'off'}), "
+               f"feature clip {c.clip_s} s, Beat Hit Rate tolerance ±{c.hit_tolerance_s} s, "
+               f"BAS σ = 0.05 s, SSIM {c.ssim_size_px} px at {c.ssim_sample_hz} Hz.")
+    out += ["", markdown_table(report), ""]
+    out.append("## Caveats")
+    out += [f"- {s}" for s in CAVEATS]
+    if report.notes:
+        out += ["", "## Notes"] + [f"- {s}" for s in report.notes]
+    if report.reference_names:
+        out += ["", f"Reference windows ({len(report.reference_names)}): " + ", ".join(report.reference_names)]
+    out += ["", "## Per dance", "",
+            "| song | seed | variant | BAS (Bailando) human/robot | BAS (FACT) human/robot | "
+            "Beat Hit Rate human/robot | SSIM front/side |", "|---|---|---|---|---|---|---|"]
+    for d in report.dances:
+        r = d.robot
+        out.append(
+            f"| {d.song} | {d.seed} | {d.variant} | {_fmt(d.human.bas_bailando, '{:.3f}')} / "
+            f"{_fmt(r.bas_bailando if r else None, '{:.3f}')} | {_fmt(d.human.bas_fact, '{:.3f}')} / "
+            f"{_fmt(r.bas_fact if r else None, '{:.3f}')} | {_fmt(d.human.beat_hit.hit_rate, '{:.1%}')} / "
+            f"{_fmt(r.beat_hit.hit_rate if r else None, '{:.1%}')} | {_fmt(d.ssim.get('front'), '{:.3f}')} / "
+            f"{_fmt(d.ssim.get('side'), '{:.3f}')} |")
+    if figures:
+        out += ["", "## Figures", ""] + [f"![{Path(f).stem}]({Path(f).name})" for f in figures]
+    return "\n".join(out) + "\n"
+
+
+# ------------------------------------------------------------------ plots
+
+def plot_beat_grid(path: Path, *, human_m: np.ndarray, human_fps: float, beats_s: np.ndarray,
+                   robot_m: np.ndarray | None = None, robot_fps: float | None = None, title: str = "",
+                   window_s: float = 20.0) -> Path | None:
+    """PNG: the music beat grid over the motion speed (mean joint speed, smoothed as
+    Bailando does) with the detected kinematic beats; human and robot. None without matplotlib."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        log.warning("matplotlib is not installed: no PNG plots (pip install matplotlib)")
+        return None
+    from scipy.ndimage import gaussian_filter1d
+
+    from robodance.eval.beats import BAILANDO_SMOOTH_S, kinematic_beats, mean_joint_speed
+
+    fig, ax = plt.subplots(figsize=(11, 3.2), dpi=100)
+    series = [("human", human_m, human_fps, "tab:blue")]
+    if robot_m is not None and robot_fps:
+        series.append(("robot (scaled to human height)", robot_m, robot_fps, "tab:orange"))
+    for label, pos, fps, col in series:
+        n = min(pos.shape[0], int(window_s * fps) + 1)
+        p = np.asarray(pos[:n], dtype=np.float64)
+        s = gaussian_filter1d(mean_joint_speed(p), BAILANDO_SMOOTH_S * fps) * fps
+        t = (np.arange(s.size) + 0.5) / fps
+        ax.plot(t, s, color=col, lw=1.2, label=f"{label} speed")
+        kb = (kinematic_beats(p, fps=fps) + 0.5) / fps
+        ax.plot(kb, np.interp(kb, t, s), "v", color=col, ms=5, label=f"{label} kinematic beats")
+    for b in np.asarray(beats_s):
+        if b <= window_s:
+            ax.axvline(b, color="0.6", lw=0.6, zorder=0)
+    ax.set_xlim(0, window_s)
+    ax.set_xlabel("time (s); grey lines: music beats")
+    ax.set_ylabel("mean joint speed (m/s)")
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_metrics_per_song(path: Path, report: EvalReport, *, variant: str = "pipeline") -> Path | None:
+    """PNG: BAS (Bailando), BAS (FACT) and Beat Hit Rate per song, human vs robot."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        log.warning("matplotlib is not installed: no PNG plots (pip install matplotlib)")
+        return None
+    ds = [d for d in report.dances if d.variant == variant]
+    songs = list(dict.fromkeys(d.song for d in ds))
+    if not songs:
+        return None
+    metrics = (("bas_bailando", "BAS (Bailando)"), ("bas_fact", "BAS (FACT)"), ("beat_hit_rate", "Beat Hit Rate"))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 0.35 * len(songs) + 1.8), dpi=100, sharey=True)
+    y = np.arange(len(songs))
+    for ax, (key, name) in zip(axes, metrics):
+        for k, (side, col) in enumerate((("human", "tab:blue"), ("robot", "tab:orange"))):
+            vals = []
+            for s in songs:
+                ms = [getattr(d, side) for d in ds if d.song == s and getattr(d, side) is not None]
+                v = [m.summary()[key] for m in ms]
+                v = [x for x in v if x is not None and math.isfinite(x)]
+                vals.append(np.mean(v) if v else np.nan)
+            ax.barh(y + (k - 0.5) * 0.38, vals, height=0.38, color=col, label=side)
+        ax.set_title(name, fontsize=9)
+        ax.set_xlim(0, 1)
+    axes[0].set_yticks(y, [s[:28] for s in songs], fontsize=7)
+    axes[0].invert_yaxis()
+    axes[-1].legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def write_report(out_dir: Path, report: EvalReport, *, figures: Sequence[Path] = ()) -> tuple[Path, Path]:
+    """Write ``report.md`` and ``report.json`` into ``out_dir`` (must exist). Returns both paths."""
+    from robodance.fileio import atomic_write_json, atomic_write_text
+
+    md = out_dir / "report.md"
+    js = out_dir / "report.json"
+    atomic_write_text(md, to_markdown(report, figures=[str(f) for f in figures if f is not None]))
+    atomic_write_json(js, report.to_json())
+    return md, js
+
+
+def dumps(report: EvalReport) -> str:
+    return json.dumps(report.to_json(), indent=2, ensure_ascii=False)

@@ -1,0 +1,196 @@
+"""Run an evaluation: generate (or load) dances, evaluate both sides, build the report.
+
+Used by ``robodance eval`` and ``benchmarks/bench_eval.py``. Heavy stages (audio,
+choreography, MuJoCo) are imported inside the functions.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from robodance.errors import InputError
+from robodance.eval.beats import shift_beats
+from robodance.eval.evaluate import DanceEval, EvalConfig, ReferenceFeatures, evaluate_dance, reference_features
+from robodance.eval.reference import load_reference_motions
+from robodance.eval.report import EvalReport, build_report
+
+log = logging.getLogger(__name__)
+
+#: variants a run can produce
+VARIANTS = ("pipeline", "half_beat", "random")
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True, eq=False)
+class MotionPair:
+    """What one dance looks like to the evaluator: human poses, robot keypoints, beats."""
+
+    song: str
+    seed: int
+    beats_s: np.ndarray            # (B,) seconds on the poses' clock
+    human_m: np.ndarray            # (T, 19, 3) canonical metres
+    human_fps: float
+    robot_m: np.ndarray | None     # (T', 19, 3) robot-scale keypoints, same clock
+    robot_fps: float | None
+    robot_source: str
+
+
+def _robot_side(dance, *, simulate: bool, progress: Progress | None):
+    from robodance.eval.robot_fk import robot_poses_from_sim, robot_poses_from_trajectory
+
+    if simulate:
+        from robodance.pipeline import simulate_dance
+
+        rp = robot_poses_from_sim(simulate_dance(dance, progress=progress))
+    else:
+        rp = robot_poses_from_trajectory(dance.trajectory, dance.profile)
+    return rp, float(dance.trajectory.t0_s)
+
+
+def _align(human_m, human_fps, beats, robot_m, robot_fps, t0_s):
+    """Put human, beats and robot on the robot's clock when the trajectory starts at t0 > 0."""
+    if t0_s <= 0:
+        return human_m, beats
+    k = int(round(t0_s * human_fps))
+    return human_m[k:], np.asarray(beats) - k / human_fps
+
+
+def pair_from_dance(dance, *, song: str, simulate: bool, progress: Progress | None = None) -> MotionPair:
+    """A pipeline Dance (robodance.pipeline.make_dance) -> MotionPair (runs the sim if asked)."""
+    rp, t0 = _robot_side(dance, simulate=simulate, progress=progress)
+    hm, beats = _align(np.asarray(dance.poses.positions_m, dtype=np.float64), dance.poses.fps,
+                       dance.analysis.beats_s, rp.positions_m, rp.fps, t0)
+    return MotionPair(song=song, seed=int(dance.seed), beats_s=np.asarray(beats, dtype=np.float64),
+                      human_m=hm, human_fps=float(dance.poses.fps), robot_m=np.asarray(rp.positions_m, np.float64),
+                      robot_fps=rp.fps, robot_source=rp.source)
+
+
+def load_dance_dir(path: Path, *, robot: str | None = None) -> MotionPair:
+    """Load ``poses.npz`` + ``choreography.json`` written by ``robodance play --out DIR``.
+
+    The robot side is the FK of the stored (limited) joint trajectory with the base
+    fixed in the stand pose (no simulation).
+    """
+    from robodance.eval.robot_fk import robot_poses_from_trajectory
+    from robodance.motion.pose import load_npz
+    from robodance.robot.profile import load_profile
+    from robodance.types import JointTrajectory
+
+    path = Path(path)
+    pz, cj = path / "poses.npz", path / "choreography.json"
+    if not pz.is_file() or not cj.is_file():
+        raise InputError(f"dance folder {path} must hold poses.npz and choreography.json "
+                         "(write one with 'robodance play SONG --out DIR')")
+    poses = load_npz(pz)
+    try:
+        chor = json.loads(cj.read_text())
+        beats = np.asarray(chor["beats_s"], dtype=np.float64)
+    except (ValueError, KeyError) as e:
+        raise InputError(f"{cj}: not a robodance choreography file ({e})") from None
+    robot_m = robot_fps = None
+    source = ""
+    if "positions_rad" in chor and "joint_names" in chor:
+        prof = load_profile(robot or chor.get("robot", "op3"))
+        times = chor.get("times_s") or [0.0]
+        traj = JointTrajectory(tuple(chor["joint_names"]), float(chor["rate_hz"]),
+                               np.asarray(chor["positions_rad"], dtype=np.float64), t0_s=float(times[0]))
+        rp = robot_poses_from_trajectory(traj, prof)
+        robot_m, robot_fps, source = np.asarray(rp.positions_m, np.float64), rp.fps, rp.source
+    hm, beats = _align(np.asarray(poses.positions_m, np.float64), poses.fps, beats, robot_m, robot_fps,
+                       float((chor.get("times_s") or [0.0])[0]))
+    return MotionPair(song=path.name, seed=int(chor.get("seed", 0)), beats_s=beats, human_m=hm,
+                      human_fps=float(poses.fps), robot_m=robot_m, robot_fps=robot_fps, robot_source=source)
+
+
+def random_options(options=None):
+    """Choreography options for the 'random segments' control: a uniform move choice.
+
+    The rule choreographer picks moves by a softmax over its scores; at a huge
+    temperature the choice is uniform over the library (beat alignment, seams and limits
+    unchanged), i.e. library segments chosen at random.
+    """
+    from robodance.choreography import ChoreographyOptions
+
+    base = options if options is not None else ChoreographyOptions()
+    return replace(base, temperature=1e9)
+
+
+def generate_pairs(songs: Sequence[str | Path], *, seeds: int, robot: str = "op3", simulate: bool = True,
+                   options=None, progress: Progress | None = None) -> list[MotionPair]:
+    """make_dance for every (song, seed) and the robot side of each."""
+    from robodance.pipeline import analyze_song, make_dance
+
+    pairs = []
+    for song in songs:
+        _, _, analysis = analyze_song(song, progress=progress)
+        for seed in range(seeds):
+            d = make_dance(song, robot=robot, seed=seed, options=options, analysis=analysis, progress=progress)
+            pairs.append(pair_from_dance(d, song=Path(str(song)).stem, simulate=simulate, progress=progress))
+    return pairs
+
+
+def evaluate_pairs(pairs: Sequence[MotionPair], *, variant: str, config: EvalConfig,
+                   shift_fraction: float | None = None) -> list[DanceEval]:
+    out = []
+    for p in pairs:
+        beats = p.beats_s if shift_fraction is None else shift_beats(p.beats_s, fraction=shift_fraction)
+        out.append(evaluate_dance(human_m=p.human_m, human_fps=p.human_fps, beats_s=beats, song=p.song,
+                                  seed=p.seed, robot_m=p.robot_m, robot_fps=p.robot_fps,
+                                  robot_source=p.robot_source, variant=variant, config=config))
+    return out
+
+
+def load_reference(paths=None, *, config: EvalConfig) -> ReferenceFeatures | None:
+    motions = load_reference_motions(paths)
+    if not motions:
+        log.warning("no reference motions found: FID and Div are not computed")
+        return None
+    return reference_features(motions, config=config)
+
+
+def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Sequence[Path] = (),
+             robot: str = "op3", simulate: bool = True, options=None, controls: Sequence[str] = (),
+             reference_paths=None, config: EvalConfig = EvalConfig(),
+             progress: Progress | None = None) -> tuple[EvalReport, list[MotionPair]]:
+    """Evaluate generated dances (``songs`` x ``seeds``) and/or saved ``dance_dirs``.
+
+    controls: any of "half_beat" (same dances, beats shifted by half a beat) and
+    "random" (library segments chosen at random; needs songs). Returns the report and
+    the pipeline's motion pairs (for plots).
+    """
+    bad = [c for c in controls if c not in VARIANTS[1:]]
+    if bad:
+        raise InputError(f"unknown control(s) {bad}; use {', '.join(VARIANTS[1:])}")
+    if not songs and not dance_dirs:
+        raise InputError("nothing to evaluate: give songs or --dance folders")
+    if seeds < 1:
+        raise InputError(f"--seeds must be >= 1, got {seeds}")
+    pairs = generate_pairs(songs, seeds=seeds, robot=robot, simulate=simulate, options=options,
+                           progress=progress) if songs else []
+    pairs += [load_dance_dir(Path(d)) for d in dance_dirs]
+    evals = evaluate_pairs(pairs, variant="pipeline", config=config)
+    notes = []
+    if "half_beat" in controls:
+        evals += evaluate_pairs(pairs, variant="half_beat", config=config, shift_fraction=0.5)
+        notes.append("half_beat: the pipeline's dances scored against the music's beats shifted by half a beat.")
+    if "random" in controls:
+        if not songs:
+            raise InputError("the 'random' control generates dances: give songs")
+        rp = generate_pairs(songs, seeds=seeds, robot=robot, simulate=simulate,
+                            options=random_options(options), progress=progress)
+        evals += evaluate_pairs(rp, variant="random", config=config)
+        notes.append("random: library moves chosen uniformly at random (choice temperature 1e9), "
+                     "still warped onto the beats.")
+    src = {p.robot_source for p in pairs if p.robot_m is not None}
+    if src:
+        notes.append("robot side from " + ", ".join(
+            {"sim": "MuJoCo simulation (FK of simulated qpos, free base)",
+             "trajectory": "FK of the commanded joint trajectory (base fixed, no physics)"}[s] for s in sorted(src)))
+    reference = load_reference(reference_paths, config=config)
+    return build_report(evals, reference=reference, config=config, notes=notes), pairs

@@ -1,0 +1,174 @@
+"""Evaluation pipeline above the metrics: per-dance/set evaluation, robot FK, report, CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from robodance.errors import InputError, SimulationError
+from robodance.eval import evaluate as E
+from robodance.eval import report as R
+from robodance.eval import robot_fk as K
+from tests.test_eval_metrics import REST, on_beat_motion, still
+
+PERIOD = 0.5
+BEATS = np.arange(0.5, 7.6, PERIOD) + 0.5 / 50.0
+
+
+def _dance(phase=0.0, amp=1.0):
+    m = on_beat_motion(fps=50.0, period_s=PERIOD, duration_s=8.0, phase_s=0.5 / 50.0 + phase)
+    return REST + amp * (m - REST)
+
+
+def _reference():
+    rng = np.random.default_rng(0)
+    motions = []
+    for k in range(6):
+        m = still(400)
+        t = np.arange(400) / 50.0
+        for j in range(m.shape[1]):
+            m[:, j, :] += 0.05 * rng.standard_normal(3) * np.sin(2 * np.pi * (0.5 + k * 0.3) * t)[:, None]
+        motions.append((f"ref{k}", m, 50.0))
+    return E.reference_features(motions, config=E.EvalConfig(clip_s=4.0))
+
+
+def test_evaluate_dance_human_and_robot():
+    ref = _reference()
+    cfg = E.EvalConfig(clip_s=4.0)
+    robot = 0.28 * _dance()                      # a robot-sized copy of the same motion
+    d = E.evaluate_dance(human_m=_dance(), human_fps=50.0, beats_s=BEATS, song="s", robot_m=robot,
+                         robot_fps=50.0, robot_source="trajectory", config=cfg)
+    assert d.human.bas_bailando > 0.94 and d.human.beat_hit.hit_rate == 1.0
+    # scaled back to human height, the robot copy has the same scale-free and scaled metrics
+    assert d.robot.bas_bailando == pytest.approx(d.human.bas_bailando, abs=1e-6)
+    assert d.ssim["mean"] > 0.99
+    late = E.evaluate_dance(human_m=_dance(phase=PERIOD / 2), human_fps=50.0, beats_s=BEATS, song="s", config=cfg)
+    assert late.human.bas_bailando < 0.05 and late.robot is None
+    rows = E.set_metrics([d, late], side="human", reference=ref, config=cfg)
+    assert rows["n_dances"] == 2
+    assert math.isfinite(rows["fid_k"]) and math.isfinite(rows["div_g"])
+    assert rows["multimodality"] > 0                  # two dances of song "s"
+    rrow = E.set_metrics([d], side="robot", reference=ref, config=cfg)
+    assert rrow["ssim_front"] > 0.99
+
+
+def test_reference_windows():
+    ref = _reference()
+    # 8 s clips, 4 s windows, 2 s hop: starts 0, 2, 4 -> 3 windows each
+    assert ref.n == 18 and ref.kinetic.shape == (18, 72) and ref.geometric.shape == (18, 32)
+    with pytest.raises(InputError):
+        E.reference_features([("tiny", still(2), 50.0)])
+
+
+def test_report_markdown_json_and_plots(tmp_path):
+    cfg = E.EvalConfig(clip_s=4.0)
+    ds = [E.evaluate_dance(human_m=_dance(amp=a), human_fps=50.0, beats_s=BEATS, song=f"song{k}", seed=0,
+                           robot_m=0.3 * _dance(amp=a), robot_fps=50.0, robot_source="trajectory", config=cfg)
+          for k, a in enumerate((1.0, 0.7))]
+    ds += [E.evaluate_dance(human_m=_dance(amp=1.0), human_fps=50.0, beats_s=BEATS + PERIOD / 2, song="song0",
+                            variant="half_beat", config=cfg)]
+    rep = R.build_report(ds, reference=_reference(), config=cfg, notes=["a note"])
+    md = R.to_markdown(rep)
+    assert "BAS (Bailando)" in md and "BAS (FACT)" in md and "NOT comparable" in md
+    assert "| pipeline | robot | 2 |" in md and "| half_beat | human | 1 |" in md
+    js = rep.to_json()
+    json.dumps(js)                                    # strictly serialisable (NaN -> None)
+    assert js["rows"]["pipeline"]["human"]["bas_bailando"] > 0.9
+    assert js["rows"]["half_beat"]["human"]["bas_bailando"] < 0.1
+    assert js["config"]["legacy"] is True
+    pytest.importorskip("matplotlib")
+    f1 = R.plot_beat_grid(tmp_path / "b.png", human_m=_dance(), human_fps=50.0, beats_s=BEATS,
+                          robot_m=_dance(), robot_fps=50.0, title="t", window_s=8.0)
+    f2 = R.plot_metrics_per_song(tmp_path / "m.png", rep)
+    for f in (f1, f2):
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    md_path, js_path = R.write_report(tmp_path, rep, figures=[f1, f2])
+    assert "![b](b.png)" in md_path.read_text()
+    assert json.loads(js_path.read_text())["reference_clips"]
+
+
+def test_robot_fk_stand_pose_both_robots():
+    from robodance.robot.profile import load_profile
+    from robodance.types import JointTrajectory
+
+    for name in ("op3", "sts_kit"):
+        prof = load_profile(name)
+        st = np.asarray(prof.stand_pose_rad)
+        tr = JointTrajectory(prof.joint_names, 50.0, np.repeat(st[None], 4, axis=0))
+        rp = K.robot_poses_from_trajectory(tr, prof)
+        p = rp.positions_m[0]
+        assert rp.positions_m.shape == (4, 19, 3)
+        h = K.standing_height_m(rp.positions_m)
+        assert 0.3 < h < 0.7                                  # a small humanoid
+        # left is +Y, head above chest above pelvis above knees above ankles, toes forward
+        idx = {n: i for i, n in enumerate(K.JOINT_NAMES)}
+        assert p[idx["l_hip"], 1] > 0 > p[idx["r_hip"], 1]
+        assert p[idx["head"], 2] > p[idx["chest"], 2] > p[idx["pelvis"], 2] > p[idx["l_knee"], 2] > p[idx["l_ankle"], 2]
+        assert p[idx["l_toe"], 0] > p[idx["l_ankle"], 0]
+        assert p[:, 2].min() == pytest.approx(0.0, abs=1e-6)
+        # bending the left knee moves the left ankle and nothing on the right
+        q = np.repeat(st[None], 2, axis=0)
+        q[1, prof.joint_names.index("l_knee")] += 0.5
+        rp2 = K.robot_poses_from_trajectory(JointTrajectory(prof.joint_names, 50.0, q), prof)
+        moved = np.linalg.norm(rp2.positions_m[1] - rp2.positions_m[0], axis=1) > 1e-4
+        assert moved[idx["l_ankle"]] and moved[idx["l_toe"]] and not moved[idx["r_ankle"]]
+
+
+def test_robot_fk_rejects_wrong_qpos(tmp_path):
+    from robodance.robot.profile import load_profile
+
+    with pytest.raises(SimulationError, match="qpos history"):
+        K.robot_poses_from_qpos(np.zeros((3, 2)), mjcf_path=load_profile("op3").mjcf_path(), fps=50.0)
+
+
+def test_scale_to_height():
+    s = K.scale_to_height(0.3 * REST[None], height_m=1.7)
+    assert K.standing_height_m(s) == pytest.approx(1.7)
+
+
+def _write_dance_dir(path, human, beats, robot_name="op3"):
+    from robodance.fileio import atomic_write_json, atomic_write_npz
+    from robodance.motion.skeleton import JOINT_NAMES, PARENTS
+    from robodance.robot.profile import load_profile
+
+    prof = load_profile(robot_name)
+    path.mkdir(parents=True)
+    atomic_write_npz(path / "poses.npz", positions_m=human.astype(np.float32), fps=np.float64(50.0),
+                     joint_names=np.array(JOINT_NAMES), parents=np.array(PARENTS, dtype=np.int64))
+    n = 100
+    q = np.repeat(np.asarray(prof.stand_pose_rad)[None], n, axis=0)
+    q[:, prof.joint_names.index("l_el")] += 0.3 * np.sin(np.arange(n) / 50.0 * 2 * np.pi)
+    atomic_write_json(path / "choreography.json", {
+        "robot": robot_name, "joint_names": list(prof.joint_names), "rate_hz": 50.0,
+        "times_s": list(np.arange(n) / 50.0), "positions_rad": q.tolist(), "beats_s": list(beats), "seed": 3})
+
+
+def test_cli_eval_on_saved_dances(tmp_path, capsys):
+    from robodance.cli import main
+
+    _write_dance_dir(tmp_path / "d1", _dance(), BEATS)
+    _write_dance_dir(tmp_path / "d2", _dance(amp=0.5), BEATS)
+    out = tmp_path / "out"
+    rc = main(["eval", "--dance", str(tmp_path / "d1"), "--dance", str(tmp_path / "d2"), "--out", str(out),
+               "--json", "--controls", "half_beat", "--clip-s", "4"])
+    assert rc == 0
+    js = json.loads(capsys.readouterr().out)
+    assert js["rows"]["pipeline"]["human"]["n_dances"] == 2
+    assert js["rows"]["pipeline"]["human"]["bas_bailando"] > js["rows"]["half_beat"]["human"]["bas_bailando"]
+    assert js["dances"][0]["seed"] == 3 and js["dances"][0]["robot_source"] == "trajectory"
+    assert (out / "report.md").is_file() and (out / "report.json").is_file()
+
+
+def test_cli_eval_errors(tmp_path, capsys):
+    from robodance.cli import main
+
+    assert main(["eval"]) != 0
+    assert "nothing to evaluate" in capsys.readouterr().err
+    assert main(["eval", str(tmp_path / "missing.wav")]) != 0
+    assert "does not exist" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["eval", "--dance", str(tmp_path / "empty")]) != 0
+    assert "poses.npz" in capsys.readouterr().err
