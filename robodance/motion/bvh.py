@@ -108,7 +108,7 @@ def parse_bvh(text: str, *, source: str = "<bvh>") -> BvhClip:
     def fail(msg: str, ln: int):
         raise MotionError(f"{source}, line {ln}: {msg}")
 
-    def number(ln_hint: int) -> float:
+    def number() -> float:
         tok, ln = expect("a number")
         try:
             return float(tok)
@@ -130,7 +130,7 @@ def parse_bvh(text: str, *, source: str = "<bvh>") -> BvhClip:
             if tok == "}":
                 break
             if key == "OFFSET":
-                offset = (number(ln), number(ln), number(ln))
+                offset = (number(), number(), number())
             elif key == "CHANNELS":
                 if is_end:
                     fail("an End Site cannot have CHANNELS", ln)

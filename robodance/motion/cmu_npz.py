@@ -8,10 +8,12 @@ origins of the AMP humanoid (IsaacGymEnvs ``amp_humanoid.xml``): pelvis, torso
 (lower chest), head (base of the skull), upper/lower arm (shoulder/elbow), hand
 (wrist), thigh/shin/foot (hip/knee/ankle).
 
-Mapping: pelvis = midpoint of the thighs, chest = midpoint of the upper arms,
-neck / head centre / nose and the toes are rigid points in the head and foot frames
-(global rotations chained from the local ones), placed after the AMP humanoid's head
-sphere (centre 0.175 m above the head body's origin... approximately) and foot box.
+Mapping: pelvis = midpoint of the thighs, chest = midpoint of the upper arms; the
+neck, head centre, nose and toes are rigid points in the head and foot frames (global
+rotations chained from the local ones, G_j = G_parent L_j), placed from the AMP
+humanoid's geometry as we read it (head sphere centre ~0.175 m above the head body's
+origin, foot box ~0.13 m ahead of and ~0.045 m below the ankle); these offsets are
+approximate, the joints that carry the motion are the file's own positions.
 """
 
 from __future__ import annotations
