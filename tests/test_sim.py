@@ -31,15 +31,16 @@ def _pose(profile, **deg):
 
 
 def test_standing_still_passes_every_check(profile):
-    res = simulate(hold(profile, duration_s=5.0, rate_hz=RATE_HZ), profile, settle_s=0.5)
+    """10 s in the profile's stand pose on a free base, no support: every check PASSes."""
+    res = simulate(hold(profile, duration_s=10.0, rate_hz=RATE_HZ), profile, settle_s=0.5)
     bad = [(c.name, c.status, c.value, c.detail) for c in res.checks if c.status != "PASS"]
     assert not bad, bad
     assert res.verdict == "PASS"
     names = {c.name for c in res.checks}
     assert {"fall", "tilt_max_deg", "self_collision", "joint_limit", "torque_saturation", "tracking_rms_rad",
             "tracking_max_rad", "foot_slip_m", "com_margin_m"} <= names
-    assert res.joint_positions_rad.shape == (500, profile.n_joints)
-    assert res.qpos.shape[0] == res.n_preroll + 500 == res.state_times_s.shape[0]
+    assert res.joint_positions_rad.shape == (1000, profile.n_joints)
+    assert res.qpos.shape[0] == res.n_preroll + 1000 == res.state_times_s.shape[0]
     assert res.torso_height_m.shape == res.torso_tilt_rad.shape == (res.qpos.shape[0],)
     # the torso stays at its stand height and the CoM well inside the feet
     assert abs(res.torso_height_m[-1] - res.stand_height_m) < 0.01
@@ -162,3 +163,18 @@ def test_support_margin_geometry():
     pt = np.zeros((1, 2, 2))
     assert math.isclose(support_margin(pt, np.array([[True, False]]), np.array([[3.0, 4.0]]))[0], -5.0)
     assert support_margin(pt, np.zeros((1, 2), bool), np.array([[0.0, 0.0]]))[0] == -np.inf
+
+
+def test_support_margin_matches_scipy_hull():
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-0.1, 0.1, (200, 8, 2))
+    ok = rng.uniform(size=(200, 8)) > 0.25
+    ok[:, :3] = True
+    com = rng.uniform(-0.12, 0.12, (200, 2))
+    got = support_margin(pts, ok, com)
+    for k in range(200):
+        hull = ConvexHull(pts[k][ok[k]])
+        want = np.min(-(hull.equations[:, :2] @ com[k] + hull.equations[:, 2]))
+        assert math.isclose(got[k], want, abs_tol=1e-9), k

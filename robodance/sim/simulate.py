@@ -268,29 +268,33 @@ def support_margin(points_xy: np.ndarray, valid: np.ndarray, com_xy: np.ndarray)
     k_total = points_xy.shape[0]
     out = np.full(k_total, -np.inf)
     p_n = points_xy.shape[1]
-    ii, jj = np.array([(i, j) for i in range(p_n) for j in range(p_n) if i != j]).T
+    if p_n == 0:
+        return out
+    pairs = [(i, j) for i in range(p_n) for j in range(i + 1, p_n)]
+    ii, jj = (np.array(pairs, dtype=int).T if pairs else (np.zeros(0, int), np.zeros(0, int)))
     chunk = max(16, int(4e6 // max(1, len(ii) * p_n)))
     for lo in range(0, k_total, chunk):
         sl = slice(lo, min(k_total, lo + chunk))
         pts, ok, c = points_xy[sl], valid[sl], com_xy[sl]
-        a, b = pts[:, ii], pts[:, jj]                              # (k, E, 2)
+        a, b = pts[:, ii], pts[:, jj]                              # (k, E, 2) unordered pairs
         e = b - a
         elen = np.hypot(e[..., 0], e[..., 1])
-        # side of every point relative to each ordered edge (k, E, P)
+        # side of every point relative to each edge line (k, E, P)
         rel = pts[:, None, :, :] - a[:, :, None, :]
         cross = e[..., None, 0] * rel[..., 1] - e[..., None, 1] * rel[..., 0]
         tol = 1e-9 + 1e-6 * elen[..., None]
-        left = (cross >= -tol) | ~ok[:, None, :]
-        edge_ok = ok[:, ii] & ok[:, jj] & (elen > 1e-6) & left.all(axis=2)
-        # strictly 2-D hull: some point strictly left of the edge
-        strict = ((cross > tol) & ok[:, None, :]).any(axis=2)
-        edge_ok &= strict
+        okp = ok[:, None, :]
+        all_left = ((cross >= -tol) | ~okp).all(axis=2)
+        all_right = ((cross <= tol) | ~okp).all(axis=2)
+        some_off = ((np.abs(cross) > tol) & okp).any(axis=2)     # not every point on the line
+        base = ok[:, ii] & ok[:, jj] & (elen > 1e-6) & some_off
+        edge_ok = base & (all_left | all_right)
+        sign = np.where(all_left, 1.0, -1.0)
         cc = c[:, None, :] - a
-        dist = (e[..., 0] * cc[..., 1] - e[..., 1] * cc[..., 0]) / np.where(elen > 0, elen, 1.0)
+        dist = sign * (e[..., 0] * cc[..., 1] - e[..., 1] * cc[..., 0]) / np.where(elen > 0, elen, 1.0)
         dist = np.where(edge_ok, dist, np.inf)
-        m = dist.min(axis=1)
         has_hull = edge_ok.any(axis=1)
-        res = np.where(has_hull, m, -np.inf)
+        res = np.where(has_hull, dist.min(axis=1) if dist.shape[1] else np.inf, -np.inf)
         # degenerate supports: a point or a segment (collinear points)
         for r in np.flatnonzero(~has_hull & ok.any(axis=1)):
             q = pts[r][ok[r]]
