@@ -803,6 +803,7 @@ class EmulatedSerial:
         self.is_open = True
         self.poll_step_s = poll_step_s
         self.bytes_written = 0
+        self.tx_log: list[bytes] = []        # every write, as sent (bounded; for tests)
 
     def _check(self) -> None:
         import serial
@@ -819,6 +820,8 @@ class EmulatedSerial:
         data = bytes(data)
         self.bus.host_write(data)
         self.bytes_written += len(data)
+        if len(self.tx_log) < 10000:
+            self.tx_log.append(data)
         return len(data)
 
     def read(self, size: int = 1) -> bytes:

@@ -288,6 +288,7 @@ class LiveResult:
     stop_t_s: float | None = None            # run clock time of the first stop command
     detect_t_s: float | None = None          # run clock time the fault was detected
     torque: str = ""                         # what was done with torque at the end
+    t0_clock_s: float = 0.0                  # clock time of run time 0 (the times above are relative to it)
     warnings: tuple[str, ...] = ()
     period_jitter_s: dict = field(default_factory=dict)
 
@@ -645,6 +646,9 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
         except HardwareError as e:
             run.detect_t = run.now()
             reason, message, code = "hardware_error", str(e), EXIT_HARDWARE
+        if reason != "completed" and runlog is not None:
+            runlog.fault(t_s=run.detect_t if run.detect_t is not None else run.now(), tick=run.tick_index,
+                         kind=reason, message=message)
         torque = "unknown (port lost)"
         if not run.port_dead:
             try:
@@ -661,7 +665,7 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
                       f"within {armed} ms" if armed else "unknown: the port is gone; the servos keep their last goal")
         jit = _jitter(run.tick_starts, run.dt)
         result = LiveResult(code, reason, message, run.tick_index, run.dance_ticks, run.missed, run.stop_t,
-                            run.detect_t, torque, tuple(warnings), jit)
+                            run.detect_t, torque, tuple(warnings), jit, run.t_run0)
         return result
     finally:
         try:
@@ -673,7 +677,8 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
                                       "message": result.message, "ticks": result.ticks,
                                       "dance_ticks": result.dance_ticks, "missed_deadlines": result.missed_deadlines,
                                       "stop_t_s": result.stop_t_s, "detect_t_s": result.detect_t_s,
-                                      "torque": result.torque, "period_jitter_s": result.period_jitter_s}
+                                      "torque": result.torque, "period_jitter_s": result.period_jitter_s,
+                                      "t0_clock_s": result.t0_clock_s}
                 else:
                     runlog.summary = {"exit_code": EXIT_HARDWARE, "reason": "setup_failed",
                                       "message": "the run ended before or while starting (see the error)"}
