@@ -664,8 +664,10 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
             torque = ("unknown: the port is gone; X-series servos stop on their bus watchdog "
                       f"within {armed} ms" if armed else "unknown: the port is gone; the servos keep their last goal")
         jit = _jitter(run.tick_starts, run.dt)
-        result = LiveResult(code, reason, message, run.tick_index, run.dance_ticks, run.missed, run.stop_t,
-                            run.detect_t, torque, tuple(warnings), jit, run.t_run0)
+        result = LiveResult(exit_code=code, reason=reason, message=message, ticks=run.tick_index,
+                            dance_ticks=run.dance_ticks, missed_deadlines=run.missed, stop_t_s=run.stop_t,
+                            detect_t_s=run.detect_t, torque=torque, t0_clock_s=run.t_run0,
+                            warnings=tuple(warnings), period_jitter_s=jit)
         return result
     finally:
         try:

@@ -1,0 +1,283 @@
+"""The whole live path (play_on_port) over the in-process emulated bus, both robots, the
+other protocols, and every fault ending in the safe stop within two control periods
+with the right exit code and a whole run log / calibration file."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from robodance.cli_hardware import play_on_port
+from robodance.hardware import calibration
+from robodance.hardware.audio_out import ClockPlayer
+from robodance.hardware.clock import VirtualClock
+from robodance.hardware.emulator import EmulatedBus, EmulatedSerial, Fault
+from robodance.robot.profile import load_profile, parse_profile
+from robodance.types import JointTrajectory
+
+RATE = 100.0
+
+
+@pytest.fixture(autouse=True)
+def _calibration_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROBODANCE_CALIBRATION_DIR", str(tmp_path / "cal"))
+
+
+def wave(profile, *, seconds=2.0, rate=RATE, amp_rad=0.15, freq_hz=0.5):
+    """A smooth dance around the stand pose, inside the limits."""
+    t = np.arange(int(seconds * rate)) / rate
+    lo = np.array([j.min_rad for j in profile.joints])
+    hi = np.array([j.max_rad for j in profile.joints])
+    phase = np.linspace(0, math.pi, profile.n_joints)
+    pos = np.array(profile.stand_pose_rad)[None] + amp_rad * np.sin(2 * math.pi * freq_hz * t[:, None] + phase[None])
+    return JointTrajectory(profile.joint_names, rate, np.clip(pos, lo + 0.01, hi - 0.01))
+
+
+class Rig:
+    """An emulated robot on a virtual clock, and a play_on_port call against it."""
+
+    def __init__(self, profile, *, faults="", pose_rad=None, tmp_path=None):
+        self.profile = profile
+        self.clock = VirtualClock()
+        self.emu = EmulatedBus.from_profile(profile, clock=self.clock, faults=Fault.parse(faults), pose_rad=pose_rad)
+        self.ser = EmulatedSerial(self.emu)
+        self.log_path = str(tmp_path / "run.json") if tmp_path is not None else None
+
+    def play(self, trajectory, *, stop_flag=None, **args):
+        a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=True, log=self.log_path,
+                            robot=self.profile.name, calibration=None)
+        for k, v in args.items():
+            setattr(a, k, v)
+        dance = SimpleNamespace(trajectory=trajectory, profile=self.profile, audio_path=None)
+        return play_on_port(a, dance, serial_factory=lambda *x: self.ser, clock=self.clock,
+                            player=ClockPlayer(self.clock), stop_flag=stop_flag)
+
+    def runlog(self):
+        with open(self.log_path) as f:
+            return json.load(f)
+
+
+def present_joint(rig):
+    from robodance.hardware.joint_map import JointMap
+
+    jm = JointMap.from_profile(rig.profile)
+    ticks = np.array([rig.emu.servo(j.servo_id).present for j in rig.profile.joints])
+    return jm.from_ticks(np.rint(ticks).astype(int))
+
+
+@pytest.mark.parametrize("robot", ["op3", "sts_kit"])
+def test_play_on_port_dances_and_holds(robot, tmp_path):
+    p = load_profile(robot)
+    start = np.clip(np.array(p.stand_pose_rad) + 0.3, [j.min_rad for j in p.joints], [j.max_rad for j in p.joints])
+    rig = Rig(p, pose_rad=start, tmp_path=tmp_path)
+    traj = wave(p)
+    assert rig.play(traj) == 0
+    log = rig.runlog()
+    s = log["summary"]
+    assert s["reason"] == "completed" and s["exit_code"] == 0 and s["missed_deadlines"] == 0
+    assert s["dance_ticks"] >= traj.n_frames
+    # streaming settings reached the servos
+    for j in p.joints:
+        sv = rig.emu.servo(j.servo_id)
+        assert sv.mem[sv.model.reg("return_delay").addr] == 0 and sv.torque       # on_stop = hold
+    # the ramp started from where the robot stood, not from frame 0
+    cmd = np.array(log["ticks"]["commanded_rad"], dtype=float)
+    phase = np.array(log["ticks"]["phase"])
+    assert np.max(np.abs(cmd[0] - start)) < 0.05
+    # commands respect the velocity limit; the servos tracked them
+    vmax = np.array([j.max_velocity_rad_s for j in p.joints])
+    assert np.all(np.abs(np.diff(cmd, axis=0)) <= vmax * (1 / RATE) + 1e-9)
+    pres = np.array([[np.nan if v is None else v for v in r] for r in log["ticks"]["present_rad"]])
+    dance = phase == 1
+    err = np.abs(pres[1:][dance[1:]] - cmd[:-1][dance[1:]])
+    assert np.nanmax(err) < math.radians(2.0)
+    np.testing.assert_allclose(present_joint(rig), traj.positions_rad[-1], atol=math.radians(0.5))
+    # an X-series watchdog was armed during the run and disarmed for the hold
+    if robot == "op3":
+        assert all(rig.emu.servo(j.servo_id).mem[98] == 0 for j in p.joints)
+        assert not any(rig.emu.servo(j.servo_id).watchdog_tripped for j in p.joints)
+
+
+def _run_with_fault(spec, tmp_path, robot="op3", **kw):
+    p = load_profile(robot)
+    rig = Rig(p, faults=spec, tmp_path=tmp_path)
+    cal_path = calibration.default_path(p.name)
+    cal_path.parent.mkdir(parents=True)
+    calibration.save(cal_path, p, {j.name: 0.0 for j in p.joints})
+    cal_before = cal_path.read_bytes()
+    code = rig.play(wave(p, seconds=4.0), **kw)
+    assert cal_path.read_bytes() == cal_before
+    calibration.load(cal_path, p)
+    return rig, code
+
+
+def _assert_log_whole(rig):
+    d = rig.runlog()                                    # valid JSON
+    n = len(d["ticks"]["t_s"])
+    for k in ("phase", "song_s", "late_s", "commanded_rad", "present_rad"):
+        assert len(d["ticks"][k]) == n
+    assert all(len(r) == len(d["meta"]["joints"]) for r in d["ticks"]["commanded_rad"])
+    leftovers = [f for f in os.listdir(os.path.dirname(rig.log_path)) if f.endswith(".tmp")]
+    assert not leftovers
+    return d
+
+
+FAULTS = [
+    ("silent:id=5,after_writes=200", 3, "servo_silent", "servo 5 (r_el) stopped answering"),
+    ("drop:id=3,after_writes=200,count=2", 3, "servo_silent", "servo 3 (r_sho_roll) stopped answering"),
+    ("corrupt:id=12,after_writes=200", 3, "servo_silent", "servo 12 (l_hip_pitch) stopped answering"),
+    ("alert:id=4,after_writes=200,error=overload", 3, "hardware_error", "servo 4 (l_sho_roll) reports overload"),
+    ("alert:id=14,after_writes=200,error=overheat", 3, "hardware_error", "overheating"),
+    ("alert:id=9,after_writes=200,error=voltage", 3, "hardware_error", "input voltage"),
+    ("vanish:after_writes=200", 3, "port_lost", "failed or disappeared"),
+]
+
+
+@pytest.mark.parametrize("spec,code,reason,text", FAULTS, ids=[f[0].split(":")[0] + "-" + f[2] for f in FAULTS])
+def test_fault_ends_in_safe_stop_within_two_periods(spec, code, reason, text, tmp_path, capsys):
+    rig, exit_code = _run_with_fault(spec, tmp_path)
+    assert exit_code == code
+    err = capsys.readouterr().err
+    assert text in err and err.count("dance stopped") == 1
+    d = _assert_log_whole(rig)
+    s = d["summary"]
+    assert s["reason"] == reason
+    fault = rig.emu.faults[0]
+    assert fault.fired_at_s is not None
+    fired = rig.emu.t0_s + fault.fired_at_s
+    t0 = s["t0_clock_s"]
+    if reason == "port_lost":
+        assert t0 + s["detect_t_s"] - fired <= 2 / RATE + 1e-9
+        assert "bus watchdog" in s["torque"]
+    else:
+        assert t0 + s["stop_t_s"] - fired <= 2 / RATE + 1e-9
+        phase = np.array(d["ticks"]["phase"])
+        assert (phase == 2).any() and s["torque"].startswith("holding")
+        # the stop decelerated within the limits: no jump in the commands
+        cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)
+        vmax = np.array([j.max_velocity_rad_s for j in rig.profile.joints])
+        assert np.all(np.abs(np.diff(cmd, axis=0)) <= vmax / RATE + 1e-9)
+    assert d["faults"][-1]["kind"] == reason
+
+
+def test_a_single_dropped_reply_is_tolerated_and_logged(tmp_path):
+    rig, code = _run_with_fault("drop:id=3,after_writes=200,count=1", tmp_path)
+    assert code == 0
+    d = _assert_log_whole(rig)
+    assert [f["kind"] for f in d["faults"]] == ["missed_reply"] and d["faults"][0]["servo_id"] == 3
+
+
+class _FlagAt:
+    def __init__(self, clock, t_s, signum):
+        self.clock, self.t_s, self.signum = clock, t_s, signum
+
+    def is_set(self):
+        return self.clock.now_s() >= self.t_s
+
+
+@pytest.mark.parametrize("signum,code", [(2, 130), (15, 143)])
+def test_signal_stops_within_two_periods(signum, code, tmp_path):
+    p = load_profile("sts_kit")
+    rig = Rig(p, tmp_path=tmp_path)
+    flag = _FlagAt(rig.clock, 3.0, signum)
+    assert rig.play(wave(p, seconds=4.0), stop_flag=flag) == code
+    s = _assert_log_whole(rig)["summary"]
+    assert s["reason"] == ("interrupted" if signum == 2 else "terminated")
+    assert s["t0_clock_s"] + s["stop_t_s"] - 3.0 <= 2 / RATE + 1e-9
+
+
+def test_clamp_bound_stops_the_dance(tmp_path, capsys):
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    traj = wave(p, seconds=3.0)
+    pos = traj.positions_rad.copy()
+    k = p.joint_names.index("l_el")
+    pos[150:, k] += math.radians(30.0)                   # a jump the clamp would have to flatten
+    bad = JointTrajectory(p.joint_names, RATE, pos)
+    assert rig.play(bad) == 1
+    d = _assert_log_whole(rig)
+    assert d["summary"]["reason"] == "clamp_bound"
+    assert "l_el" in capsys.readouterr().err
+    # nothing beyond the bound was sent
+    cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)
+    assert np.all(np.abs(np.diff(cmd[:, k])) <= p.joint("l_el").max_velocity_rad_s / RATE + 1e-9)
+
+
+def test_missing_and_unexpected_ids_are_named(tmp_path, capsys):
+    p = load_profile("op3")
+    rig = Rig(p, faults="silent:id=7;silent:id=8", tmp_path=tmp_path)
+    assert rig.play(wave(p)) == 3
+    err = capsys.readouterr().err
+    assert "servos 8 (l_hip_yaw), 7 (r_hip_yaw) did not answer" in err or "7 (r_hip_yaw)" in err
+    assert "found IDs 1-6, 9-20" in err
+    assert rig.runlog()["summary"]["reason"] == "setup_failed"
+    assert not any(rig.emu.servo(j.servo_id).torque for j in p.joints)    # nothing moved
+
+
+def test_start_outside_the_limits_is_refused(tmp_path, capsys):
+    p = load_profile("sts_kit")
+    pose = np.array(p.stand_pose_rad)
+    k = p.joint_names.index("l_knee")
+    pose[k] = p.joint("l_knee").max_rad + math.radians(10)
+    rig = Rig(p, pose_rad=pose, tmp_path=tmp_path)
+    assert rig.play(wave(p)) == 3
+    assert "l_knee" in capsys.readouterr().err
+    assert not any(rig.emu.servo(j.servo_id).torque for j in p.joints)
+
+
+def _adhoc(models_ids, kind, protocol, on_stop="hold", extra_bus=None):
+    joints = []
+    names = ["head_pan", "head_tilt", "l_el", "r_el"]
+    for (model, sid), name in zip(models_ids, names):
+        joints.append({"name": name, "group": "arms", "id": sid, "model": model, "min_deg": -60, "max_deg": 60,
+                       "stand_deg": 5, "max_velocity_rad_s": 3.0, "max_acceleration_rad_s2": 20.0})
+    return parse_profile({"robot": {"name": "adhoc", "mjcf": "x.xml", "on_stop": on_stop},
+                          "bus": {"kind": kind, "protocol": protocol, "baud": 1_000_000, **(extra_bus or {})},
+                          "joints": joints})
+
+
+@pytest.mark.parametrize("models,kind,protocol", [
+    ([("MX-28", 1), ("MX-28", 2), ("MX-28", 3)], "dynamixel", 1.0),
+    ([("AX-12A", 1), ("AX-12A", 2), ("MX-28", 3)], "dynamixel", 1.0),
+    ([("XL330-M288", 1), ("XL430-W250", 2), ("XL330-M077", 3)], "dynamixel", 2.0),
+    ([("SCS0009", 1), ("SCS0009", 2)], "feetech", 1),
+])
+def test_other_protocols_and_models_dance(models, kind, protocol, tmp_path):
+    p = _adhoc(models, kind, protocol)
+    rig = Rig(p, tmp_path=tmp_path)
+    traj = wave(p, seconds=1.5)
+    assert rig.play(traj) == 0
+    np.testing.assert_allclose(present_joint(rig), traj.positions_rad[-1], atol=math.radians(1.0))
+
+
+def test_on_stop_sit_and_torque_off(tmp_path):
+    p = _adhoc([("XM430-W350", 1), ("XM430-W350", 2)], "dynamixel", 2.0, on_stop="sit",
+               extra_bus={"sit_pose_deg": {"head_pan": -20, "head_tilt": 30}})
+    rig = Rig(p, tmp_path=tmp_path)
+    assert rig.play(wave(p, seconds=1.0)) == 0
+    np.testing.assert_allclose(present_joint(rig), np.radians([-20, 30]), atol=math.radians(0.5))
+    assert not any(s.torque for s in rig.emu.servos.values())
+    q = _adhoc([("STS3215", 1), ("STS3215", 2)], "feetech", 0, on_stop="torque_off")
+    rig = Rig(q, faults="silent:id=2,after_writes=120", tmp_path=tmp_path)
+    assert rig.play(wave(q, seconds=2.0)) == 3
+    assert not rig.emu.servo(1).torque
+
+
+def test_calibration_is_applied(tmp_path):
+    p = load_profile("sts_kit")
+    cal = {j.name: 0.0 for j in p.joints}
+    cal["l_knee"] = math.radians(4.0)
+    path = calibration.default_path(p.name)
+    path.parent.mkdir(parents=True)
+    calibration.save(path, p, cal)
+    rig = Rig(p, tmp_path=tmp_path)
+    traj = wave(p, seconds=1.0)
+    assert rig.play(traj) == 0
+    sv = rig.emu.servo(p.joint("l_knee").servo_id)
+    expected_ticks = 2048 + (traj.positions_rad[-1][p.joint_names.index("l_knee")] + math.radians(4.0)) * 4096 / (2 * math.pi)
+    assert abs(sv.present - expected_ticks) <= 1.0
