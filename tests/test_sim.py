@@ -51,10 +51,8 @@ def test_standing_still_passes_every_check(profile):
 def test_arm_dance_keeps_the_robot_standing(profile):
     traj = arm_dance(profile, duration_s=8.0, rate_hz=RATE_HZ, tempo_bpm=120.0)
     res = simulate(traj, profile, settle_s=0.5)
-    for name in ("fall", "tilt_max_deg", "self_collision", "joint_limit", "foot_slip_m", "com_margin_m",
-                 "torque_saturation"):
-        assert res.check(name).status == "PASS", res.check(name)
-    assert res.check("tracking_rms_rad").status != "FAIL"
+    bad = [(c.name, c.status, c.value, c.detail) for c in res.checks if c.status != "PASS"]
+    assert not bad, bad       # the demo dance is feasible: even safe_command leaves it alone
     # the arms really moved
     j = profile.joint_names.index("l_sho_pitch")
     assert np.ptp(res.joint_positions_rad[:, j]) > 0.3
