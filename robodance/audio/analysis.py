@@ -30,6 +30,8 @@ ANALYSIS_N_FFT = 2048
 N_MELS = 128
 N_MFCC = 13
 MEL_FMAX_HZ = 11025.0
+#: Upper edge of the "bass" spectrum used for the downbeat's bass chroma, Hz.
+BASS_MAX_HZ = 300.0
 #: Floor of the log-mel spectrogram below its maximum, dB.
 TOP_DB = 80.0
 
@@ -47,6 +49,12 @@ def spectral_flux(magnitude: np.ndarray) -> np.ndarray:
     sf = np.zeros(magnitude.shape[1], dtype=np.float64)
     sf[1:] = np.sum(np.diff(e, axis=1) ** 2, axis=0)
     return sf.astype(np.float32)
+
+
+def _frame_max_normalise(x: np.ndarray) -> np.ndarray:
+    """Scale each column to max 1 (all-zero columns stay 0), like librosa's chroma norm=inf."""
+    m = x.max(axis=0, keepdims=True)
+    return np.where(m > 1e-12, x / np.where(m > 1e-12, m, 1.0), 0.0)
 
 
 def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
@@ -83,13 +91,23 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
     flux = np.maximum(np.diff(mel_db, axis=1, prepend=mel_db[:, :1]), 0.0).mean(axis=0)
     rms = librosa.feature.rms(S=mag, frame_length=ANALYSIS_N_FFT)[0]
     mfcc = librosa.feature.mfcc(S=mel_db, n_mfcc=N_MFCC)
-    chroma = librosa.feature.chroma_stft(S=power, sr=sr, n_fft=ANALYSIS_N_FFT)
+    # Chroma (seed 002 §2.1 "note chromaticity"): one tuning estimate, one filter bank
+    # for the full spectrum and for the bass spectrum (downbeats).
+    tuning = float(librosa.estimate_tuning(S=mag, sr=sr, n_fft=ANALYSIS_N_FFT))
+    chroma_fb = librosa.filters.chroma(sr=sr, n_fft=ANALYSIS_N_FFT, tuning=tuning)
+    chroma = _frame_max_normalise(chroma_fb @ power)
+    n_bass = int(np.searchsorted(librosa.fft_frequencies(sr=sr, n_fft=ANALYSIS_N_FFT), BASS_MAX_HZ, side="right"))
+    bass_power = power[:n_bass]
+    bass_chroma = _frame_max_normalise(chroma_fb[:, :n_bass] @ bass_power)
+    # Frames without bass (less than 1 % of the frame's energy below BASS_MAX_HZ) get no bass chroma.
+    has_bass = bass_power.sum(axis=0) > 0.01 * np.maximum(power.sum(axis=0), 1e-20)
+    bass_chroma = bass_chroma * has_bass[None, :]
 
     result = bt.track_beats(onset_all, onset_low, rms, frame_rate_hz=frame_rate_hz)
     beat_frames = result.beat_frames
     if beat_frames.size:
         db_idx, beats_per_bar = bt.estimate_downbeats(
-            beat_frames, onset_low=onset_low, onset_all=onset_all, chroma=chroma
+            beat_frames, bass_chroma=bass_chroma, onset_low=onset_low
         )
     else:
         db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4

@@ -29,9 +29,9 @@ The pipeline, called by :func:`robodance.audio.analysis.analyze`:
    beat when the onsets follow it at 1/3. Otherwise the path and the path
    shifted by half a beat are compared on a beat salience that counts the low
    band twice (bass and kick mark the beat in most dance music).
-5. **Downbeats** (:func:`estimate_downbeats`): beat-synchronous low-band onset
-   and harmonic (chroma) change; the meter (3 or 4 beats per bar) is the lag of
-   the larger autocorrelation of that sequence (lags 3+6 against 4+8), the bar
+5. **Downbeats** (:func:`estimate_downbeats`): beat-synchronous bass-harmony
+   (bass chroma) change; the meter (3 or 4 beats per bar) is the lag of the
+   larger autocorrelation of that sequence (lags 3+6 against 4+8), the bar
    phase is the beat position with the largest mean accent.
 6. **No beat**: when the tempogram's periodicity is not significantly above
    what white noise gives (noise, whale song, free-time or strongly rubato
@@ -297,6 +297,23 @@ def drop_quiet_beats(beat_frames: np.ndarray, rms: np.ndarray, *, quiet_db: floa
     return beat_frames[level_db > -quiet_db]
 
 
+def trim_weak_ends(beat_frames: np.ndarray, onset: np.ndarray, *, ratio: float = 0.5) -> np.ndarray:
+    """Drop leading and trailing beats whose onset is below ``ratio`` x the RMS beat onset.
+
+    The DP path runs on through a fade-out or a ringing last chord; a beat with
+    no onset at either end of the song is not heard as a beat. (librosa's
+    beat_track trims the same way, with a smoothed envelope.)
+    """
+    if beat_frames.size < 3:
+        return beat_frames
+    v = _peak_near(onset, beat_frames)
+    thr = ratio * float(np.sqrt(np.mean(v ** 2)))
+    strong = np.flatnonzero(v >= thr)
+    if strong.size == 0:
+        return beat_frames[:0]
+    return beat_frames[strong[0]:strong[-1] + 1]
+
+
 def track_beats(
     onset_all: np.ndarray,
     onset_low: np.ndarray,
@@ -317,6 +334,7 @@ def track_beats(
     frames = dp_beats(onset_all, period_frames=period)
     salience = onset_all + LOW_BAND_WEIGHT * onset_low
     frames, correction = choose_phase(frames, onset=onset_all, salience=salience)
+    frames = trim_weak_ends(frames, onset_all)
     frames = drop_quiet_beats(frames, rms)
     return BeatResult(beat_frames=frames, tempo=tempo, phase_correction=correction)
 
@@ -324,19 +342,25 @@ def track_beats(
 def estimate_downbeats(
     beat_frames: np.ndarray,
     *,
+    bass_chroma: np.ndarray,
     onset_low: np.ndarray,
-    onset_all: np.ndarray,
-    chroma: np.ndarray,
 ) -> tuple[np.ndarray, int]:
-    """Choose meter (3 or 4 beats per bar) and bar phase from beat-synchronous accents.
+    """Choose meter (3 or 4 beats per bar) and bar phase from bass harmony changes.
 
-    beat_frames: (B,) int beat frames. onset_low, onset_all: (F,) envelopes.
-    chroma: (12, F) chroma. The accent of beat i is z(low-band onset at i) +
-    z(all-band onset at i) + z(chroma change into beat segment i) (harmonic
-    change happens at bar lines; bass and kick stress the "one"). Meter: the
-    larger of ac(3)+ac(6) and ac(4)+ac(8), the autocorrelation of the accent
-    sequence. Phase: the position k in the bar whose beats have the largest
-    mean accent. Returns ``(downbeat_indices into beat_frames, beats_per_bar)``.
+    beat_frames: (B,) int beat frames. bass_chroma: (12, F) chroma of the
+    spectrum below ~300 Hz (per-frame normalised; all-zero in frames without
+    bass). onset_low: (F,) low-band onset.
+
+    Harmony tends to change at bar lines, and the bass states the new chord on
+    the "one" (cf. M. Goto, "An audio-based real-time beat tracking system for
+    music with or without drum-sounds", J. New Music Res. 2001, which uses
+    chord changes for the bar level). The accent of beat i is the cosine
+    distance between the mean bass chroma of beat segment i and of segment i-1
+    (z-scored), plus 0.05 x the z-scored low-band onset at the beat as a tie
+    breaker for music without pitched bass. Meter: the larger of ac(3)+ac(6)
+    and ac(4)+ac(8), the autocorrelation of the accent sequence. Phase: the
+    position k in the bar whose beats have the largest mean accent.
+    Returns ``(downbeat indices into beat_frames, beats_per_bar)``.
     """
     b = np.asarray(beat_frames, dtype=np.int64)
     if b.size < 8:
@@ -346,13 +370,21 @@ def estimate_downbeats(
         s = x.std()
         return (x - x.mean()) / s if s > 0 else np.zeros_like(x)
 
-    low = _peak_near(onset_low, b)
-    allb = _peak_near(onset_all, b)
-    edges = np.concatenate([b, [chroma.shape[1]]])
-    seg = np.stack([chroma[:, edges[i]:max(edges[i] + 1, edges[i + 1])].mean(axis=1) for i in range(b.size)])
-    seg = seg / np.maximum(np.linalg.norm(seg, axis=1, keepdims=True), 1e-9)
-    change = np.concatenate([[0.0], 1.0 - np.sum(seg[1:] * seg[:-1], axis=1)])
-    accent = z(low) + z(allb) + z(change)
+    # Segment i: the first 3/4 of beat interval i (the STFT window smears the next
+    # beat's onset into the frames just before it).
+    n_frames = bass_chroma.shape[1]
+    ends = np.concatenate([b[1:], [min(n_frames, b[-1] + int(np.median(np.diff(b))))]])
+    stops = b + np.maximum(1, np.round(0.75 * (ends - b)).astype(np.int64))
+    seg = np.stack([bass_chroma[:, b[i]:max(b[i] + 1, stops[i])].mean(axis=1) for i in range(b.size)])
+    norm = np.linalg.norm(seg, axis=1)
+    present = norm > 1e-6
+    seg = seg / np.maximum(norm, 1e-6)[:, None]
+    cos_dist = 1.0 - np.sum(seg[1:] * seg[:-1], axis=1)
+    # New bass harmony arriving is the accent: bass appearing counts as a full change,
+    # bass vanishing or staying absent as none.
+    cos_dist = np.where(present[1:] & present[:-1], cos_dist, np.where(present[1:], 1.0, 0.0))
+    change = np.concatenate([[0.0], cos_dist])
+    accent = z(change) + 0.05 * z(_peak_near(onset_low, b))
 
     def ac(lag: int) -> float:
         if accent.size <= lag + 2:

@@ -1,10 +1,11 @@
 """The built-in demo song, made by the robodance project itself.
 
 A deterministic numpy synthesis (no samples, no third-party audio): 4/4 at
-DEMO_TEMPO_BPM, a one-bar count-in of hats, then kick on 1 and 3 (plus a pickup on
+DEMO_TEMPO_BPM, a one-bar count-in on sticks and hats, then kick on 1 and 3 (plus a pickup on
 the "and" of 3 every second bar), snare on 2 and 4, eighth-note hats, an
 eighth-note bass line following the chord roots and soft sustained triads in the
-progression C - G - Am - F. Its beats and downbeats are known exactly, so it is
+progression C - G - Am - F, ending on a final hit on the "one" of the next
+bar. Its beats and downbeats are known exactly, so it is
 also a known-answer test signal for the beat tracker.
 
 Released with robodance under the project's licence.
@@ -20,17 +21,18 @@ import numpy as np
 DEMO_TEMPO_BPM = 116.0
 #: Beats per bar (4/4).
 DEMO_BEATS_PER_BAR = 4
-#: Number of bars (the first is a hat-only count-in).
+#: Number of bars (the first is a count-in on sticks and hats).
 DEMO_N_BARS = 14
 #: Time of the first beat (a downbeat), seconds from the start of the file.
 DEMO_FIRST_BEAT_S = 0.5
-#: Silence-ish tail after the last bar, seconds (lets the last chord ring out).
-DEMO_TAIL_S = 1.0
+#: Time after the final beat (the closing hit on the "one"), seconds.
+DEMO_TAIL_S = 1.5
 #: Sample rate used by :func:`write_demo_wav` unless told otherwise.
 DEMO_SAMPLE_RATE_HZ = 44100
 
 _BEAT_S = 60.0 / DEMO_TEMPO_BPM
-_N_BEATS = DEMO_N_BARS * DEMO_BEATS_PER_BAR
+# 14 full bars and a final hit on the "one" of bar 15 (kick + tonic chord) that rings out.
+_N_BEATS = DEMO_N_BARS * DEMO_BEATS_PER_BAR + 1
 
 # Chord progression C - G - Am - F (MIDI note numbers of the triads, roots for the bass).
 _CHORDS = ((60, 64, 67), (59, 62, 67), (57, 60, 64), (57, 60, 65))
@@ -80,6 +82,13 @@ def _hat(sr: int, rng: np.random.Generator, *, decay_s: float) -> np.ndarray:
     return (0.06 * noise * np.exp(-t / decay_s)).astype(np.float32)
 
 
+def _stick(sr: int) -> np.ndarray:
+    """Drumstick click for the count-in: a short woody 1.6 kHz + 2.9 kHz burst."""
+    t = np.arange(int(0.05 * sr)) / sr
+    tone = np.sin(2 * np.pi * 1600.0 * t) + 0.5 * np.sin(2 * np.pi * 2900.0 * t)
+    return (0.35 * tone * np.exp(-t / 0.01)).astype(np.float32)
+
+
 def _bass_note(sr: int, note: int, length_s: float) -> np.ndarray:
     t = np.arange(int(length_s * sr)) / sr
     f0 = _midi_hz(note)
@@ -117,7 +126,7 @@ def demo_song(*, sample_rate_hz: int) -> tuple[np.ndarray, int]:
         raise ValueError(f"demo_song needs sample_rate_hz >= 8000, got {sample_rate_hz}")
     rng = np.random.default_rng(20240611)
     buf = np.zeros(int(round(demo_duration_s() * sr)), dtype=np.float32)
-    kick, snare = _kick(sr), _snare(sr, rng)
+    kick, snare, stick = _kick(sr), _snare(sr, rng), _stick(sr)
     hat_closed, hat_open = _hat(sr, rng, decay_s=0.012), _hat(sr, rng, decay_s=0.03)
     half = _BEAT_S / 2
     bass_cache: dict[int, np.ndarray] = {}
@@ -125,10 +134,16 @@ def demo_song(*, sample_rate_hz: int) -> tuple[np.ndarray, int]:
     beats = demo_beats_s()
     for b, t in enumerate(beats):
         bar, pos = divmod(b, DEMO_BEATS_PER_BAR)
-        # Hats on every eighth (the count-in bar has only these), accent on the beat.
+        if b == _N_BEATS - 1:       # closing hit: kick, bass root and the tonic chord
+            _add(buf, kick, t, sr)
+            _add(buf, _bass_note(sr, _ROOTS[0], 1.2), t, sr)
+            _add(buf, _chord(sr, _CHORDS[0], DEMO_TAIL_S), t, sr)
+            continue
+        # Hats on every eighth, accent on the beat.
         _add(buf, hat_closed * (1.0 if pos % 2 == 0 else 0.8), t, sr)
         _add(buf, hat_open if pos == 3 and bar % 2 == 1 else hat_closed * 0.6, t + half, sr)
         if bar == 0:
+            _add(buf, stick, t, sr)          # count-in: "1, 2, 3, 4" on the sticks
             continue
         if pos in (0, 2):
             _add(buf, kick, t, sr)
