@@ -76,6 +76,8 @@ def test_raw_qpos_needs_its_rate(op3_result, tmp_path):
     p, res = op3_result
     with pytest.raises(InputError, match="qpos_rate_hz"):
         render_video(res.qpos, p, out_path=tmp_path / "x.mp4", fps=10)
+    with pytest.raises(InputError, match="does not exist"):
+        render_video(res, p, out_path=tmp_path / "no" / "x.mp4", fps=10)
     with pytest.raises(InputError, match="qpos must be"):
         render_video(res.qpos[:, :5], p, out_path=tmp_path / "x.mp4", fps=10, qpos_rate_hz=100.0)
 

@@ -89,6 +89,8 @@ def render_video(
     if audio_path is not None and not Path(audio_path).is_file():
         raise InputError(f"song file {audio_path} not found")
     out = Path(out_path)
+    if not out.parent.is_dir():
+        raise InputError(f"cannot write the video to {out}: folder {out.parent} does not exist")
     model = load_model(profile)
     qpos, times = _states(result_or_qpos, qpos_rate_hz, model)
     end = float(times[-1]) if end_s is None else float(end_s)
@@ -111,7 +113,10 @@ def render_video(
         output_params=["-shortest"] if audio_path is not None else None,
     )
     try:
-        writer.send(None)
+        try:
+            writer.send(None)
+        except Exception as e:
+            raise RobodanceError(f"cannot start ffmpeg to write {out}: {e}") from None
         last = -1
         frame = None
         for r in rows:
