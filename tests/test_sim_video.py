@@ -90,3 +90,26 @@ def test_view_live_without_display_returns_false(op3_result, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.setattr(viewer.sys, "platform", "linux")
     assert viewer.view_live(res, p) is False
+
+
+def test_no_renderer_is_a_clear_robodance_error(tmp_path):
+    """With the GLFW back-end and no display, make_renderer raises RobodanceError naming the fix."""
+    import os
+    import sys
+
+    code = (
+        "import mujoco\n"
+        "from robodance.errors import RobodanceError\n"
+        "from robodance.robot.profile import load_profile\n"
+        "from robodance.sim.simulate import load_model\n"
+        "from robodance.sim.video import make_renderer\n"
+        "try:\n"
+        "    make_renderer(load_model(load_profile('op3')), width=64, height=48)\n"
+        "except RobodanceError as e:\n"
+        "    print('RDERR', e)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MUJOCO_GL"] = "glfw"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert "RDERR" in out.stdout, out.stdout + out.stderr
+    assert "libosmesa6" in out.stdout and "MUJOCO_GL" in out.stdout
