@@ -465,12 +465,16 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     prev_v = np.zeros(n)
     time_expected = data.time
     step = mujoco.mj_step
+    act_identity = model.nu == n and bool(np.array_equal(act, np.arange(n)))
     for k in range(k_total):
         sc = safe_command(sched[k], previous_rad=prev, previous_velocity_rad_s=prev_v, dt_s=dt, limits=limits)
         prev, prev_v = sc.command_rad, sc.velocity_rad_s
         if sc.changes:
             change_ticks.append((k, sc.changes))
-        ctrl[act] = prev
+        if act_identity:
+            ctrl[:] = prev
+        else:
+            ctrl[act] = prev
         step(model, data, nstep=n_sub)
         time_expected += n_sub * model.opt.timestep
         # MuJoCo resets the data (time back to 0) when qpos/qvel/qacc go bad
