@@ -89,7 +89,7 @@ class LimitConfig:
     velocity_scale: float = 1.0
     acceleration_scale: float = 1.0
     shrink_scope: str = "legs"
-    bisection_iterations: int = 20
+    bisection_iterations: int = 15
     strategy: str = "beat"
     lag_tolerance_rad: float = 1e-3
     carry_betas: tuple[float, ...] = (0.0, 0.25, 0.5, 1.0, 2.0)
@@ -420,10 +420,12 @@ def enforce_limits(
             for j, name in enumerate(names):
                 for a, b in _runs(changed[:, j]):
                     if moved[a:b + 1, j].any():
+                        dev = float(np.abs(q_s[1 + a:b + 2, j] - q_clip[1 + a:b + 2, j]).max())
                         changes.append(LimitChange(name, "shrink", float(tau[a]), float(tau[b + 1]),
                                                    float(alpha[a:b + 1, j].min()),
-                                                   f"{b - a + 1} keyframe segments shrunk toward the previous "
-                                                   "keyframe to fit the velocity/acceleration limits"))
+                                                   f"{b - a + 1} keyframe segments shrunk (smallest alpha shown) "
+                                                   f"to fit the velocity/acceleration limits; keyframes moved "
+                                                   f"by up to {dev:.3f} rad, beat times kept"))
                     else:
                         dm = np.abs(m_s[1 + a:b + 2, j] - m_nom[1 + a:b + 2, j]).max()
                         changes.append(LimitChange(name, "retime", float(tau[a]), float(tau[b + 1]), float(dm),
@@ -526,14 +528,24 @@ def _shrink(tau: np.ndarray, q: np.ndarray, lim, profile: RobotProfile, cfg: Lim
         qb, mb = brake(q0, m0, hk)
         d_q = q1n - qb                                                          # (n,)
         d_m = m1n[None, :] + betas[:, None] * ((q1n - q0) / hk)[None, :] - mb[None, :]   # (nb, n)
-        # per joint and ray: the largest α (joint alone; the group is verified below)
+        # per joint and ray: the largest α (joint alone; the group is verified below),
+        # searched only for the joints of groups that fail the plain target
+        ok_alone = _segment_ok(q0, m0, q1n, m1n, hk, lim) & _brakeable(q1n, m1n, np.abs(m1n) / a_brake, lim, h_max)
+        grp_fail = np.zeros(n_groups, bool)
+        np.logical_or.at(grp_fail, group, ~ok_alone)
+        todo = np.flatnonzero(grp_fail[group])
+        a_jb = np.ones((betas.size, n))
         # rays with β > 0 must not carry the joint past the local target envelope
         # (start, this keyframe, the next one) when it brakes: no overshoot
-        q2n = q[min(k + 2, k_n - 1)]
-        env_lo = np.where(np.arange(betas.size)[:, None] > 0, np.minimum(np.minimum(q0, q1n), q2n)[None], lo[None])
-        env_hi = np.where(np.arange(betas.size)[:, None] > 0, np.maximum(np.maximum(q0, q1n), q2n)[None], hi[None])
-        a_jb = _largest_feasible_alpha(q0, m0, qb, mb, d_q, d_m, hk, lim, h_max, a_brake,
-                                       cfg.bisection_iterations, envelope=(env_lo, env_hi, vmax, amax))
+        q2n = q[min(k + 2, k_n - 1)][todo]
+        ray = np.arange(betas.size)[:, None] > 0
+        q0t, q1t = q0[todo], q1n[todo]
+        env_lo = np.where(ray, np.minimum(np.minimum(q0t, q1t), q2n)[None], lo[todo][None])
+        env_hi = np.where(ray, np.maximum(np.maximum(q0t, q1t), q2n)[None], hi[todo][None])
+        a_jb[:, todo] = _largest_feasible_alpha(
+            q0t, m0[todo], qb[todo], mb[todo], d_q[todo], d_m[:, todo], hk,
+            (lo[todo], hi[todo], vmax[todo], amax[todo]), h_max, a_brake[todo], cfg.bisection_iterations,
+            envelope=(env_lo, env_hi, vmax[todo], amax[todo]))
         g_min = np.where(member[None], a_jb[:, None, :], np.inf).min(axis=2)   # (nb, n_groups)
         score = g_min - 1e-3 * (np.arange(betas.size) > 0)[:, None]           # prefer β = 0 on ties
         best = np.argmax(score, axis=0)
