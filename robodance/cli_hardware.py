@@ -148,7 +148,7 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
     from robodance.errors import RobodanceError
     from robodance.hardware.audio_out import open_player
     from robodance.hardware.clock import MonotonicClock
-    from robodance.hardware.live import open_profile_bus, run_live
+    from robodance.hardware.live import latency_timer_ms, open_profile_bus, run_live, stream_margin_ms
 
     profile = dance.profile
     clock = clock or MonotonicClock()
@@ -161,8 +161,18 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
                                           no_audio=bool(getattr(args, "no_audio", False)), clock=clock)
             if warning:
                 _warn(warning)
+        if getattr(args, "log", None):
+            from pathlib import Path
+
+            Path(args.log).parent.mkdir(parents=True, exist_ok=True)
+        rate = getattr(args, "rate_hz", None) or profile.bus.rate_hz
+        lt = latency_timer_ms(args.port)
+        if lt is not None and lt > 2:
+            _warn(f"the USB latency timer of {args.port} is {lt} ms: reads are slow; set it to 1 ms "
+                  "(udev rule ATTR{latency_timer}=\"1\")")
         bus = open_profile_bus(profile, args.port, baud=getattr(args, "baud", None), serial_factory=serial_factory,
-                               clock=clock if getattr(clock, "virtual", False) else None)
+                               clock=clock if getattr(clock, "virtual", False) else None,
+                               stream_margin_ms=stream_margin_ms(args.port, rate))
         result = run_live(profile, dance.trajectory, bus=bus, clock=clock, audio=player,
                           rate_hz=getattr(args, "rate_hz", None), calibration_rad=cal,
                           log_path=getattr(args, "log", None), stop_flag=flag, on_progress=_say)

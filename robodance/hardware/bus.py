@@ -77,6 +77,7 @@ class SdkBus:
 
     protocol = ""
     _ID_IDX = _ERR_IDX = _PARAM_IDX = 0
+    _TRAILER = 1                             # checksum bytes after the parameters (P2: CRC, 2)
 
     def __init__(self, port_name: str, *, baud: int, servos: Sequence[tuple[int, ServoModel]],
                  serial_factory=None, clock=None, stream_margin_ms: float = 3.0, retries: int = 2) -> None:
@@ -310,8 +311,8 @@ class SdkBus:
             if not self._ok(comm):
                 continue
             sid = pkt[self._ID_IDX]
-            if sid not in want or len(pkt) < self._PARAM_IDX + size:
-                continue
+            if sid not in want or len(pkt) != self._PARAM_IDX + size + self._TRAILER:
+                continue                     # another servo, or a late reply to a different read
             k = self.index[sid]
             m = self.servos[k][1]
             ticks[k] = m.decode_position(pkt[self._PARAM_IDX:self._PARAM_IDX + size])
@@ -336,7 +337,7 @@ class SdkBus:
                 failed.append(i)
         return failed
 
-    def read_status(self, servo_id: int) -> HardwareStatus:
+    def read_status(self, servo_id: int, *, retries: int | None = None) -> HardwareStatus:
         raise NotImplementedError
 
     # ---- timing estimates (bytes on the wire, 10 bits per byte) ------------------------------

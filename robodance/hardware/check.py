@@ -9,12 +9,11 @@ except nothing: no register is written and torque is never touched.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 from robodance.errors import HardwareError
 from robodance.hardware import calibration, tables
 from robodance.hardware.joint_map import JointMap
-from robodance.hardware.live import bus_check_message, open_profile_bus, verify_bus
+from robodance.hardware.live import bus_check_message, latency_timer_ms, open_profile_bus, verify_bus
 from robodance.robot.profile import RobotProfile
 from robodance.types import Check
 
@@ -31,15 +30,6 @@ class BusReport:
         return all(c.status != "FAIL" for c in self.checks)
 
 
-def _latency_timer(port: str) -> int | None:
-    name = Path(port).resolve().name
-    p = Path(f"/sys/bus/usb-serial/devices/{name}/latency_timer")
-    try:
-        return int(p.read_text().strip())
-    except (OSError, ValueError):
-        return None
-
-
 def check_bus(profile: RobotProfile, port: str, *, baud: int | None = None, serial_factory=None, clock=None,
               calibration_path=None) -> BusReport:
     cal = calibration.load_for(profile, calibration_path)
@@ -51,12 +41,12 @@ def check_bus(profile: RobotProfile, port: str, *, baud: int | None = None, seri
         vb = verify_bus(bus, profile)
         msg = bus_check_message(vb, profile, bus)
         checks.append(Check("servos", "PASS" if vb.ok and not vb.unexpected else ("FAIL" if not vb.ok else "WARN"),
-                            f"{len(vb.expected) - len(vb.missing)}/{len(vb.expected)}", len(vb.expected),
+                            f"{len(vb.expected) - len(vb.missing)}/{len(vb.expected)} answer", None,
                             msg or "every expected ID answers with the expected model"))
-        lt = _latency_timer(port)
+        lt = latency_timer_ms(port)
         if lt is not None:
-            checks.append(Check("usb latency timer", "PASS" if lt <= 1 else "WARN", lt, 1,
-                                "ms; set it to 1 (udev rule ATTR{latency_timer}=\"1\") for fast reads" if lt > 1 else "ms"))
+            checks.append(Check("usb latency timer", "PASS" if lt <= 1 else "WARN", f"{lt} ms", "1 ms",
+                                "set it to 1 (udev rule ATTR{latency_timer}=\"1\") for fast reads" if lt > 1 else ""))
         checks.append(Check("calibration", "PASS" if cal else "WARN", cal.source if cal else "none", None,
                             "" if cal else f"run 'robodance calibrate --port {port} --robot {profile.name}'"))
         present = set(vb.found) - set(vb.unexpected)
@@ -81,27 +71,27 @@ def _servo_checks(bus, jm: JointMap, k: int, j, m: tables.ServoModel) -> list[Ch
         out.append(Check(f"{name} limits", "FAIL", "no reply", None, "the servo stopped answering"))
         return out
     if m.protocol in (tables.DXL1, tables.STS, tables.SCS) and smin == 0 and smax == 0:
-        out.append(Check(f"{name} limits", "FAIL", "0..0", f"{lo_t}..{hi_t}",
+        out.append(Check(f"{name} limits", "FAIL", "0..0", f"must contain {lo_t}..{hi_t}",
                          "angle limits 0/0 put the servo in wheel/multi-turn mode; set position mode"))
     elif smin > lo_t or smax < hi_t:
-        out.append(Check(f"{name} limits", "FAIL", f"{smin}..{smax}", f"{lo_t}..{hi_t}",
+        out.append(Check(f"{name} limits", "FAIL", f"{smin}..{smax}", f"must contain {lo_t}..{hi_t}",
                          "ticks; the servo's stored limits cut into the profile's range (it would refuse goals); "
                          "widen them or tighten the profile"))
     else:
-        out.append(Check(f"{name} limits", "PASS", f"{smin}..{smax}", f"{lo_t}..{hi_t}", "ticks"))
+        out.append(Check(f"{name} limits", "PASS", f"{smin}..{smax}", f"must contain {lo_t}..{hi_t}", "ticks"))
     if m.protocol == tables.DXL2:
         mode = bus.read(j.servo_id, "operating_mode")
-        out.append(Check(f"{name} mode", "PASS" if mode == 3 else ("WARN" if mode == 4 else "FAIL"), mode, 3,
+        out.append(Check(f"{name} mode", "PASS" if mode == 3 else ("WARN" if mode == 4 else "FAIL"), mode, "3",
                          "position mode" if mode == 3 else "play streams position mode (3)"))
     rd = bus.read(j.servo_id, "return_delay")
     if rd is not None and rd != 0:
-        out.append(Check(f"{name} return delay", "WARN", rd * 2, 0, "us; play sets it to the profile's value"))
+        out.append(Check(f"{name} return delay", "WARN", f"{rd * 2} us", "0 us", "play sets it to the profile's value"))
     try:
         st = bus.read_status(j.servo_id)
     except HardwareError as e:
         out.append(Check(f"{name} status", "FAIL", "no reply", None, str(e)))
         return out
-    out.append(Check(f"{name} errors", "FAIL" if st.error_bits else "PASS", ", ".join(st.errors) or "none", "none",
+    out.append(Check(f"{name} errors", "FAIL" if st.error_bits else "PASS", ", ".join(st.errors) or "none", None,
                      "power-cycle or reboot the servo after fixing the cause" if st.error_bits else ""))
     vmin, vmax = bus.read(j.servo_id, "min_voltage_limit") if m.has("min_voltage_limit") else None, \
         bus.read(j.servo_id, "max_voltage_limit") if m.has("max_voltage_limit") else None
@@ -109,10 +99,10 @@ def _servo_checks(bus, jm: JointMap, k: int, j, m: tables.ServoModel) -> list[Ch
         if vmin is not None and vmax is not None:
             lo, hi = vmin * m.voltage_unit_v, vmax * m.voltage_unit_v
             ok = lo <= st.voltage_v <= hi
-            out.append(Check(f"{name} voltage", "PASS" if ok else "FAIL", round(st.voltage_v, 1), f"{lo:.1f}..{hi:.1f}",
-                             "V" if ok else "V; check the power supply"))
+            out.append(Check(f"{name} voltage", "PASS" if ok else "FAIL", f"{st.voltage_v:.1f} V", f"{lo:.1f}..{hi:.1f} V",
+                             "" if ok else "check the power supply"))
         else:
-            out.append(Check(f"{name} voltage", "PASS", round(st.voltage_v, 1), None, "V"))
+            out.append(Check(f"{name} voltage", "PASS", f"{st.voltage_v:.1f} V", None))
     if st.temperature_c is not None:
         lim = bus.read(j.servo_id, "temperature_limit") if m.has("temperature_limit") else None
         status = "PASS"
@@ -120,14 +110,14 @@ def _servo_checks(bus, jm: JointMap, k: int, j, m: tables.ServoModel) -> list[Ch
             status = "FAIL"
         elif lim is not None and st.temperature_c >= lim - 10:
             status = "WARN"
-        out.append(Check(f"{name} temperature", status, st.temperature_c, lim, "C"))
+        out.append(Check(f"{name} temperature", status, f"{st.temperature_c:.0f} C", None if lim is None else f"below {lim} C"))
     return out
 
 
 def format_report(report: BusReport) -> str:
     lines = [f"bus check: robot {report.robot} on {report.port} at {report.baud} baud"]
     for c in report.checks:
-        limit = "" if c.limit is None else f" (expected {c.limit})"
+        limit = "" if c.limit is None else f" [{c.limit}]"
         lines.append(f"  {c.status:4}  {c.name}: {c.value}{limit}" + (f" — {c.detail}" if c.detail else ""))
     n_fail = sum(c.status == "FAIL" for c in report.checks)
     n_warn = sum(c.status == "WARN" for c in report.checks)

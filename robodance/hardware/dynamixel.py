@@ -21,6 +21,7 @@ class DynamixelBus(SdkBus):
         self.protocol = tables.DXL2 if protocol == 2.0 else tables.DXL1
         if self.protocol == tables.DXL2:
             self._ID_IDX, self._ERR_IDX, self._PARAM_IDX = 4, 8, 9
+            self._TRAILER = 2
         else:
             self._ID_IDX, self._ERR_IDX, self._PARAM_IDX = 2, 4, 5
         super().__init__(port_name, **kw)
@@ -103,11 +104,13 @@ class DynamixelBus(SdkBus):
         self._call(self.ph.write1ByteTxOnly, self.port, 0xFE, addr, 0)
 
     # ---- status
-    def read_status(self, servo_id: int) -> HardwareStatus:
+    def read_status(self, servo_id: int, *, retries: int | None = None) -> HardwareStatus:
         m = self.model_of(servo_id)
         if self.protocol == tables.DXL2:
-            data, err = self.read_bytes(servo_id, 144, 3)           # voltage (2), temperature (1)
-            hw, _ = self.read_bytes(servo_id, m.reg("hardware_error_status").addr, 1)
+            data, err = self.read_bytes(servo_id, 144, 3, retries=retries)   # voltage (2), temperature (1)
+            hw = b"\x00"
+            if data is not None and err & tables.DXL2_ALERT:               # Hardware Error Status only on alert
+                hw, _ = self.read_bytes(servo_id, m.reg("hardware_error_status").addr, 1, retries=retries)
             if data is None or hw is None:
                 from robodance.hardware.bus import ServoSilentError
 
@@ -115,7 +118,7 @@ class DynamixelBus(SdkBus):
             bits = hw[0]
             return HardwareStatus(servo_id, bits, tables.error_names(bits, tables.DXL2_HW_ERROR_BITS),
                                   (data[0] | data[1] << 8) * m.voltage_unit_v, float(data[2]))
-        data, err = self.read_bytes(servo_id, m.reg("present_voltage").addr, 2)   # voltage, temperature
+        data, err = self.read_bytes(servo_id, m.reg("present_voltage").addr, 2, retries=retries)
         if data is None:
             from robodance.hardware.bus import ServoSilentError
 

@@ -72,21 +72,18 @@ class FeetechBus(SdkBus):
         if m.has("lock"):
             self.write(servo_id, "lock", 0 if unlock else 1)
 
-    def read_status(self, servo_id: int) -> HardwareStatus:
+    def read_status(self, servo_id: int, *, retries: int | None = None) -> HardwareStatus:
         m = self.model_of(servo_id)
-        data, err = self.read_bytes(servo_id, m.reg("present_voltage").addr, 2)     # voltage, temperature
+        # one block read: voltage (62), temperature (63) and, on STS, Status (65)
+        n = 4 if m.has("status") else 2
+        data, err = self.read_bytes(servo_id, m.reg("present_voltage").addr, n, retries=retries)
         if data is None:
             raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
         bits = err & tables.FEETECH_HARDWARE_MASK
-        if m.has("status"):
-            st, _ = self.read_bytes(servo_id, m.reg("status").addr, 1)
-            if st is not None:
-                bits |= st[0] & tables.FEETECH_HARDWARE_MASK
+        if n == 4:
+            bits |= data[3] & tables.FEETECH_HARDWARE_MASK
         return HardwareStatus(servo_id, bits, tables.error_names(bits, tables.FEETECH_ERROR_BITS),
                               data[0] * m.voltage_unit_v, float(data[1]))
-
-    def recover(self) -> None:
-        super().recover()
 
     def write_bytes_per_tick(self) -> int:
         return 8 + len(self.ids) * (1 + self._goal_reg.size)

@@ -72,6 +72,22 @@ def open_profile_bus(profile: RobotProfile, port: str, *, baud: int | None = Non
     return FeetechBus(port, protocol_end=int(profile.bus.protocol), **kw)
 
 
+def latency_timer_ms(port: str) -> int | None:
+    """The FTDI USB latency timer of ``port`` (Linux sysfs), None when there is none."""
+    name = Path(port).resolve().name
+    try:
+        return int(Path(f"/sys/bus/usb-serial/devices/{name}/latency_timer").read_text().strip())
+    except (OSError, ValueError):
+        return None
+
+
+def stream_margin_ms(port: str, rate_hz: float) -> float:
+    """Reply margin of a blocking read while streaming: above the adapter's latency, at most
+    a fraction of the period would be better, but a margin below the latency fails every read."""
+    lt = latency_timer_ms(port) or 0
+    return max(3.0, lt + 2.0, 0.4 * 1000.0 / rate_hz)
+
+
 # ---------------------------------------------------------------------------
 # verification
 
@@ -332,7 +348,7 @@ class LiveRun:
     """State of one live run (see the module docstring). Use :func:`run_live`."""
 
     def __init__(self, bus: SdkBus, profile: RobotProfile, jmap: JointMap, *, rate_hz: float, clock,
-                 audio, runlog: RunLog | None, stop_flag=None, health_hz: float = 20.0) -> None:
+                 audio, runlog: RunLog | None, stop_flag=None, health_hz: float = 5.0) -> None:
         self.bus, self.profile, self.jmap = bus, profile, jmap
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
@@ -438,7 +454,7 @@ class LiveRun:
         sid = ids[self._health_rr % len(ids)]
         self._health_rr += 1
         try:
-            st = self.bus.read_status(sid)
+            st = self.bus.read_status(sid, retries=0)
         except ServoSilentError:
             return                               # a persistent silence is caught by the position replies
         if st.error_bits:
@@ -684,7 +700,10 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
                 else:
                     runlog.summary = {"exit_code": EXIT_HARDWARE, "reason": "setup_failed",
                                       "message": "the run ended before or while starting (see the error)"}
-                runlog.write(log_path)
+                try:
+                    runlog.write(log_path)
+                except OSError as e:
+                    say(f"warning: cannot write the run log {log_path}: {e}")
 
 
 def _jitter(starts: list[float], dt: float) -> dict:

@@ -14,6 +14,10 @@ that it fails without it (tests/test_hw_sdk_fixes.py). servo-buses.md §5:
 3. ``feetech_timeout`` — scservo_sdk's packet timeout (``tx*len + 2*16 + 2`` ms) is too
    tight for real adapters (gitee ftservo/SCServoSDK issue IBY2S6); we use
    huggingface/lerobot's ``tx*len + tx*3 + 50`` ms for setup transactions.
+4. ``feetech_clear_rx`` — scservo_sdk's ``clearPort()`` (called before every
+   instruction) only ``flush()``es TX, so a late reply to an earlier request is read
+   as the answer to the next one (dynamixel-sdk 4.x resets RX there). Ours also calls
+   ``reset_input_buffer()``.
 
 Plus two things that are not SDK bugs but SDK behaviour we must control:
 the port handler takes an injectable serial object and clock (tests, emulator), and
@@ -25,7 +29,7 @@ from __future__ import annotations
 
 import serial
 
-WORKAROUNDS = {"p2_tx_stuffing": True, "p1_bulk_read": True, "feetech_timeout": True}
+WORKAROUNDS = {"p2_tx_stuffing": True, "p1_bulk_read": True, "feetech_timeout": True, "feetech_clear_rx": True}
 
 SETUP = "setup"
 STREAM = "stream"
@@ -69,6 +73,12 @@ def make_port_handler(sdk_port_handler_cls, port_name: str, *, serial_factory=No
                 self.packet_timeout = tx * packet_length + tx * 3.0 + 50.0
             else:
                 super().setPacketTimeout(packet_length)
+
+        if feetech:
+            def clearPort(self):                     # noqa: N802
+                if WORKAROUNDS["feetech_clear_rx"]:
+                    self.ser.reset_input_buffer()
+                self.ser.flush()
 
         def recover(self):
             """After an exception mid-transaction: free the busy flag and drop stale RX."""

@@ -1,0 +1,205 @@
+"""CLI layer of the hardware path: `robodance emulate` on a pseudo-terminal (the whole live
+path over a real OS serial port), `check --port`, `calibrate` (atomic write + backup)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from robodance.cli_hardware import check_port, cmd_calibrate, play_on_port
+from robodance.hardware import calibration
+from robodance.hardware.clock import VirtualClock
+from robodance.hardware.emulator import EmulatedBus, EmulatedSerial, Fault
+from robodance.hardware.joint_map import JointMap
+from robodance.robot.profile import load_profile
+from robodance.types import JointTrajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+posix_only = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals (POSIX)")
+
+
+@pytest.fixture(autouse=True)
+def _calibration_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROBODANCE_CALIBRATION_DIR", str(tmp_path / "cal"))
+
+
+class Emulator:
+    """`robodance emulate` in a subprocess; ended by its own pid."""
+
+    def __init__(self, robot, *faults):
+        cmd = [sys.executable, "-c", "import sys; from robodance.cli import main; sys.exit(main())",
+               "emulate", "--robot", robot] + [x for f in faults for x in ("--fault", f)]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        self.port = self.proc.stdout.readline().strip()
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            return self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            return self.proc.wait()
+
+
+def short_dance(profile, seconds=1.0, rate=100.0):
+    t = np.arange(int(seconds * rate)) / rate
+    pos = np.array(profile.stand_pose_rad)[None] + 0.05 * np.sin(2 * math.pi * t)[:, None]
+    return SimpleNamespace(profile=profile, audio_path=None,
+                           trajectory=JointTrajectory(profile.joint_names, rate, pos))
+
+
+@posix_only
+def test_emulate_prints_the_port_first_and_the_live_path_runs_over_it(tmp_path, capsys):
+    emu = Emulator("sts_kit")
+    try:
+        assert emu.port.startswith("/dev/"), emu.port
+        p = load_profile("sts_kit")
+        # 25 Hz: a real-time emulator in another process on a shared, loaded CI machine
+        args = SimpleNamespace(port=emu.port, baud=None, rate_hz=25.0, no_audio=True, robot="sts_kit",
+                               log=str(tmp_path / "logs" / "run.json"))
+        assert check_port(args, p) == 0
+        assert "READY" in capsys.readouterr().out
+        assert play_on_port(args, short_dance(p, rate=25.0)) == 0
+        log = json.loads((tmp_path / "logs" / "run.json").read_text())
+        assert log["summary"]["reason"] == "completed"
+        assert log["summary"]["dance_ticks"] >= 25
+    finally:
+        assert emu.stop() == 0                             # SIGTERM ends the emulator cleanly
+
+
+@posix_only
+def test_a_vanishing_port_ends_the_run_with_exit_3(tmp_path, capsys):
+    emu = Emulator("sts_kit", "vanish:after_writes=60")
+    try:
+        p = load_profile("sts_kit")
+        args = SimpleNamespace(port=emu.port, baud=None, rate_hz=25.0, no_audio=True, robot="sts_kit",
+                               log=str(tmp_path / "run.json"))
+        assert play_on_port(args, short_dance(p, seconds=6.0, rate=25.0)) == 3
+        assert "disappeared" in capsys.readouterr().err
+        assert json.loads((tmp_path / "run.json").read_text())["summary"]["reason"] == "port_lost"
+    finally:
+        emu.stop()
+
+
+def _inproc(profile, faults="", pose=None):
+    clock = VirtualClock()
+    emu = EmulatedBus.from_profile(profile, clock=clock, faults=Fault.parse(faults), pose_rad=pose)
+    ser = EmulatedSerial(emu)
+    return emu, (lambda *a: ser), clock
+
+
+def test_check_port_fails_on_narrow_stored_limits_and_hardware_errors(capsys):
+    p = load_profile("op3")
+    emu, factory, clock = _inproc(p, faults="alert:id=3,error=overheat")
+    s = emu.servo(p.joint("l_knee").servo_id)
+    s.mem[48:52] = (2500).to_bytes(4, "little")            # Max Position Limit below the knee's range
+    args = SimpleNamespace(port="emulated", baud=None)
+    assert check_port(args, p, serial_factory=factory, clock=clock) == 3
+    out = capsys.readouterr().out
+    assert "FAIL  servo 14 l_knee limits: 0..2500" in out and "cut into" in out
+    assert "FAIL  servo 3 r_sho_roll errors: overheating" in out
+    assert "NOT READY" in out
+    assert not any(sv.torque for sv in emu.servos.values())
+    assert all(sv.get("goal_position") == round(sv.present) for sv in emu.servos.values())   # nothing written
+
+
+def test_check_port_names_a_missing_servo(capsys):
+    p = load_profile("sts_kit")
+    emu, factory, clock = _inproc(p, faults="silent:id=11")
+    assert check_port(SimpleNamespace(port="emulated", baud=None), p, serial_factory=factory, clock=clock) == 3
+    out = capsys.readouterr().out
+    assert "servo 11 (l_knee) did not answer" in out and "found IDs 1-10, 12-18" in out
+
+
+def _calibrate(profile, pose_err_deg, *, yes=True, answers=None, out=None):
+    pose = np.zeros(profile.n_joints)
+    emu, factory, clock = _inproc(profile, pose=pose)
+    jm = JointMap.from_profile(profile)
+    for k, j in enumerate(profile.joints):          # the user holds the robot in zero pose, servos off by err
+        emu.servo(j.servo_id).set_present_ticks(float(jm.to_ticks(pose)[k]) + pose_err_deg[k] / 360 * 4096)
+    args = SimpleNamespace(port="emulated", robot=profile.name, baud=None, output=out, yes=yes)
+    ask = (lambda prompt: answers.pop(0)) if answers is not None else input
+    code = cmd_calibrate(args, serial_factory=factory, clock=clock, ask=ask)
+    return code, emu
+
+
+def test_calibrate_writes_backs_up_and_play_uses_it(tmp_path, capsys):
+    p = load_profile("sts_kit")
+    err = np.zeros(p.n_joints)
+    err[p.joint_names.index("l_knee")] = 3.0
+    code, emu = _calibrate(p, err, yes=False, answers=["", ""])
+    assert code == 0
+    assert not any(sv.torque for sv in emu.servos.values())           # torque off while posing
+    path = calibration.default_path("sts_kit")
+    cal = calibration.load(path, p)
+    assert cal.offsets_rad["l_knee"] == pytest.approx(math.radians(3.0), abs=2 * math.pi / 4096)
+    assert abs(cal.offsets_rad["head_pan"]) < 1e-9
+    first = path.read_text()
+    # a second calibration keeps the first one as a backup
+    err[p.joint_names.index("l_knee")] = -2.0
+    assert _calibrate(p, err)[0] == 0
+    backups = sorted(path.parent.glob("sts_kit.json.bak-*"))
+    assert len(backups) == 1 and backups[0].read_text() == first
+    assert calibration.load(path, p).offsets_rad["l_knee"] == pytest.approx(math.radians(-2.0), abs=1e-3)
+    assert "backed up" in capsys.readouterr().out
+    assert not list(path.parent.glob("*.tmp"))
+
+
+def test_calibrate_refuses_implausible_offsets_and_keeps_the_file(tmp_path, capsys):
+    p = load_profile("sts_kit")
+    assert _calibrate(p, np.zeros(p.n_joints))[0] == 0
+    path = calibration.default_path("sts_kit")
+    before = path.read_bytes()
+    err = np.zeros(p.n_joints)
+    err[0] = 45.0
+    assert _calibrate(p, err)[0] == 3
+    assert "above 30 deg" in capsys.readouterr().err
+    assert path.read_bytes() == before and not list(path.parent.glob("*.bak-*"))
+
+
+def test_calibrate_without_a_terminal_asks_for_yes(capsys):
+    p = load_profile("sts_kit")
+
+    def no_tty(prompt):
+        raise EOFError
+
+    emu, factory, clock = _inproc(p)
+    args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=None, yes=False)
+    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=no_tty) == 130
+    assert "--yes" in capsys.readouterr().err
+    assert not calibration.default_path("sts_kit").exists()
+    assert not any(sv.torque for sv in emu.servos.values())
+
+
+def test_a_broken_calibration_file_is_reported_not_ignored(tmp_path, capsys):
+    p = load_profile("sts_kit")
+    path = calibration.default_path("sts_kit")
+    path.parent.mkdir(parents=True)
+    path.write_text('{"format": 1, "robot": "sts_kit", "joints": {"l_knee": {"offset_rad": "x"')
+    emu, factory, clock = _inproc(p)
+    args = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=True, robot="sts_kit", log=None)
+    assert play_on_port(args, short_dance(p), serial_factory=factory, clock=clock) == 2
+    assert "cannot be read" in capsys.readouterr().err
+    assert not any(sv.torque for sv in emu.servos.values())
+
+
+def test_emulate_and_calibrate_parsers_register():
+    import argparse
+
+    from robodance.cli_hardware import add_parsers
+
+    ap = argparse.ArgumentParser()
+    add_parsers(ap.add_subparsers(dest="command"))
+    a = ap.parse_args(["emulate", "--robot", "op3", "--fault", "silent:id=3", "--fault", "drop:id=2,count=1"])
+    assert a.func.__name__ == "cmd_emulate" and len(a.fault) == 2
+    c = ap.parse_args(["calibrate", "--port", "/dev/ttyUSB0", "--robot", "op3"])
+    assert c.func.__name__ == "cmd_calibrate" and not c.yes
