@@ -151,17 +151,40 @@ def test_arm_45_down_forward():
 
 
 def test_elbow_90_degrees_op3_signs():
-    q = angles(make_pose(l_upper=(0, 1, 0), l_fore=(1, 0, 0), r_upper=(0, -1, 0), r_fore=(1, 0, 0)))
+    # fixed §2 signs
+    fixed = RetargetConfig(lowpass_hz=None, clip_to_limits=False, elbow_mode="op3_sign")
+    q = angles(make_pose(l_upper=(0, 1, 0), l_fore=(1, 0, 0), r_upper=(0, -1, 0), r_fore=(1, 0, 0)), config=fixed)
     assert q["l_el"] == pytest.approx(-D(90), abs=1e-9)
     assert q["r_el"] == pytest.approx(D(90), abs=1e-9)
-    q = angles(make_pose(l_upper=(0, 0, -1), l_fore=(1, 1, -1)))
+    q = angles(make_pose(l_upper=(0, 0, -1), l_fore=(1, 1, -1)), config=fixed)
     assert q["l_el"] == pytest.approx(-math.acos(1 / math.sqrt(3)), abs=1e-9)
+    # projected (default): arms hanging down, forearms folded toward the body's midline
+    # lie in the OP3 elbow plane -> the same OP3 signs, full angle
+    q = angles(make_pose(l_upper=(0, 0, -1), l_fore=(0, -1, 0), r_upper=(0, 0, -1), r_fore=(0, 1, 0)))
+    assert q["l_el"] == pytest.approx(-D(90), abs=1e-9)
+    assert q["r_el"] == pytest.approx(D(90), abs=1e-9)
+
+
+def test_elbow_projected_onto_the_robot_plane():
+    # "goal post": upper arms 20 deg below horizontal out to the side, forearms straight up:
+    # the bend is the opposite of the OP3 rest bend -> positive l_el, negative r_el
+    q = angles(make_pose(l_upper=(0, math.cos(D(20)), -math.sin(D(20))), l_fore=(0, 0, 1),
+                         r_upper=(0, -math.cos(D(20)), -math.sin(D(20))), r_fore=(0, 0, 1)))
+    assert q["l_el"] == pytest.approx(D(110), abs=1e-9)
+    assert q["r_el"] == pytest.approx(-D(110), abs=1e-9)
+    # arm hanging down, forearm pointing forward: out of the OP3 elbow plane (frontal),
+    # the robot keeps the arm straight instead of folding the forearm into its hip
+    q = angles(make_pose(l_upper=(0, 0, -1), l_fore=(1, 0, 0)))
+    assert q["l_el"] == pytest.approx(0.0, abs=1e-9)
+    # half-way: 45 deg between the plane and its normal -> cos 45 of the bend
+    q = angles(make_pose(l_upper=(0, 0, -1), l_fore=(1, -1, 0)))
+    assert q["l_el"] == pytest.approx(-D(90) * math.cos(D(45)), abs=1e-9)
 
 
 def test_elbow_near_straight_is_well_conditioned():
-    # 1e-4 rad bend: arccos of the dot product would lose it, atan2 keeps it
+    # 1e-4 rad in-plane bend: arccos of the dot product would lose it, atan2 keeps it
     eps = 1e-4
-    q = angles(make_pose(l_upper=(0, 1, 0), l_fore=(math.sin(eps), math.cos(eps), 0)))
+    q = angles(make_pose(l_upper=(0, 0, -1), l_fore=(0, -math.sin(eps), -math.cos(eps))))
     assert q["l_el"] == pytest.approx(-eps, rel=1e-6)
 
 
@@ -321,8 +344,8 @@ def test_fk_bent_stand_looks_like_a_stand(op3):
 
 @settings(max_examples=60, deadline=None)
 @given(
-    lp=st.floats(-D(70), D(70)), lr=st.floats(D(20), D(88)), le=st.floats(-D(88), -D(5)),
-    rp=st.floats(-D(70), D(70)), rr=st.floats(-D(88), -D(20)), re=st.floats(D(5), D(88)),
+    lp=st.floats(-D(70), D(70)), lr=st.floats(D(20), D(88)), le=st.floats(-D(88), D(88)),
+    rp=st.floats(-D(70), D(70)), rr=st.floats(-D(88), -D(20)), re=st.floats(-D(88), D(88)),
     pan=st.floats(-D(80), D(80)), tilt=st.floats(-D(40), D(40)),
     yaw=st.floats(-D(40), D(40)), roll=st.floats(-D(30), D(30)), hp=st.floats(-D(70), D(30)),
     kn=st.floats(D(5), D(120)),

@@ -30,7 +30,9 @@ branch (−r, p + π) is picked when it fits the joint limits better, with hyste
 Shoulder pitch is undefined when the arm points along ±y (sin r = 0): it is held at its
 last well-defined value there and blended back in. Elbows and knees use the
 well-conditioned θ = atan2(‖u × v‖, u·v) (0 = straight) with the OP3 signs
-l_el = −θ, r_el = +θ, l_knee = +θ, r_knee = −θ. Head: with f the head -> nose
+l_el = −θ, r_el = +θ, l_knee = +θ, r_knee = −θ; by default the elbow is signed and
+scaled by the cosine between the human's bend and the robot's elbow plane (see
+``RetargetConfig.elbow_mode``), which reduces to those signs for in-plane bends. Head: with f the head -> nose
 direction in the upper frame, head_pan = atan2(f_y, f_x) and head_tilt =
 atan2(f_z, √(f_x² + f_y²)) (axis 0 −1 0: positive looks up), both relative to the
 canonical neutral pose. Hips (§2): hip_yaw from the ankle -> toe heading ψ (yaw axis
@@ -121,6 +123,13 @@ class RetargetConfig:
         back to the measured pitch until the second.
     branch_hysteresis_rad: limit-violation difference needed to switch the shoulder
         branch (r, p) <-> (−r, p + π).
+    elbow_mode: "projected" (default): elbow = θ · cos φ, φ the angle between the human's
+        bend direction and the robot's elbow plane (the OP3 has no shoulder yaw, so the
+        bend plane is fixed by the shoulder), which gives the OP3 signs for in-plane bends,
+        bends the other way (e.g. forearms up with the arms out) with the other sign, and
+        fades to a straight arm when the human's forearm is out of the robot's plane
+        (instead of folding it into the body); "op3_sign": the fixed signs
+        l_el = −θ, r_el = +θ of §2.
     clip_to_limits: clip every angle to the profile's [min_rad, max_rad] (§2 point 4).
     """
 
@@ -138,9 +147,12 @@ class RetargetConfig:
     pitch_hold_below_rad: float = math.radians(4.0)
     pitch_blend_until_rad: float = math.radians(15.0)
     branch_hysteresis_rad: float = 0.1
+    elbow_mode: str = "projected"
     clip_to_limits: bool = True
 
     def __post_init__(self) -> None:
+        if self.elbow_mode not in ("projected", "op3_sign"):
+            raise ValueError(f"elbow_mode must be 'projected' or 'op3_sign', found {self.elbow_mode!r}")
         if self.leg_mode not in ("stable", "copy"):
             raise ValueError(f"leg_mode must be 'stable' or 'copy', found {self.leg_mode!r}")
         if not self.knee_delta_min_rad <= 0.0 <= self.knee_delta_max_rad:
@@ -283,6 +295,26 @@ def _shoulder(u: np.ndarray, *, side: str, limits: dict[str, tuple[float, float]
     return pitch, roll
 
 
+def _elbow_plane_cosine(upper: np.ndarray, fore: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
+                        side: str) -> np.ndarray:
+    """Signed cosine between the human's elbow bend and the robot's positive-elbow direction.
+
+    With the shoulder at (pitch, roll), a positive elbow angle turns the forearm toward
+    w = (cos r sin p, sin r, cos r cos p) (left) or (cos r sin p, −sin r, −cos r cos p)
+    (right) in the torso frame (the arm link's +z / −z). Returns (T,) in [−1, 1]:
+    v_perp·w / |v_perp|, v_perp the part of the forearm direction orthogonal to the upper
+    arm (0 where the arm is straight).
+    """
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    if side == "l":
+        w = np.stack([cr * sp, sr, cr * cp], axis=1)
+    else:
+        w = np.stack([cr * sp, -sr, -cr * cp], axis=1)
+    v_perp = fore - np.einsum("ti,ti->t", fore, upper)[:, None] * upper
+    n = np.sqrt(np.einsum("ti,ti->t", v_perp, v_perp))
+    return np.where(n > 1e-9, np.einsum("ti,ti->t", v_perp, w) / np.maximum(n, 1e-9), 0.0)
+
+
 def _hip_from_thigh(u: np.ndarray, yaw: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
     """(roll, pitch) (T,) of one hip (§2) from the thigh direction u (T, 3), given hip_yaw."""
     c, s = np.cos(yaw), np.sin(yaw)
@@ -385,7 +417,11 @@ def retarget_angles(
         pitch, roll = _shoulder(upper, side=side, limits=lim, stand_pitch=stand[f"{side}_sho_pitch"], cfg=cfg)
         q[f"{side}_sho_pitch"] = pitch
         q[f"{side}_sho_roll"] = roll
-        q[f"{side}_el"] = el_sign * _angle_between(upper, fore)
+        theta = _angle_between(upper, fore)
+        if cfg.elbow_mode == "op3_sign":
+            q[f"{side}_el"] = el_sign * theta
+        else:
+            q[f"{side}_el"] = theta * _elbow_plane_cosine(upper, fore, pitch, roll, side)
 
     # head, relative to the neutral
     q["head_pan"] = stand["head_pan"] + _wrap(m["head_pan"] - ref.head_pan_rad)
