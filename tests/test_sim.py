@@ -90,10 +90,10 @@ def test_same_seed_same_result_other_seed_differs():
 
 def test_control_rate_must_be_a_whole_number_of_physics_steps():
     p = load_profile("op3")
-    with pytest.raises(SimulationError, match="whole multiple"):
-        simulate(hold(p, duration_s=0.5, rate_hz=30.0), p, settle_s=0.0)
-    # 50 Hz and 125 Hz divide a 2 ms timestep
-    for rate in (50.0, 125.0):
+    for bad in (30.0, 60.0, 125.0):      # 33.3 / 16.7 / 8 ms are not whole numbers of 2.5 ms steps
+        with pytest.raises(SimulationError, match="whole multiple"):
+            simulate(hold(p, duration_s=0.5, rate_hz=bad), p, settle_s=0.0)
+    for rate in (50.0, 200.0):
         res = simulate(hold(p, duration_s=0.5, rate_hz=rate), p, settle_s=0.0)
         assert res.rate_hz == rate and res.joint_positions_rad.shape[0] == int(0.5 * rate)
 
