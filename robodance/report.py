@@ -120,12 +120,14 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
                         "peak |joint velocity| / limit"))
     checks.append(Check("acceleration_limits", "PASS" if ar <= 1.0 + 1e-6 else ("WARN" if ar <= 1.25 else "FAIL"),
                         round(ar, 3), 1.0, "peak |joint acceleration| / limit"))
-    n_clamp = sum(1 for c in limit_report.changes if c.kind.startswith("clamp"))
+    # last-resort clamps add lag; clamp_position only pulls a keyframe inside the margin
+    n_clamp = sum(1 for c in limit_report.changes if c.kind in ("clamp_velocity", "clamp_acceleration"))
     n_shrink = sum(1 for c in limit_report.changes if c.kind == "shrink")
+    n_retime = sum(1 for c in limit_report.changes if c.kind == "retime")
     lag = float(limit_report.max_lag_s)
     checks.append(Check("beat_lag_s", "PASS" if lag <= MAX_BEAT_LAG_WARN_S else "WARN", round(lag, 4),
                         MAX_BEAT_LAG_WARN_S,
-                        f"limits: {n_shrink} moves shrunk, {n_clamp} clamps (last resort)"))
+                        f"limits: {n_shrink} segments shrunk, {n_retime} retimed, {n_clamp} last-resort clamps"))
     rng = motion_range(traj, profile)
     if "arms" in rng:
         checks.append(Check("arm_range_fraction", "PASS" if rng["arms"] >= MIN_ARM_RANGE_FRACTION else "FAIL",

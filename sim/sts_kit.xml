@@ -63,7 +63,7 @@
           <joint name="l_sho_roll" axis="-1 0 0" range="-0.942477796 1.570796327"/>
           <geom name="l_upper_arm" class="collision" type="capsule" fromto="0 0.015 0 0 0.07 0" size="0.018" mass="0.1"/>
           <body name="l_el_link" pos="0 0.085 0">
-            <joint name="l_el" axis="1 0 0" range="-1.570796327 0.174532925"/>
+            <joint name="l_el" axis="1 0 0" range="-1.570796327 1.570796327"/>
             <geom name="l_forearm" class="collision" type="capsule" fromto="0 0.012 0 0 0.105 0" size="0.016" mass="0.05"/>
             <site name="l_hand" pos="0 0.105 0" size="0.005"/>
           </body>
@@ -76,7 +76,7 @@
           <joint name="r_sho_roll" axis="-1 0 0" range="-1.570796327 0.942477796"/>
           <geom name="r_upper_arm" class="collision" type="capsule" fromto="0 -0.015 0 0 -0.07 0" size="0.018" mass="0.1"/>
           <body name="r_el_link" pos="0 -0.085 0">
-            <joint name="r_el" axis="1 0 0" range="-0.174532925 1.570796327"/>
+            <joint name="r_el" axis="1 0 0" range="-1.570796327 1.570796327"/>
             <geom name="r_forearm" class="collision" type="capsule" fromto="0 -0.012 0 0 -0.105 0" size="0.016" mass="0.05"/>
             <site name="r_hand" pos="0 -0.105 0" size="0.005"/>
           </body>

@@ -75,11 +75,38 @@ def test_step_goal_is_reached_without_overshoot_under_limits(dt):
         peak = max(peak, prev[2])
         assert abs(v[2]) <= LIM.max_velocity_rad_s[2] + 1e-9
     assert prev[2] == pytest.approx(1.2)
-    assert peak <= 1.2 + 1e-9
-    accs = np.array(accs)
-    # the acceleration limit holds on every tick but the single arrival tick
-    over = np.flatnonzero(accs > LIM.max_acceleration_rad_s2[2] * (1 + 1e-6))
-    assert len(over) <= 1, accs[over]
+    # braking keeps the overshoot small (bounded by v**2 / 2a at the arrival speed)
+    assert peak <= 1.2 + 0.05
+    # the acceleration limit holds on every tick
+    assert np.array(accs).max() <= LIM.max_acceleration_rad_s2[2] * (1 + 1e-6)
+
+
+@settings(max_examples=300, deadline=None)
+@given(goal=st.lists(finite, min_size=N, max_size=N), prev=st.lists(finite, min_size=N, max_size=N),
+       vel=st.lists(st.floats(-3.3, 3.3), min_size=N, max_size=N), dt=dt_st)
+def test_acceleration_limit_holds_inside_the_range(goal, prev, vel, dt):
+    prev = _inside(np.array(prev))
+    v0 = np.array(vel)
+    r = safe_command(np.array(goal), previous_rad=prev, previous_velocity_rad_s=v0, dt_s=dt, limits=LIM)
+    acc = np.abs(r.velocity_rad_s - v0) / dt
+    # the range may override the acceleration limit only where the command sits on a range edge
+    on_edge = (np.abs(r.command_rad - LIM.min_rad) < 1e-12) | (np.abs(r.command_rad - LIM.max_rad) < 1e-12)
+    ok = (acc <= LIM.max_acceleration_rad_s2 * (1 + 1e-6) + 1e-6) | on_edge
+    # or the goal was feasible this tick and passed unchanged
+    passed = np.abs(r.command_rad - np.clip(goal, LIM.min_rad, LIM.max_rad)) < 1e-12
+    assert np.all(ok | passed)
+
+
+def test_moving_goal_behind_a_fast_command_respects_acceleration():
+    # reported by the limits engineer: previous -1.0103 at +3 rad/s, goal just ahead
+    prev = np.zeros(N)
+    v0 = np.zeros(N)
+    prev[2], v0[2] = -1.01031688, 3.0
+    g = prev.copy()
+    g[2] = -1.00858835
+    r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=v0, dt_s=0.01, limits=LIM)
+    assert abs(r.velocity_rad_s[2] - 3.0) / 0.01 <= LIM.max_acceleration_rad_s2[2] * (1 + 1e-6)
+    assert [c.kind for c in r.changes] == ["acceleration"]
 
 
 @pytest.mark.parametrize("speed", [0.5, 2.0, 3.2])

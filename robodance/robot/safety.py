@@ -90,12 +90,11 @@ def safe_command(
     (n,) the last command and its velocity (rad, rad/s). dt_s: control period, s (> 0).
     Returns the command, always inside [min_rad, max_rad] and finite, whose velocity
     (command - previous) / dt_s stays within the velocity limit and changes by at most
-    max_acceleration * dt_s from the previous velocity, with two stated exceptions: when
-    the previous command lay outside the position range the range wins, and a joint
-    slewing toward a far goal snaps onto the goal on its arrival tick rather than
-    overshoot it (the one tick where the acceleration limit yields; position and speed
-    limits never do). A goal reachable within the limits this tick passes unchanged,
-    so a feasible streamed trajectory goes through untouched.
+    max_acceleration * dt_s from the previous velocity (except when the previous command
+    lay outside the position range: then the range wins). A goal reachable within the
+    limits this tick passes unchanged, so a feasible streamed trajectory goes through
+    untouched; any other goal is slewed toward at the limits, braking into it, and every
+    joint whose command differs from its goal is reported.
     """
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, got {dt_s}")
@@ -133,11 +132,9 @@ def safe_command(
     v_speed = np.clip(v_want, -v_cap, v_cap)
     v = np.clip(v_speed, prev_v - amax * dt_s, prev_v + amax * dt_s)
     v = np.clip(v, -vmax, vmax)
+    # The acceleration limit wins over the goal: a joint arriving fast may pass its goal
+    # by at most v**2 / (2 amax) before it turns back (always inside the range).
     slew = prev + v * dt_s
-    # never step past (or away from) the goal because of the acceleration floor: snap
-    # onto it instead. This arrival tick is the one place the acceleration limit yields.
-    past = (np.sign(clipped - slew) != np.sign(dist)) | (dist == 0.0)
-    slew = np.where(past, clipped, slew)
     cmd = np.where(passes, clipped, slew)
     # the range always wins (only binds when the previous command was outside it)
     cmd = np.clip(cmd, limits.min_rad, limits.max_rad)
@@ -147,10 +144,10 @@ def safe_command(
     for i in np.flatnonzero(~bad & (np.abs(cmd - target) > eps)):
         if abs(clipped[i] - target[i]) > eps and abs(cmd[i] - clipped[i]) <= eps:
             kind = "position"
-        elif abs(v_speed[i] - v_want[i]) > eps and abs(v_want[i]) > vmax[i] - eps:
+        elif abs(v_want[i]) > vmax[i] + tol:
             kind = "velocity"
         else:
-            kind = "acceleration" if abs(v_speed[i] - v_want[i]) <= eps else "velocity"
+            kind = "acceleration"
         changes.append(CommandChange(limits.joint_names[i], kind, float(target[i]), float(cmd[i])))
     finite_dev = np.abs(cmd - goal)[~bad]
     max_change = float("inf") if rejected else (float(finite_dev.max()) if finite_dev.size else 0.0)
