@@ -193,6 +193,13 @@ def _index(model, profile: RobotProfile) -> _Index:
             )
         if int(model.jnt_type[jid]) not in (int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE)):
             raise SimulationError(f"robot {profile.name!r}: MJCF joint {name!r} is not a hinge joint")
+        if model.jnt_limited[jid]:
+            spec = profile.joints[i]
+            lo, hi = model.jnt_range[jid]
+            if spec.min_rad < lo - 1e-6 or spec.max_rad > hi + 1e-6:
+                log.warning("robot %s joint %s: profile range [%.3f, %.3f] rad exceeds the model's mechanical "
+                            "range [%.3f, %.3f] rad; the simulated stops will bind first",
+                            profile.name, name, spec.min_rad, spec.max_rad, lo, hi)
         qadr[i] = model.jnt_qposadr[jid]
         dofadr[i] = model.jnt_dofadr[jid]
         for a in range(model.nu):
