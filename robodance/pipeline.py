@@ -4,7 +4,8 @@
     moves      = motion.load_library()
     chor       = choreography.choreograph(analysis, moves, ...) (seed 000 §3, seed 002 §3.2)
     raw        = robot.retarget(chor.poses, profile)            (seed 002 eq. 10)
-    trajectory = robot.enforce_limits(raw, profile, beats)      (beat-preserving limits)
+    clear      = robot.avoid_self_collision(raw, profile)       (arms kept off the body)
+    trajectory = robot.enforce_limits(clear, profile, beats)      (beat-preserving limits)
     sim        = sim.simulate(trajectory, profile)              (MuJoCo checks)
 
 Used by the CLI (``play``, ``check``, ``eval``) and by tests; every stage is real.
@@ -18,7 +19,7 @@ import logging
 import tempfile
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -45,7 +46,7 @@ class Dance:
     analysis: MusicAnalysis
     choreography: object            # robodance.choreography.Choreography
     poses: PoseSequence             # canonical skeleton, POSE_FPS
-    raw_trajectory: JointTrajectory # retargeted, at POSE_FPS, before limits
+    raw_trajectory: JointTrajectory # retargeted, at POSE_FPS, before collision repair and limits
     trajectory: JointTrajectory     # limited, at the control rate: what may be streamed
     limit_report: LimitReport
     profile: RobotProfile
@@ -115,6 +116,7 @@ def make_dance(
 
     from robodance.choreography import choreograph
     from robodance.motion.library import load_library
+    from robodance.robot.collision import avoid_self_collision
     from robodance.robot.limits import enforce_limits
     from robodance.robot.retarget import retarget
 
@@ -132,9 +134,12 @@ def make_dance(
         chor = choreograph(analysis, library, seed=seed, fps=POSE_FPS, options=options)
     with _timed(timings, "retarget", progress):
         raw = retarget(chor.poses, profile)
+    with _timed(timings, "self_collision", progress):
+        clear, collision_changes = avoid_self_collision(raw, profile)
     with _timed(timings, "limits", progress):
         # the choreography's beats include its fallback grid for songs with no detected beat
-        traj, report = enforce_limits(raw, profile, beats_s=chor.beats_s, rate_hz=rate)
+        traj, report = enforce_limits(clear, profile, beats_s=chor.beats_s, rate_hz=rate)
+        report = replace(report, changes=collision_changes + tuple(report.changes))
     return Dance(
         song_path=song_path, audio_path=audio_path, analysis=analysis, choreography=chor,
         poses=chor.poses, raw_trajectory=raw, trajectory=traj, limit_report=report,
