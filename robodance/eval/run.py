@@ -111,14 +111,16 @@ def load_dance_dir(path: Path, *, robot: str | None = None) -> MotionPair:
 def random_options(options=None):
     """Choreography options for the 'random segments' control: a uniform move choice.
 
-    The rule choreographer picks moves by a softmax over its scores; at a huge
-    temperature the choice is uniform over the library (beat alignment, seams and limits
-    unchanged), i.e. library segments chosen at random.
+    The rule choreographer picks moves by a softmax over its scores; at its largest
+    allowed temperature (100, 200x the default 0.5) the choice is practically uniform over
+    the feasible moves (beat alignment, seams and limits unchanged), i.e. library
+    segments chosen at random. A dedicated "random" method in the choreographer would
+    make this exact.
     """
     from robodance.choreography import ChoreographyOptions
 
     base = options if options is not None else ChoreographyOptions()
-    return replace(base, temperature=1e9)
+    return replace(base, temperature=100.0)
 
 
 def generate_pairs(songs: Sequence[str | Path], *, seeds: int, robot: str = "op3", simulate: bool = True,
@@ -185,7 +187,7 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
         rp = generate_pairs(songs, seeds=seeds, robot=robot, simulate=simulate,
                             options=random_options(options), progress=progress)
         evals += evaluate_pairs(rp, variant="random", config=config)
-        notes.append("random: library moves chosen uniformly at random (choice temperature 1e9), "
+        notes.append("random: library moves chosen uniformly at random (choice temperature 100, the maximum), "
                      "still warped onto the beats.")
     src = {p.robot_source for p in pairs if p.robot_m is not None}
     if src:
