@@ -187,6 +187,24 @@ class EmulatedServo:
         self._set("id", servo_id)
         for name, value in (memory or {}).items():
             self._set(name, value)
+        # hot-path register addresses and position codecs
+        self._a_torque = model.reg("torque_enable").addr
+        g, pr = model.reg("goal_position"), model.reg("present_position")
+        self._g0, self._g1, self._p0, self._p1 = g.addr, g.addr + g.size, pr.addr, pr.addr + pr.size
+        sp = model.reg(model.speed_register)
+        self._s0, self._s1 = sp.addr, sp.addr + sp.size
+        self._a_wd = model.reg("bus_watchdog").addr if model.has("bus_watchdog") else None
+        self._a_moving = model.reg("moving").addr if model.has("moving") else None
+        bo, size = model.byteorder, pr.size
+        if model.position_encoding == "int32":
+            self._dec = lambda b: int.from_bytes(b, bo, signed=True)
+            self._enc = lambda v: v.to_bytes(size, bo, signed=True)
+        elif model.position_encoding == "sm15":
+            self._dec = lambda b: (lambda u: -(u & 0x7FFF) if u & 0x8000 else u)(int.from_bytes(b, bo))
+            self._enc = lambda v: ((-v) | 0x8000 if v < 0 else v).to_bytes(size, bo)
+        else:
+            self._dec = lambda b: int.from_bytes(b, bo)
+            self._enc = lambda v: min(max(v, 0), 0xFFFF).to_bytes(size, bo)
         self.present = float(model.center_tick if present_ticks is None else present_ticks)
         self._set_present()
         self._set("goal_position", int(round(self.present)))
@@ -210,12 +228,11 @@ class EmulatedServo:
         return self._get(name, signed_kind=sk)
 
     def _set_present(self) -> None:
-        r = self.model.reg("present_position")
-        self.mem[r.addr:r.addr + r.size] = bytes(self.model.encode_position(int(round(self.present))))
+        self.mem[self._p0:self._p1] = self._enc(int(round(self.present)))
 
     @property
     def torque(self) -> bool:
-        return bool(self.mem[self.model.reg("torque_enable").addr] & 1)
+        return bool(self.mem[self._a_torque] & 1)
 
     def set_present_ticks(self, ticks: float) -> None:
         """Move the servo by hand (torque off), e.g. a user posing the robot."""
@@ -226,7 +243,7 @@ class EmulatedServo:
     def speed_ticks_s(self) -> float:
         m = self.model
         v = m.max_speed_rad_s
-        units = self._get(m.speed_register)
+        units = int.from_bytes(self.mem[self._s0:self._s1], m.byteorder)
         if m.protocol == STS:
             units &= 0x7FFF
         if units:
@@ -242,21 +259,24 @@ class EmulatedServo:
         self.last_update_s = t_s
         if dt <= 0:
             return
-        m = self.model
-        if m.has("bus_watchdog") and self.torque and not self.watchdog_tripped:
-            wd = self.mem[m.reg("bus_watchdog").addr]
+        torque = self.mem[self._a_torque] & 1
+        if self._a_wd is not None and torque and not self.watchdog_tripped:
+            wd = self.mem[self._a_wd]
             if 0 < wd <= 127 and self.last_rx_s is not None and t_s - self.last_rx_s > wd * 0.020:
                 self.watchdog_tripped = True
-                self.mem[m.reg("bus_watchdog").addr] = 0xFF          # -1
+                self.mem[self._a_wd] = 0xFF                          # -1
                 self._set("profile_velocity", 0)
                 self._set("profile_acceleration", 0)
                 self._set("goal_position", int(round(self.present)), signed_kind="int")
                 log.debug("servo %d: bus watchdog tripped", self.id)
-        if not self.torque or self.watchdog_tripped:
+        if not torque or self.watchdog_tripped:
             self._set_moving(False)
             return
-        goal = self.get("goal_position")
+        goal = self._dec(self.mem[self._g0:self._g1])
         err = goal - self.present
+        if err == 0:
+            self._set_moving(False)
+            return
         step = self.speed_ticks_s() * dt
         if abs(err) <= step:
             self.present = float(goal)
@@ -266,8 +286,8 @@ class EmulatedServo:
         self._set_moving(abs(goal - self.present) > 0.5)
 
     def _set_moving(self, moving: bool) -> None:
-        if self.model.has("moving"):
-            self.mem[self.model.reg("moving").addr] = int(moving)
+        if self._a_moving is not None:
+            self.mem[self._a_moving] = int(moving)
 
     def raise_error(self, bit: int) -> None:
         """Set a hardware error (X register-70 bit numbering); X series obey Shutdown (63)."""
@@ -327,33 +347,31 @@ class EmulatedServo:
         end = addr + len(data)
         if end > self.MEM_SIZE:
             return 7
+        g0, g1 = self._g0, self._g1
+        touches_goal = addr <= g0 < end
         if m.protocol == DXL2:
             if addr < m.eeprom_end and self.torque:
                 return 7                     # EEPROM needs torque off
-            wd = m.reg("bus_watchdog").addr
-            if addr <= wd < end:
-                v = data[wd - addr]
-                if v == 0:
-                    self.watchdog_tripped = False
-                    self.last_rx_s = t_s
-            g = m.reg("goal_position")
-            if addr <= g.addr < end:
+            wd = self._a_wd
+            if addr <= wd < end and data[wd - addr] == 0:
+                self.watchdog_tripped = False
+                self.last_rx_s = t_s
+            if touches_goal:
                 if self.watchdog_tripped:
                     return 4                 # Data Range Error while the watchdog is tripped
-                if end < g.addr + g.size:
+                if end < g1:
                     return 5
-                goal = m.decode(data[g.addr - addr:g.addr - addr + 4], signed_kind="int")
-                if self.mem[m.reg("operating_mode").addr] == 3:
-                    lo, hi = self._get("min_position_limit"), self._get("max_position_limit")
+                goal = self._dec(data[g0 - addr:g1 - addr])
+                if self.mem[11] == 3:        # position mode: Min/Max Position Limit (52 / 48)
+                    lo = int.from_bytes(self.mem[52:56], "little", signed=True)
+                    hi = int.from_bytes(self.mem[48:52], "little", signed=True)
                     if not lo <= goal <= hi:
                         return 6
-        elif m.has("goal_position"):
-            g = m.reg("goal_position")
-            if addr <= g.addr < end and end >= g.addr + g.size:
-                goal = m.decode(data[g.addr - addr:g.addr - addr + g.size], signed_kind=m.position_signed_kind)
-                lo, hi = self._get("min_position_limit"), self._get("max_position_limit")
-                if (lo or hi) and not lo <= goal <= hi:
-                    return 6                 # P1: angle limit error; Feetech: ignored
+        elif touches_goal and end >= g1:
+            goal = self._dec(data[g0 - addr:g1 - addr])
+            lo, hi = self._get("min_position_limit"), self._get("max_position_limit")
+            if (lo or hi) and not lo <= goal <= hi:
+                return 6                     # P1: angle limit error; Feetech: ignored
         self.mem[addr:end] = data
         te = m.reg("torque_enable").addr
         if addr <= te < end:
@@ -435,6 +453,8 @@ class EmulatedBus:
 
     # --- faults
     def _fault(self, kind: str, servo_id: int | None, *, consume: bool = True) -> Fault | None:
+        if not self.faults:
+            return None
         now = self.clock.now_s() - self.t0_s
         for f in self.faults:
             if f.kind != kind:
@@ -453,6 +473,8 @@ class EmulatedBus:
         return None
 
     def _apply_alerts(self) -> None:
+        if not self.faults:
+            return
         for f in self.faults:
             if f.kind == "alert" and f.hits == 0:
                 now = self.clock.now_s() - self.t0_s
@@ -464,7 +486,7 @@ class EmulatedBus:
                             s.raise_error(_ERROR_NAMES[f.error])
 
     def check_vanished(self) -> bool:
-        if not self.vanished and self._fault("vanish", None) is not None:
+        if not self.vanished and self.faults and self._fault("vanish", None) is not None:
             self.vanished = True
         return self.vanished
 
@@ -516,8 +538,12 @@ class EmulatedBus:
             packet = packet[:-1] + bytes([packet[-1] ^ 0x5A])
         if self._fault("junk", servo.id) is not None:
             packet = b"\x00\xfe\x13" + packet
-        self.out.append(_Pending(end + lat, packet))
-        self.out.sort(key=lambda p: p.t_avail_s)
+        item = _Pending(end + lat, packet)
+        if not self.out or self.out[-1].t_avail_s <= item.t_avail_s:
+            self.out.append(item)
+        else:
+            self.out.append(item)
+            self.out.sort(key=lambda p: p.t_avail_s)
         self.bus_free_s = max(self.bus_free_s, end)
         return end
 

@@ -482,6 +482,7 @@ class LiveRun:
     def tick(self, goal_rad: np.ndarray, *, phase: int, song_s: float = float("nan"), read: bool = True,
              check_clamp: bool = False) -> None:
         late = self._wait_tick()
+        t_start = self.now()
         c0 = time.thread_time()
         b0 = time.perf_counter()
         if self.stop_flag is not None and self.stop_flag.is_set() and phase != PHASE_STOP:
@@ -516,7 +517,7 @@ class LiveRun:
             self.dance_ticks += 1
         cpu = time.thread_time() - c0
         if self.log is not None:
-            self.log.tick(t_s=self.now(), phase=phase, song_s=song_s, late_s=late, bus_s=bus_s, cpu_s=cpu,
+            self.log.tick(t_s=t_start, phase=phase, song_s=song_s, late_s=late, bus_s=bus_s, cpu_s=cpu,
                           command_rad=sc.command_rad, present_rad=self.present.copy())
         self.tick_index += 1
 

@@ -1,0 +1,244 @@
+"""Benchmark of the live stream on the emulated bus (not a test; prints figures and ratios).
+
+For each rate (default 100 and 250 Hz) it streams a dance of ``--seconds`` (default 180 s,
+the issue's 3-minute dance) through the whole live path (``run_live``: clamp, one sync
+write per tick, pipelined position reads, health polls, run log) to the in-process
+emulated bus at 1 Mbps in real time (wire timing modelled: 10 bits per byte, replies
+readable when their last byte has arrived), and, in the same run, a bare loop of the
+SDK's GroupSyncWrite on the same emulator at the same rate. It reports:
+
+* achieved rate, tick-period jitter |period - nominal| (p50, p99, max), missed deadlines;
+* bus time per tick (wall time inside bus calls) and CPU time per tick, for both loops,
+  with and without the emulator's own CPU (it runs in the same thread), and the
+  overhead ratio (ours / bare);
+* the offset between the song (audio) clock and the motion clock.
+
+Targets (issue #3): no missed deadline at 100 Hz, p99 jitter <= 1 ms, CPU per tick <= 1.2x
+the bare loop. Run: ``python benchmarks/bench_stream.py [--seconds 180] [--robot op3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+from robodance.hardware.audio_out import ClockPlayer  # noqa: E402
+from robodance.hardware.clock import MonotonicClock  # noqa: E402
+from robodance.hardware.emulator import EmulatedBus, EmulatedSerial  # noqa: E402
+from robodance.hardware.joint_map import JointMap  # noqa: E402
+from robodance.hardware.live import open_profile_bus, run_live  # noqa: E402
+from robodance.robot.profile import load_profile  # noqa: E402
+from robodance.types import JointTrajectory  # noqa: E402
+
+
+class MeteredSerial(EmulatedSerial):
+    """EmulatedSerial that accounts the emulator's own CPU time (to subtract it)."""
+
+    def __init__(self, bus):
+        super().__init__(bus)
+        self.emu_cpu_s = 0.0
+
+    def write(self, data):
+        c = time.thread_time()
+        try:
+            return super().write(data)
+        finally:
+            self.emu_cpu_s += time.thread_time() - c
+
+    def read(self, size=1):
+        c = time.thread_time()
+        try:
+            return super().read(size)
+        finally:
+            self.emu_cpu_s += time.thread_time() - c
+
+
+class SongClock(ClockPlayer):
+    """The silent song clock, recording (motion clock, song clock) pairs for the offset figure."""
+
+    def __init__(self, clock):
+        super().__init__(clock)
+        self.pairs = []
+
+    def position_s(self):
+        p = super().position_s()
+        self.pairs.append((self.clock.now_s(), p))
+        return p
+
+
+def dance(profile, seconds, rate):
+    t = np.arange(int(seconds * rate)) / rate
+    lo = np.array([j.min_rad for j in profile.joints]) + 0.02
+    hi = np.array([j.max_rad for j in profile.joints]) - 0.02
+    ph = np.linspace(0, math.pi, profile.n_joints)
+    pos = np.array(profile.stand_pose_rad)[None] + 0.25 * np.sin(2 * math.pi * 0.8 * t[:, None] + ph[None])
+    return JointTrajectory(profile.joint_names, rate, np.clip(pos, lo, hi))
+
+
+def pct(a, q):
+    return float(np.percentile(a, q)) if len(a) else float("nan")
+
+
+def ours(profile, seconds, rate):
+    clock = MonotonicClock()
+    emu = EmulatedBus.from_profile(profile, clock=clock)
+    ser = MeteredSerial(emu)
+    bus = open_profile_bus(profile, "emulated", serial_factory=lambda *a: ser, clock=clock,
+                           stream_margin_ms=max(3.0, 400.0 / rate))
+    audio = SongClock(clock)
+    read_cpu = _meter_reads(bus)
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "run.json")
+        res = run_live(profile, dance(profile, seconds, rate), bus=bus, clock=clock, audio=audio, rate_hz=rate,
+                       log_path=path)
+        log = json.load(open(path))
+    ticks = log["ticks"]
+    phase = np.array(ticks["phase"])
+    dance_mask = phase == 1
+    t = np.array(ticks["t_s"])[dance_mask]
+    cpu = np.array(ticks["cpu_s"])[dance_mask]
+    bus_s = np.array(ticks["bus_s"])[dance_mask]
+    periods = np.diff(t)           # t_s is each tick's start
+    jit = np.abs(periods - 1.0 / rate)
+    pairs = np.array(audio.pairs)
+    offset = pairs[:, 1] - (pairs[:, 0] - pairs[0, 0]) if len(pairs) else np.array([np.nan])
+    n_ticks_total = res.ticks
+    return {
+        "result": res,
+        "achieved_hz": (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 else float("nan"),
+        "jitter_p50_ms": pct(jit, 50) * 1e3, "jitter_p99_ms": pct(jit, 99) * 1e3, "jitter_max_ms": float(jit.max()) * 1e3,
+        "missed": res.missed_deadlines,
+        "bus_ms": float(bus_s.mean()) * 1e3, "bus_p99_ms": pct(bus_s, 99) * 1e3,
+        "cpu_ms": float(cpu.mean()) * 1e3,
+        "emu_cpu_ms_per_tick": ser.emu_cpu_s / max(1, n_ticks_total) * 1e3,
+        "read_cpu_ms_per_tick": read_cpu[0] / max(1, n_ticks_total) * 1e3,
+        "audio_offset_ms": float(np.max(np.abs(offset))) * 1e3,
+        "group": None,
+    }
+
+
+def _meter_reads(bus):
+    """Account the CPU of the read side (position request/collect, retries, health polls)."""
+    acc = [0.0]
+    depth = [0]
+
+    def wrap(fn):
+        def inner(*a, **k):
+            if depth[0]:
+                return fn(*a, **k)
+            depth[0] += 1
+            c = time.thread_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                acc[0] += time.thread_time() - c
+                depth[0] -= 1
+        return inner
+
+    for name in ("collect_positions", "request_positions", "read_status", "read_bytes"):
+        setattr(bus, name, wrap(getattr(bus, name)))
+    return acc
+
+
+def bare(profile, seconds, rate):
+    """The SDK's GroupSyncWrite alone: changeParam for every servo + txPacket, at ``rate``."""
+    clock = MonotonicClock()
+    emu = EmulatedBus.from_profile(profile, clock=clock)
+    ser = MeteredSerial(emu)
+    jm = JointMap.from_profile(profile)
+    traj = dance(profile, seconds, rate)
+    ticks = jm.to_ticks(traj.positions_rad[0])
+    if profile.bus.kind == "dynamixel":
+        import dynamixel_sdk as sdk
+
+        ph = sdk.PacketHandler(profile.bus.protocol)
+        addr, size = (116, 4) if profile.bus.protocol == 2.0 else (30, 2)
+    else:
+        import scservo_sdk as sdk
+
+        ph = sdk.PacketHandler(int(profile.bus.protocol))
+        addr, size = 42, 2
+    port = sdk.PortHandler("emulated")
+    port.setupPort = lambda cflag: _setup(port, ser)
+    port.openPort()
+    sw = sdk.GroupSyncWrite(port, ph, addr, size)
+    for i, t in zip(jm.servo_ids, ticks.tolist()):
+        sw.addParam(i, list(int(t).to_bytes(size, "little", signed=True)))
+    all_ticks = np.vstack([jm.to_ticks(q) for q in traj.positions_rad]).tolist()
+    starts, cpu = [], []
+    emu_cpu0 = ser.emu_cpu_s
+    deadline = clock.now_s()
+    missed = 0
+    period = 1.0 / rate
+    for row in all_ticks:
+        clock.sleep_until(deadline)
+        now = clock.now_s()
+        if now - deadline > period:
+            missed += int((now - deadline) // period)
+            deadline += int((now - deadline) // period) * period
+        starts.append(now)
+        c = time.thread_time()
+        for i, t in zip(jm.servo_ids, row):
+            sw.changeParam(i, [t & 0xFF, (t >> 8) & 0xFF, (t >> 16) & 0xFF, (t >> 24) & 0xFF][:size])
+        sw.txPacket()
+        cpu.append(time.thread_time() - c)
+        deadline += period
+    jit = np.abs(np.diff(starts) - period)
+    return {"achieved_hz": (len(starts) - 1) / (starts[-1] - starts[0]),
+            "jitter_p50_ms": pct(jit, 50) * 1e3, "jitter_p99_ms": pct(jit, 99) * 1e3, "jitter_max_ms": float(jit.max()) * 1e3,
+            "missed": missed, "cpu_ms": float(np.mean(cpu)) * 1e3,
+            "emu_cpu_ms_per_tick": (ser.emu_cpu_s - emu_cpu0) / len(all_ticks) * 1e3}
+
+
+def _setup(port, ser):
+    port.ser = ser
+    port.is_open = True
+    port.tx_time_per_byte = (1000.0 / port.baudrate) * 10.0
+    return True
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=180.0, help="dance length (default 180 s)")
+    ap.add_argument("--robot", default="op3")
+    ap.add_argument("--rates", default="100,250")
+    a = ap.parse_args()
+    profile = load_profile(a.robot)
+    print(f"robot {profile.name}: {profile.n_joints} servos, {profile.bus.kind} protocol {profile.bus.protocol}, "
+          f"emulated bus at {profile.bus.baud} baud, {a.seconds:g} s dance")
+    for rate in [float(r) for r in a.rates.split(",")]:
+        o = ours(profile, a.seconds, rate)
+        b = bare(profile, a.seconds, rate)
+        res = o["result"]
+        print(f"\n== {rate:g} Hz  (ours: {res.reason}, {res.dance_ticks} dance ticks)")
+        print(f"{'':28}{'robodance':>12}{'bare SDK loop':>16}")
+        print(f"{'achieved rate (Hz)':28}{o['achieved_hz']:12.2f}{b['achieved_hz']:16.2f}")
+        print(f"{'missed deadlines':28}{o['missed']:12d}{b['missed']:16d}")
+        for k, label in (("jitter_p50_ms", "period jitter p50 (ms)"), ("jitter_p99_ms", "period jitter p99 (ms)"),
+                         ("jitter_max_ms", "period jitter max (ms)")):
+            print(f"{label:28}{o[k]:12.3f}{b[k]:16.3f}")
+        print(f"{'bus time / tick (ms)':28}{o['bus_ms']:12.3f}{'':>16}  (p99 {o['bus_p99_ms']:.3f})")
+        print(f"{'CPU / tick (ms)':28}{o['cpu_ms']:12.3f}{b['cpu_ms']:16.3f}  ratio {o['cpu_ms'] / b['cpu_ms']:.2f}x")
+        oh = o['cpu_ms'] - o['emu_cpu_ms_per_tick']
+        bh = b['cpu_ms'] - b['emu_cpu_ms_per_tick']
+        print(f"{'  without the emulator':28}{oh:12.3f}{bh:16.3f}  ratio {oh / bh:.2f}x")
+        wr = o['cpu_ms'] - o['read_cpu_ms_per_tick']
+        print(f"{'  write path only':28}{wr:12.3f}{b['cpu_ms']:16.3f}  ratio {wr / b['cpu_ms']:.2f}x"
+              "  (clamp + convert + one sync write)")
+        print(f"{'  read path (pos. + health)':28}{o['read_cpu_ms_per_tick']:12.3f}{'':>16}"
+              "  (pipelined reads of every servo, incl. the emulator's replies)")
+        print(f"{'audio vs motion clock (ms)':28}{o['audio_offset_ms']:12.3f}   (silent song clock: no sound device)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
