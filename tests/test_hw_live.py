@@ -281,3 +281,64 @@ def test_calibration_is_applied(tmp_path):
     sv = rig.emu.servo(p.joint("l_knee").servo_id)
     expected_ticks = 2048 + (traj.positions_rad[-1][p.joint_names.index("l_knee")] + math.radians(4.0)) * 4096 / (2 * math.pi)
     assert abs(sv.present - expected_ticks) <= 1.0
+
+
+class _StallingPlayer(ClockPlayer):
+    """A sound device whose position freezes at ``at_s`` (or raises there)."""
+
+    def __init__(self, clock, at_s, *, error=False):
+        super().__init__(clock)
+        self.at_s, self.error = at_s, error
+
+    def position_s(self):
+        p = super().position_s()
+        if p >= self.at_s:
+            if self.error:
+                raise RuntimeError("sound device exploded")
+            return self.at_s
+        return p
+
+
+def test_a_stalled_song_clock_falls_back_to_the_run_clock(tmp_path):
+    p = load_profile("sts_kit")
+    rig = Rig(p, tmp_path=tmp_path)
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    dance = SimpleNamespace(trajectory=wave(p, seconds=2.0), profile=p, audio_path=None)
+    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
+                        player=_StallingPlayer(rig.clock, 1.0))
+    assert code == 0
+    d = _assert_log_whole(rig)
+    assert [f["kind"] for f in d["faults"]] == ["audio_stalled"]
+    song = np.array([s for s, ph in zip(d["ticks"]["song_s"], d["ticks"]["phase"]) if ph == 1], dtype=float)
+    assert np.all(np.diff(song) >= 0) and song[-1] >= 1.99
+
+
+def test_an_unexpected_error_still_ends_in_the_safe_stop(tmp_path, capsys):
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    dance = SimpleNamespace(trajectory=wave(p, seconds=2.0), profile=p, audio_path=None)
+    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
+                        player=_StallingPlayer(rig.clock, 1.0, error=True))
+    assert code == 1
+    d = _assert_log_whole(rig)
+    assert d["summary"]["reason"] == "internal_error" and "exploded" in capsys.readouterr().err
+    assert (np.array(d["ticks"]["phase"]) == 2).any()
+    assert all(s.torque for s in rig.emu.servos.values())            # on_stop = hold
+
+
+@pytest.mark.parametrize("spec,reason", [
+    ("silent:id=11,after_writes=200", "servo_silent"),
+    ("drop:id=2,after_writes=200,count=2", "servo_silent"),
+    ("corrupt:id=7,after_writes=200", "servo_silent"),
+    ("alert:id=4,after_writes=200,error=overload", "hardware_error"),
+    ("vanish:after_writes=200", "port_lost"),
+])
+def test_feetech_faults_end_in_safe_stop_within_two_periods(spec, reason, tmp_path):
+    rig, code = _run_with_fault(spec, tmp_path, robot="sts_kit")
+    assert code == 3
+    s = _assert_log_whole(rig)["summary"]
+    assert s["reason"] == reason
+    fired = rig.emu.t0_s + rig.emu.faults[0].fired_at_s
+    t_stop = s["detect_t_s"] if reason == "port_lost" else s["stop_t_s"]
+    assert s["t0_clock_s"] + t_stop - fired <= 2 / RATE + 1e-9

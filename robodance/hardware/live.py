@@ -568,11 +568,25 @@ class LiveRun:
             self.tick(target_rad, phase=phase, read=(phase != PHASE_STOP))
 
     def dance(self, traj: JointTrajectory) -> None:
+        """Stream ``traj`` clocked by the song position; a song clock that stops advancing for
+        0.5 s (a stalled or vanished sound device) is replaced by the run clock."""
         t_end = traj.t0_s + (traj.n_frames - 1) / traj.rate_hz
         self.audio.start()
+        last_song, last_move = -1.0, self.clock.now_s()
+        fallback = None                                  # (clock time, song time) of the switch
         try:
             while True:
-                song = self.audio.position_s()
+                now = self.clock.now_s()
+                if fallback is None:
+                    song = self.audio.position_s()
+                    if song > last_song:
+                        last_song, last_move = song, now
+                    elif now - last_move > 0.5 and song < t_end:
+                        fallback = (now, song)
+                        self._fault("audio_stalled", "the song clock stopped advancing; the dance goes on "
+                                    "clocked by the system clock")
+                if fallback is not None:
+                    song = fallback[1] + (now - fallback[0])
                 self.tick(sample_trajectory(traj, song), phase=PHASE_DANCE, song_s=song, check_clamp=True)
                 if song >= t_end:
                     break
@@ -663,6 +677,13 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
         except HardwareError as e:
             run.detect_t = run.now()
             reason, message, code = "hardware_error", str(e), EXIT_HARDWARE
+        except KeyboardInterrupt:                        # no signal handler (not the main thread)
+            run.detect_t = run.now()
+            reason, message, code = "interrupted", "interrupted (Ctrl-C)", EXIT_SIGINT
+        except Exception as e:                           # a bug must still end in the safe stop
+            log.exception("internal error while streaming")
+            run.detect_t = run.now()
+            reason, message, code = "internal_error", f"internal error while streaming ({e!r}); please report it", 1
         if reason != "completed" and runlog is not None:
             runlog.fault(t_s=run.detect_t if run.detect_t is not None else run.now(), tick=run.tick_index,
                          kind=reason, message=message)
