@@ -229,6 +229,9 @@ def cmd_play(args) -> int:
 
     if args.port is not None and args.video is not None:
         raise InputError("--video renders the simulation; use it without --port")
+    if args.video is not None and "MUJOCO_GL" not in os.environ and not _has_display():
+        # headless rendering needs OSMesa chosen before mujoco is first imported
+        os.environ["MUJOCO_GL"] = "osmesa"
     prog = _Progress()
     try:
         dance = _dance(args, prog)
