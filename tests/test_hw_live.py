@@ -342,3 +342,34 @@ def test_feetech_faults_end_in_safe_stop_within_two_periods(spec, reason, tmp_pa
     fired = rig.emu.t0_s + rig.emu.faults[0].fired_at_s
     t_stop = s["detect_t_s"] if reason == "port_lost" else s["stop_t_s"]
     assert s["t0_clock_s"] + t_stop - fired <= 2 / RATE + 1e-9
+
+
+class _HostStall(ClockPlayer):
+    """The host process stalls once for ``stall_s`` (e.g. swapped out) at song time ``at_s``."""
+
+    def __init__(self, clock, at_s, stall_s):
+        super().__init__(clock)
+        self.at_s, self.stall_s, self.done = at_s, stall_s, False
+
+    def position_s(self):
+        p = super().position_s()
+        if p >= self.at_s and not self.done:
+            self.done = True
+            self.clock.advance(self.stall_s)     # the song paused with the host
+        return p if not self.done else super().position_s() - self.stall_s
+
+
+def test_a_tripped_bus_watchdog_is_detected(tmp_path, capsys):
+    """A 300 ms host stall trips the X-series watchdog (100 ms): the servos freeze and refuse
+    goals; the run notices they no longer follow and stops instead of streaming blindly."""
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    traj = wave(p, seconds=4.0, amp_rad=0.5, freq_hz=0.5)
+    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
+    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
+                        player=_HostStall(rig.clock, 1.0, 0.3))
+    assert all(s.watchdog_trips == 1 for s in rig.emu.servos.values())
+    assert code == 3
+    assert _assert_log_whole(rig)["summary"]["reason"] == "tracking_error"
+    assert "does not follow its command" in capsys.readouterr().err

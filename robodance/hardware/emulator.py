@@ -212,6 +212,7 @@ class EmulatedServo:
         self.last_update_s: float | None = None
         self.last_rx_s: float | None = None  # watchdog activity
         self.watchdog_tripped = False
+        self.watchdog_trips = 0
         self.user_moved = False
 
     # memory helpers
@@ -264,6 +265,7 @@ class EmulatedServo:
             wd = self.mem[self._a_wd]
             if 0 < wd <= 127 and self.last_rx_s is not None and t_s - self.last_rx_s > wd * 0.020:
                 self.watchdog_tripped = True
+                self.watchdog_trips += 1
                 self.mem[self._a_wd] = 0xFF                          # -1
                 self._set("profile_velocity", 0)
                 self._set("profile_acceleration", 0)

@@ -51,6 +51,11 @@ EXIT_SIGTERM = 143
 
 PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
 
+# A servo whose present position stays this far from its command for TRACKING_TICKS ticks
+# does not follow (jammed, overloaded, browned out, or its bus watchdog tripped).
+TRACKING_ERROR_RAD = math.radians(20.0)
+TRACKING_TICKS = 3
+
 
 # ---------------------------------------------------------------------------
 # opening a bus for a profile
@@ -296,7 +301,8 @@ class RunLog:
 @dataclass(frozen=True)
 class LiveResult:
     exit_code: int
-    reason: str          # completed | interrupted | terminated | servo_silent | hardware_error | port_lost | clamp_bound
+    reason: str          # completed | interrupted | terminated | servo_silent | hardware_error | tracking_error
+    #                      | port_lost | clamp_bound | internal_error
     message: str
     ticks: int
     dance_ticks: int
@@ -361,6 +367,7 @@ class LiveRun:
         self.prev = np.zeros(self.n)
         self.prev_v = np.zeros(self.n)
         self.present = np.full(self.n, np.nan)
+        self.off_track = np.zeros(self.n, dtype=np.int64)
         self.tick_index = 0
         self.missed = 0
         self.t_run0 = clock.now_s()
@@ -413,6 +420,18 @@ class LiveRun:
         fin = np.isfinite(r.servo_rad)
         if fin.any():
             self.present = np.where(fin, self.jmap.servo_rad_to_joint(r.servo_rad), self.present)
+            off = fin & (np.abs(self.present - self.prev) > TRACKING_ERROR_RAD)
+            self.off_track = np.where(off, self.off_track + 1, np.where(fin, 0, self.off_track))
+            bad = np.flatnonzero(self.off_track >= TRACKING_TICKS)
+            if bad.size:
+                k = int(bad[0])
+                j = self.profile.joints[k]
+                self.detect_t = self.now()
+                raise _Stop("tracking_error",
+                            f"servo {j.servo_id} ({j.name}) does not follow its command: at "
+                            f"{math.degrees(self.present[k]):.1f} deg, commanded {math.degrees(self.prev[k]):.1f} deg, "
+                            f"for {TRACKING_TICKS} ticks; it is jammed, overloaded, short of power, or its bus "
+                            "watchdog tripped (the host stalled)", EXIT_HARDWARE)
         for sid in r.missing:
             if sid in self.silent:
                 continue
