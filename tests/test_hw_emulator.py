@@ -343,3 +343,10 @@ def test_fault_spec_parsing():
         Fault.parse("explode:id=1")
     with pytest.raises(InputError):
         Fault.parse("drop:idd=1")
+
+
+def test_p2_profile_velocity_above_the_velocity_limit_is_refused():
+    s1 = servo(1, "XM430-W350", velocity_limit=100)
+    bus, ser, clock = make(tables.DXL2, [s1])
+    assert s1.write(112, (150).to_bytes(4, "little"), 0.0) == 6
+    assert s1.write(112, (90).to_bytes(4, "little"), 0.0) == 0

@@ -373,3 +373,17 @@ def test_a_tripped_bus_watchdog_is_detected(tmp_path, capsys):
     assert code == 3
     assert _assert_log_whole(rig)["summary"]["reason"] == "tracking_error"
     assert "does not follow its command" in capsys.readouterr().err
+
+
+def test_servo_side_speed_caps_respect_the_velocity_limit(tmp_path):
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    for s in rig.emu.servos.values():
+        s.mem[44:48] = (120).to_bytes(4, "little")       # a user-lowered Velocity Limit
+    assert rig.play(wave(p, seconds=0.5)) == 0
+    assert all(s.get("profile_velocity") == 120 for s in rig.emu.servos.values())
+    rig2 = Rig(p, tmp_path=tmp_path)
+    assert rig2.play(wave(p, seconds=0.5)) == 0
+    units = math.ceil(1.5 * 3.3 / (0.229 * 2 * math.pi / 60))
+    assert all(s.get("profile_velocity") == min(units, s.get("velocity_limit")) for s in rig2.emu.servos.values())
+    assert all(s.get("profile_acceleration") > 0 for s in rig2.emu.servos.values())

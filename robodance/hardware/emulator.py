@@ -358,6 +358,11 @@ class EmulatedServo:
             if addr <= wd < end and data[wd - addr] == 0:
                 self.watchdog_tripped = False
                 self.last_rx_s = t_s
+            if addr <= 112 < end and end >= 116:      # Profile Velocity <= Velocity Limit
+                pv = int.from_bytes(data[112 - addr:116 - addr], "little")
+                vl = int.from_bytes(self.mem[44:48], "little")
+                if not self.mem[10] & 0x04 and vl and pv > vl:
+                    return 6
             if touches_goal:
                 if self.watchdog_tripped:
                     return 4                 # Data Range Error while the watchdog is tripped

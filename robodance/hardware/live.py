@@ -180,6 +180,7 @@ def configure_for_streaming(bus: SdkBus, profile: RobotProfile, *, rate_hz: floa
     """Write the streaming settings; returns warnings. EEPROM only while torque is off."""
     warnings = []
     rd_units = int(round(profile.bus.return_delay_us / 2))
+    slowest = rd_units
     for j in profile.joints:
         i, m = j.servo_id, bus.model_of(j.servo_id)
         torque = bus.read(i, "torque_enable")
@@ -190,6 +191,7 @@ def configure_for_streaming(bus: SdkBus, profile: RobotProfile, *, rate_hz: floa
             if torque and m.protocol == tables.DXL2:
                 warnings.append(f"servo {i} ({j.name}): torque is on, so its Return Delay stays {rd * 2} us "
                                 f"(wanted {rd_units * 2} us); slower reads")
+                slowest = max(slowest, rd)
             else:
                 if m.protocol == tables.STS:
                     bus.unlock_eeprom(i, True)
@@ -213,10 +215,19 @@ def configure_for_streaming(bus: SdkBus, profile: RobotProfile, *, rate_hz: floa
             if profile.bus.watchdog_ms:
                 bus.write(i, "bus_watchdog", 0)       # clear a tripped watchdog (re-armed after torque on)
         # the servo's own speed / acceleration caps: a backstop above the software clamp
-        bus.write(i, m.speed_register, _ceil_units(1.5 * j.max_velocity_rad_s, m.speed_unit_rad_s, m.speed_max_units))
+        units = _ceil_units(1.5 * j.max_velocity_rad_s, m.speed_unit_rad_s, m.speed_max_units)
+        if m.has("velocity_limit"):
+            vl = bus.read(i, "velocity_limit")
+            if vl:
+                units = min(units, vl)               # X series refuse a profile above the Velocity Limit
+        err = bus.write(i, m.speed_register, units)
         if m.accel_register:
-            bus.write(i, m.accel_register,
-                      _ceil_units(2.0 * j.max_acceleration_rad_s2, m.accel_unit_rad_s2, m.accel_max_units))
+            err |= bus.write(i, m.accel_register,
+                             _ceil_units(2.0 * j.max_acceleration_rad_s2, m.accel_unit_rad_s2, m.accel_max_units))
+        if err & (0x7F if m.protocol == tables.DXL2 else 0x4A):
+            warnings.append(f"servo {i} ({j.name}) refused its speed/acceleration profile (error {err:#04x}); "
+                            "it relies on the software clamp alone")
+    bus.reply_delay_s = slowest * 2e-6
     return warnings
 
 
@@ -345,7 +356,7 @@ def read_group_size(bus: SdkBus, rate_hz: float, *, bus_share: float = 0.7) -> i
     period = 1.0 / rate_hz
     budget = bus_share * period - bus.byte_time_s(bus.write_bytes_per_tick() + bus.request_overhead_bytes())
     per = bus.byte_time_s(bus.read_bytes_per_servo() + bus.request_bytes_per_servo())
-    rd = 0.0
+    rd = getattr(bus, "reply_delay_s", 0.0)          # the servos' Return Delay Time (set by configure)
     g = int(budget // (per + rd)) if budget > 0 else 1
     return max(1, min(g, bus.max_read_group()))
 
