@@ -45,9 +45,10 @@ def spectral_flux(magnitude: np.ndarray) -> np.ndarray:
     SF_0 = 0; silent frames (all-zero spectrum) have E = 0.
     """
     total = magnitude.sum(axis=0, keepdims=True)
-    e = np.where(total > 0, magnitude / np.where(total > 0, total, 1.0), 0.0)
+    e = magnitude / np.where(total > 0, total, 1.0)       # all-zero frames stay 0
+    d = e[:, 1:] - e[:, :-1]
     sf = np.zeros(magnitude.shape[1], dtype=np.float64)
-    sf[1:] = np.sum(np.diff(e, axis=1) ** 2, axis=0)
+    sf[1:] = np.einsum("ij,ij->j", d, d)
     return sf.astype(np.float32)
 
 
@@ -79,10 +80,11 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
     duration_s = y.size / sr
 
     stft = librosa.stft(y, n_fft=ANALYSIS_N_FFT, hop_length=ANALYSIS_HOP_LENGTH, center=True)
-    mag = np.abs(stft).astype(np.float32)
-    power = mag.astype(np.float64) ** 2
+    mag = np.abs(stft)                       # float32 (librosa keeps the input's precision)
+    del stft
+    power = mag * mag
     mel_fb = librosa.filters.mel(sr=sr, n_fft=ANALYSIS_N_FFT, n_mels=N_MELS, fmax=MEL_FMAX_HZ)
-    mel_power = mel_fb @ power
+    mel_power = (mel_fb @ power).astype(np.float64)
     mel_db = 10.0 * np.log10(np.maximum(mel_power, 1e-10))
     mel_db = np.maximum(mel_db, mel_db.max() - TOP_DB)
     mel_freqs = librosa.mel_frequencies(n_mels=N_MELS, fmax=MEL_FMAX_HZ)
@@ -93,8 +95,9 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
     mfcc = librosa.feature.mfcc(S=mel_db, n_mfcc=N_MFCC)
     # Chroma (seed 002 §2.1 "note chromaticity"): one tuning estimate, one filter bank
     # for the full spectrum and for the bass spectrum (downbeats).
-    tuning = float(librosa.estimate_tuning(S=mag, sr=sr, n_fft=ANALYSIS_N_FFT))
-    chroma_fb = librosa.filters.chroma(sr=sr, n_fft=ANALYSIS_N_FFT, tuning=tuning)
+    # Tuning is a property of the whole song: estimate it on every 8th frame (piptrack is costly).
+    tuning = float(librosa.estimate_tuning(S=mag[:, ::8], sr=sr, n_fft=ANALYSIS_N_FFT))
+    chroma_fb = librosa.filters.chroma(sr=sr, n_fft=ANALYSIS_N_FFT, tuning=tuning).astype(np.float32)
     chroma = _frame_max_normalise(chroma_fb @ power)
     n_bass = int(np.searchsorted(librosa.fft_frequencies(sr=sr, n_fft=ANALYSIS_N_FFT), BASS_MAX_HZ, side="right"))
     bass_power = power[:n_bass]

@@ -16,7 +16,11 @@ The pipeline, called by :func:`robodance.audio.analysis.analyze`:
    prefers). The idea of combining the two is from G. Peeters, "Template-based
    estimation of time-varying tempo", EURASIP J. Adv. Signal Process. 2007.
 3. **Beats** (:func:`dp_beats`): Ellis's dynamic programming, seed 002 eq. 6-8:
-   ``C*(t) = O(t) + max_tau { alpha * F(t - tau, tau_p) + C*(tau) }`` with
+   ``C*(t) = O(t) + max_tau { alpha * F(t - tau, tau_p(t)) + C*(tau) }``, where the
+   ideal interval tau_p(t) follows a local tempo curve
+   (:func:`local_period_frames`: the tempogram peak within +-20 % of the global
+   tempo in each window), so a tight alpha (300) holds the phase through
+   sections with louder off-beats without losing a tempo change; with
    ``F(dt, tau) = -(log(dt / tau))**2`` (D. Ellis, "Beat tracking by dynamic
    programming", J. New Music Res. 2007; the seed's typesetting drops the
    square, which the method needs so that too short and too long intervals are
@@ -55,7 +59,9 @@ MAX_TEMPO_BPM = 240.0
 PRIOR_FLAT_BPM = (70.0, 170.0)
 PRIOR_TAIL_OCTAVES = 0.15
 #: Ellis DP tightness alpha (seed 002 eq. 6), on an envelope of unit std.
-DP_TIGHTNESS = 100.0
+DP_TIGHTNESS = 300.0
+#: Local tempo may deviate this much (relative) from the global tempo.
+LOCAL_TEMPO_RANGE = 0.2
 #: Low band (Hz) whose onsets count extra for the beat phase and downbeats.
 LOW_BAND_HZ = 250.0
 LOW_BAND_WEIGHT = 2.0
@@ -71,7 +77,7 @@ _TEMPO_HOP_S = 1.0
 _N_TEMPO_BINS = 600
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TempoEstimate:
     """Global tempo of a song.
 
@@ -84,6 +90,7 @@ class TempoEstimate:
     tempo_bpm: float
     confidence: float
     significance: float
+    tempograms: "Tempograms | None" = None
 
 
 @dataclass(frozen=True)
@@ -146,15 +153,25 @@ def tempo_prior(tempi_bpm: np.ndarray) -> np.ndarray:
     return p
 
 
-def tempograms(onset: np.ndarray, *, frame_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean Fourier and autocorrelation tempograms of an onset envelope.
+@dataclass(frozen=True, eq=False)
+class Tempograms:
+    """Windowed Fourier and autocorrelation tempograms of an onset envelope.
 
-    onset: (F,) float envelope. Returns ``(tempi_bpm, fourier, acf)``, each
-    (_N_TEMPO_BINS,) float64 on a log-spaced tempo grid 30-300 bpm; ``fourier``
-    is the mean DFT magnitude of ~9 s Hann-windowed segments at each tempo,
-    ``acf`` the mean autocorrelation (each window normalised to 1 at lag 0) at
-    the lag of each tempo (linear interpolation), clipped at 0.
+    tempi_bpm: (K,) log-spaced grid 30-300 bpm. fourier, acf: (K, W) float64,
+    one column per ~9 s Hann window (hop 1 s): DFT magnitude at each tempo, and
+    autocorrelation (normalised to 1 at lag 0) at each tempo's lag, clipped at
+    0. centres_frames: (W,) centre frame of each window.
     """
+
+    tempi_bpm: np.ndarray
+    fourier: np.ndarray
+    acf: np.ndarray
+    centres_frames: np.ndarray
+    window_frames: int
+
+
+def tempograms(onset: np.ndarray, *, frame_rate_hz: float) -> Tempograms:
+    """Fourier and autocorrelation tempograms of ``onset`` ((F,) float), see :class:`Tempograms`."""
     tempi = np.exp(np.linspace(np.log(30.0), np.log(300.0), _N_TEMPO_BINS))
     x = onset.astype(np.float64)
     w, starts = _windows(x.size, frame_rate_hz=frame_rate_hz)
@@ -164,31 +181,61 @@ def tempograms(onset: np.ndarray, *, frame_rate_hz: float) -> tuple[np.ndarray, 
     # Fourier tempogram at exactly the grid tempi.
     cyc_per_frame = tempi / 60.0 / frame_rate_hz
     basis = np.exp(-2j * np.pi * np.outer(cyc_per_frame, np.arange(w)))  # (n_bins, w)
-    fourier = np.abs(basis @ segs).mean(axis=1)
+    fourier = np.abs(basis @ segs)
     # Autocorrelation tempogram via FFT.
     nfft = 1 << int(np.ceil(np.log2(2 * w)))
     spec = np.fft.rfft(segs, n=nfft, axis=0)
     ac = np.fft.irfft(np.abs(spec) ** 2, n=nfft, axis=0)[:w]
     ac0 = ac[0:1]
-    ac = np.where(ac0 > 0, ac / np.where(ac0 > 0, ac0, 1.0), 0.0).mean(axis=1)
+    ac = np.where(ac0 > 0, ac / np.where(ac0 > 0, ac0, 1.0), 0.0)
     lags = 60.0 * frame_rate_hz / tempi
     i = np.floor(lags).astype(int)
-    frac = lags - i
-    valid = i + 1 < w
+    frac = (lags - i)[:, None]
+    valid = (i + 1 < w)[:, None]
     i = np.clip(i, 0, w - 2)
     acf = np.where(valid, ac[i] * (1 - frac) + ac[i + 1] * frac, 0.0)
-    return tempi, fourier, np.maximum(acf, 0.0)
+    centres = np.asarray(starts, dtype=np.float64) + w / 2.0
+    return Tempograms(tempi_bpm=tempi, fourier=fourier, acf=np.maximum(acf, 0.0), centres_frames=centres,
+                      window_frames=w)
+
+
+def local_period_frames(
+    tg: Tempograms, *, tempo_bpm: float, n_frames: int, frame_rate_hz: float, max_dev: float = LOCAL_TEMPO_RANGE
+) -> np.ndarray:
+    """(n_frames,) float64 local beat period in frames, following tempo changes.
+
+    In each tempogram window the Fourier x autocorrelation product is searched
+    within ``tempo_bpm * [1 / (1 + max_dev), 1 + max_dev]`` (the metrical level
+    stays the global one); the per-window tempi are median-filtered over 5
+    windows and linearly interpolated to every frame.
+    """
+    t = tg.tempi_bpm
+    band = (t >= tempo_bpm / (1 + max_dev)) & (t <= tempo_bpm * (1 + max_dev))
+    if not np.any(band) or tg.fourier.shape[1] < 2:
+        return np.full(n_frames, 60.0 * frame_rate_hz / tempo_bpm)
+    prod = tg.fourier[band] * tg.acf[band]
+    # A gentle pull towards the global tempo keeps empty windows from wandering.
+    pull = np.exp(-0.5 * (np.log2(t[band] / tempo_bpm) / 0.1) ** 2)[:, None]
+    local = t[band][np.argmax(prod * pull, axis=0)]
+    if local.size >= 5:
+        from scipy.signal import medfilt
+
+        local = medfilt(local, 5)
+    periods = 60.0 * frame_rate_hz / local
+    return np.interp(np.arange(n_frames), tg.centres_frames, periods)
 
 
 def estimate_tempo(onset: np.ndarray, *, frame_rate_hz: float) -> TempoEstimate:
     """Global tempo from the Fourier x autocorrelation tempogram product and the dance prior.
 
-    onset: (F,) float onset envelope at ``frame_rate_hz``.
+    onset: (F,) float onset envelope at ``frame_rate_hz``. The tempograms are
+    kept in the result (``tempograms``) for :func:`local_period_frames`.
     """
-    tempi, fourier, acf = tempograms(onset, frame_rate_hz=frame_rate_hz)
+    tg = tempograms(onset, frame_rate_hz=frame_rate_hz)
+    tempi, fourier, acf = tg.tempi_bpm, tg.fourier.mean(axis=1), tg.acf.mean(axis=1)
     f_max, a_max = float(fourier.max()), float(acf.max())
     if f_max <= 0 or a_max <= 0:
-        return TempoEstimate(tempo_bpm=120.0, confidence=0.0, significance=0.0)
+        return TempoEstimate(tempo_bpm=120.0, confidence=0.0, significance=0.0, tempograms=tg)
     score = (fourier / f_max) * (acf / a_max) * tempo_prior(tempi)
     k = int(np.argmax(score))
     # Parabolic refinement on the log-tempo grid.
@@ -204,35 +251,54 @@ def estimate_tempo(onset: np.ndarray, *, frame_rate_hz: float) -> TempoEstimate:
     w, _ = _windows(onset.size, frame_rate_hz=frame_rate_hz)
     n_independent = max(1.0, onset.size / max(w, 1))
     stderr = 1.0 / np.sqrt(max(w, 1) * n_independent)
-    return TempoEstimate(tempo_bpm=tempo, confidence=conf, significance=conf / stderr)
+    return TempoEstimate(tempo_bpm=tempo, confidence=conf, significance=conf / stderr, tempograms=tg)
 
 
-def dp_beats(onset: np.ndarray, *, period_frames: float, tightness: float = DP_TIGHTNESS) -> np.ndarray:
+def dp_beats(
+    onset: np.ndarray, *, period_frames: float | np.ndarray, tightness: float = DP_TIGHTNESS
+) -> np.ndarray:
     """Ellis dynamic-programming beat tracker, seed 002 eq. 6-8.
 
     onset: (F,) float envelope O(t), unit std. period_frames: ideal beat interval
-    tau_p in frames. Maximises ``sum O(t_i) + alpha * sum F(t_i - t_{i-1}, tau_p)``
-    with ``F(dt, tau) = -(log(dt / tau))**2`` and alpha = ``tightness``.
+    tau_p in frames, a scalar or (F,) per frame (a local tempo curve). Maximises
+    ``sum O(t_i) + alpha * sum F(t_i - t_{i-1}, tau_p(t_i))`` with
+    ``F(dt, tau) = -(log(dt / tau))**2`` and alpha = ``tightness``, by the
+    recursion of eq. 8 over predecessors in [tau_p / 2, 2 tau_p].
     Returns (B,) int64 increasing beat frames.
     """
     o = np.asarray(onset, dtype=np.float64)
     n = o.size
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    p = float(period_frames)
-    offs = np.arange(max(1, int(round(p / 2))), int(round(2 * p)) + 1)
-    penalty = -tightness * np.log(offs / p) ** 2
+    p = np.broadcast_to(np.asarray(period_frames, dtype=np.float64), (n,))
+    offs = np.arange(max(1, int(np.floor(p.min() / 2))), int(np.ceil(2 * p.max())) + 1)
+    log_offs = np.log(offs)
+    # Penalty rows per period quantised to 1/16 frame (the period changes slowly).
+    q = np.round(p * 16.0).astype(np.int64)
+    rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     score = o.copy()
     back = np.full(n, -1, dtype=np.int64)
     for t in range(int(offs[0]), n):
-        prev = t - offs
-        m = prev >= 0
-        cand = score[prev[m]] + penalty[m]
+        key = int(q[t])
+        row = rows.get(key)
+        if row is None:
+            pq = key / 16.0
+            ok = (offs >= pq / 2) & (offs <= 2 * pq)
+            row = (offs[ok], -tightness * (log_offs[ok] - np.log(pq)) ** 2)
+            rows[key] = row
+        o_k, pen = row
+        if o_k.size == 0 or t < o_k[0]:
+            continue
+        prev = t - o_k
+        if prev[-1] < 0:
+            valid = prev >= 0
+            prev, pen = prev[valid], pen[valid]
+        cand = score[prev] + pen
         j = int(np.argmax(cand))
         if cand[j] > 0:
             score[t] = o[t] + cand[j]
-            back[t] = prev[m][j]
-    tail = np.arange(max(0, n - int(round(p))), n)
+            back[t] = prev[j]
+    tail = np.arange(max(0, n - int(round(p[-1]))), n)
     t = int(tail[np.argmax(score[tail])])
     beats = [t]
     while back[t] >= 0:
@@ -330,7 +396,8 @@ def track_beats(
     if tempo.significance < MIN_BEAT_SIGNIFICANCE:
         log.info("no steady beat (periodicity significance %.1f < %.1f)", tempo.significance, MIN_BEAT_SIGNIFICANCE)
         return BeatResult(beat_frames=empty, tempo=tempo, phase_correction="none")
-    period = 60.0 * frame_rate_hz / tempo.tempo_bpm
+    period = local_period_frames(tempo.tempograms, tempo_bpm=tempo.tempo_bpm, n_frames=onset_all.size,
+                                 frame_rate_hz=frame_rate_hz)
     frames = dp_beats(onset_all, period_frames=period)
     salience = onset_all + LOW_BAND_WEIGHT * onset_low
     frames, correction = choose_phase(frames, onset=onset_all, salience=salience)
