@@ -197,5 +197,7 @@ def test_ellis_dp_follows_impulses_with_jitter():
 
 def test_tempo_prior_is_flat_in_dance_range_and_zero_outside_search():
     t = np.array([30.0, 80.0, 120.0, 160.0, 250.0])
-    p = bt.tempo_prior(t)
+    p = bt.tempo_prior(t, preferred=False)
     assert p[0] == 0.0 and p[-1] == 0.0 and np.all(p[1:4] == 1.0)
+    q = bt.tempo_prior(t)
+    assert q[2] == pytest.approx(1.0) and q[2] > q[3] > q[1] * 0.9 and q[0] == 0.0

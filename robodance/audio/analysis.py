@@ -13,6 +13,7 @@ Ellis DP, seed 002 eq. 6-8), downbeats by beat-synchronous accent analysis.
 from __future__ import annotations
 
 import logging
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -96,7 +97,11 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
     # Chroma (seed 002 §2.1 "note chromaticity"): one tuning estimate, one filter bank
     # for the full spectrum and for the bass spectrum (downbeats).
     # Tuning is a property of the whole song: estimate it on every 8th frame (piptrack is costly).
-    tuning = float(librosa.estimate_tuning(S=mag[:, ::8], sr=sr, n_fft=ANALYSIS_N_FFT))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")         # "empty frequency set" on unpitched input -> tuning 0
+        tuning = float(librosa.estimate_tuning(S=mag[:, ::8], sr=sr, n_fft=ANALYSIS_N_FFT))
+    if not np.isfinite(tuning):
+        tuning = 0.0
     chroma_fb = librosa.filters.chroma(sr=sr, n_fft=ANALYSIS_N_FFT, tuning=tuning).astype(np.float32)
     chroma = _frame_max_normalise(chroma_fb @ power)
     n_bass = int(np.searchsorted(librosa.fft_frequencies(sr=sr, n_fft=ANALYSIS_N_FFT), BASS_MAX_HZ, side="right"))

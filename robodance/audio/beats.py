@@ -13,7 +13,8 @@ The pipeline, called by :func:`robodance.audio.analysis.analyze`:
    an autocorrelation makes when the eighth-note level is strong, because 2/3 of
    a beat is no harmonic of the tatum); the autocorrelation part has energy only
    at multiples of the pulse period (it rejects the tatum the Fourier part
-   prefers). The idea of combining the two is from G. Peeters, "Template-based
+   prefers); a broad preference for ~120 bpm breaks near-ties between
+   metrical levels. The idea of combining the two is from G. Peeters, "Template-based
    estimation of time-varying tempo", EURASIP J. Adv. Signal Process. 2007.
 3. **Beats** (:func:`dp_beats`): Ellis's dynamic programming, seed 002 eq. 6-8:
    ``C*(t) = O(t) + max_tau { alpha * F(t - tau, tau_p(t)) + C*(tau) }``, where the
@@ -58,6 +59,9 @@ MAX_TEMPO_BPM = 240.0
 #: The dance tempo prior is flat on this range (bpm) with log-Gaussian tails.
 PRIOR_FLAT_BPM = (70.0, 170.0)
 PRIOR_TAIL_OCTAVES = 0.15
+#: Preferred tempo (log-normal centre, bpm) and its std in octaves.
+PREFERRED_BPM = 120.0
+PREFERRED_OCTAVES = 1.0
 #: Ellis DP tightness alpha (seed 002 eq. 6), on an envelope of unit std.
 DP_TIGHTNESS = 300.0
 #: Local tempo may deviate this much (relative) from the global tempo.
@@ -143,12 +147,23 @@ def _windows(n: int, *, frame_rate_hz: float) -> tuple[int, list[int]]:
     return w, starts
 
 
-def tempo_prior(tempi_bpm: np.ndarray) -> np.ndarray:
-    """Dance tempo prior: 1 on PRIOR_FLAT_BPM, log-Gaussian tails, 0 outside the search range."""
+def tempo_prior(tempi_bpm: np.ndarray, *, preferred: bool = True) -> np.ndarray:
+    """Dance tempo prior on a tempo grid ((K,) bpm -> (K,) weights in 0..1).
+
+    The dance range PRIOR_FLAT_BPM with log-Gaussian tails (PRIOR_TAIL_OCTAVES),
+    times (if ``preferred``) a broad log-normal around the preferred tempo
+    PREFERRED_BPM with PREFERRED_OCTAVES std (the resonance of human tapping
+    near 120 bpm, D. Moelants, "Preferred tempo reconsidered", ICMPC 2002; the
+    same default as librosa's tempo estimator), which only decides between
+    metrical levels the tempograms find about equally strong. Zero outside
+    MIN_TEMPO_BPM..MAX_TEMPO_BPM.
+    """
     lg = np.log2(tempi_bpm)
     lo, hi = np.log2(PRIOR_FLAT_BPM[0]), np.log2(PRIOR_FLAT_BPM[1])
     d = np.where(lg < lo, lo - lg, np.where(lg > hi, lg - hi, 0.0))
     p = np.exp(-0.5 * (d / PRIOR_TAIL_OCTAVES) ** 2)
+    if preferred:
+        p = p * np.exp(-0.5 * ((lg - np.log2(PREFERRED_BPM)) / PREFERRED_OCTAVES) ** 2)
     p[(tempi_bpm < MIN_TEMPO_BPM) | (tempi_bpm > MAX_TEMPO_BPM)] = 0.0
     return p
 
