@@ -402,3 +402,18 @@ def test_foot_skating_ratio():
     air[0, :, 2] -= 0.5       # grounding uses frame 0's toes; then the feet leave the floor
     fs = P.foot_skating(air, fps=30.0)
     assert fs.left_contact_frames == 1
+
+
+def test_ssim_batch_matches_single_image_ssim():
+    rng = np.random.default_rng(5)
+    x = (rng.random((3, 16, 16)) > 0.7).astype(float)
+    y = (rng.random((3, 16, 16)) > 0.7).astype(float)
+    batch = Q.ssim_map_batch(x, y).mean(axis=(1, 2))
+    np.testing.assert_allclose(batch, [Q.ssim(a, b) for a, b in zip(x, y)], rtol=1e-12)
+
+
+def test_render_skeleton_draws_bones():
+    img = Q.render_skeleton(Q.project(Q.normalise_skeleton(REST[None]), "front"), size_px=64)[0]
+    assert img.shape == (64, 64) and set(np.unique(img)) <= {0.0, 1.0}
+    # the spine column (u = 0 -> x = 31.5) is drawn between pelvis and head, nothing in the corners
+    assert img[20:40, 30:34].max() == 1.0 and img[:5, :5].max() == 0.0

@@ -60,6 +60,19 @@ def ssim(x: np.ndarray, y: np.ndarray, *, window: str = "gaussian", sigma_px: fl
     return float(m.mean())
 
 
+def ssim_map_batch(x: np.ndarray, y: np.ndarray, *, sigma_px: float = 1.5) -> np.ndarray:
+    """Local SSIM maps (eq. 18, Gaussian window) of (N, H, W) image stacks, frame by frame."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    trunc = 5.0 / sigma_px
+    g = lambda a: gaussian_filter(a, (0, sigma_px, sigma_px), mode="reflect", truncate=trunc)  # noqa: E731
+    mx, my = g(x), g(y)
+    vx = g(x * x) - mx * mx
+    vy = g(y * y) - my * my
+    cxy = g(x * y) - mx * my
+    return ((2 * mx * my + C1) * (2 * cxy + C2)) / ((mx ** 2 + my ** 2 + C1) * (vx + vy + C2))
+
+
 def normalise_skeleton(positions_m: np.ndarray) -> np.ndarray:
     """(T, J, 3) canonical -> same, centred on the first-frame pelvis/floor, unit standing height."""
     p = np.asarray(positions_m, dtype=np.float64)
@@ -75,31 +88,37 @@ def normalise_skeleton(positions_m: np.ndarray) -> np.ndarray:
 
 def render_skeleton(points_uv: np.ndarray, *, parents: tuple[int, ...] = PARENTS, size_px: int = 64,
                     extent: tuple[float, float, float, float] = (-0.8, 0.8, -0.15, 1.45),
-                    line_px: float = 1.5) -> np.ndarray:
-    """Rasterise skeletons as anti-aliased bone lines.
+                    line_px: int = 3) -> np.ndarray:
+    """Rasterise skeletons as bone lines ``line_px`` pixels wide (all frames at once).
 
     points_uv: (N, J, 2) normalised image-plane coordinates (u right, v up).
     extent: (u_min, u_max, v_min, v_max) mapped onto the square image.
-    Returns (N, size_px, size_px) float32 in [0, 1], row 0 at the top.
+    Each bone is sampled every half pixel, the samples set their pixel to 1, and a
+    ``line_px`` x ``line_px`` maximum filter widens the lines.
+    Returns (N, size_px, size_px) float32 in {0, 1}, row 0 at the top.
     """
+    from scipy.ndimage import maximum_filter
+
     pts = np.asarray(points_uv, dtype=np.float64)
     u0, u1, v0, v1 = extent
     px = (pts[..., 0] - u0) / (u1 - u0) * (size_px - 1)
     py = (v1 - pts[..., 1]) / (v1 - v0) * (size_px - 1)
     bones = [(j, pj) for j, pj in enumerate(parents) if pj >= 0 and j < pts.shape[1]]
-    a = np.stack([np.stack([px[:, pj], py[:, pj]], -1) for j, pj in bones], axis=1)   # (N, B, 2)
-    b = np.stack([np.stack([px[:, j], py[:, j]], -1) for j, pj in bones], axis=1)
-    yy, xx = np.mgrid[0:size_px, 0:size_px]
-    grid = np.stack([xx.ravel(), yy.ravel()], -1).astype(np.float64)                  # (P, 2)
-    out = np.empty((pts.shape[0], size_px * size_px), dtype=np.float32)
-    for n in range(pts.shape[0]):
-        ab = b[n] - a[n]                                          # (B, 2)
-        l2 = np.maximum((ab ** 2).sum(-1), 1e-12)
-        ap = grid[:, None, :] - a[n][None]                        # (P, B, 2)
-        t = np.clip((ap * ab[None]).sum(-1) / l2[None], 0.0, 1.0)
-        d = np.linalg.norm(ap - t[..., None] * ab[None], axis=-1).min(axis=1)
-        out[n] = np.clip(line_px - d + 0.5, 0.0, 1.0)
-    return out.reshape(-1, size_px, size_px)
+    child = np.array([j for j, _ in bones])
+    par = np.array([pj for _, pj in bones])
+    n_s = 2 * size_px
+    w = np.linspace(0.0, 1.0, n_s)[None, None, :]                       # (1, 1, S)
+    xs = px[:, par, None] * (1 - w) + px[:, child, None] * w              # (N, B, S)
+    ys = py[:, par, None] * (1 - w) + py[:, child, None] * w
+    xi = np.rint(xs).astype(np.int64).reshape(pts.shape[0], -1)
+    yi = np.rint(ys).astype(np.int64).reshape(pts.shape[0], -1)
+    ok = (xi >= 0) & (xi < size_px) & (yi >= 0) & (yi < size_px)
+    img = np.zeros((pts.shape[0], size_px, size_px), dtype=np.float32)
+    frame = np.broadcast_to(np.arange(pts.shape[0])[:, None], xi.shape)
+    img[frame[ok], yi[ok], xi[ok]] = 1.0
+    if line_px > 1:
+        img = maximum_filter(img, size=(1, line_px, line_px), mode="constant")
+    return img
 
 
 def project(positions_m: np.ndarray, view: str) -> np.ndarray:
@@ -131,6 +150,6 @@ def skeleton_ssim(a_m: np.ndarray, b_m: np.ndarray, *, fps_a: float, fps_b: floa
     for v in views:
         ia = render_skeleton(project(a, v), size_px=size_px)
         ib = render_skeleton(project(b, v), size_px=size_px)
-        out[v] = float(np.mean([ssim(x, y) for x, y in zip(ia, ib)]))
+        out[v] = float(np.mean(ssim_map_batch(ia, ib).mean(axis=(1, 2))))
     out["mean"] = float(np.mean([out[v] for v in views]))
     return out
