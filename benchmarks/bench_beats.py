@@ -126,8 +126,11 @@ def main(argv: list[str] | None = None) -> int:
           f" {t_rd / total_s * 60:11.3f}")
     print(f"{'librosa':10s} {arr[:, 3].mean():7.3f} {arr[:, 4].mean():9.3f} {oct_lr:10.2f} {oth_lr:9.2f}"
           f" {t_lr / total_s * 60:11.3f}")
-    print(f"ratios robodance/librosa: F {arr[:, 0].mean() / max(arr[:, 3].mean(), 1e-9):.2f}x, "
-          f"AMLt {arr[:, 1].mean() / max(arr[:, 4].mean(), 1e-9):.2f}x, time {t_rd / max(t_lr, 1e-9):.2f}x "
+    def ratio(a: float, b: float) -> str:
+        return f"{a / b:.2f}x" if b > 1e-6 else "n/a"
+
+    print(f"ratios robodance/librosa: F {ratio(arr[:, 0].mean(), arr[:, 3].mean())}, "
+          f"AMLt {ratio(arr[:, 1].mean(), arr[:, 4].mean())}, time {ratio(t_rd, t_lr)} "
           f"(robodance time includes all features)")
     print(f"robodance downbeat F (mean): {arr[:, 2].mean():.3f}")
     print(f"robodance analysis time: {t_rd / total_s * 100:.2f} % of the audio duration")
