@@ -107,6 +107,15 @@ def safe_command(
     if not (np.all(np.isfinite(prev)) and np.all(np.isfinite(prev_v))):
         raise ValueError("previous command or velocity is not finite")
 
+    # fast path (the common streaming case): every goal finite, in range and reachable
+    # within the speed and acceleration limits passes unchanged
+    v_fast = (goal - prev) / dt_s
+    if (np.all(np.isfinite(goal)) and np.all(goal >= limits.min_rad) and np.all(goal <= limits.max_rad)
+            and np.all(np.abs(v_fast) <= limits.max_velocity_rad_s + 1e-9)
+            and np.all(np.abs(v_fast - prev_v) <= limits.max_acceleration_rad_s2 * dt_s + 1e-9)):
+        return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
+                           max_change_rad=0.0)
+
     changes: list[CommandChange] = []
     bad = ~np.isfinite(goal)
     rejected = bool(bad.any())
