@@ -206,8 +206,13 @@ class SdkBus:
 
     def read_bytes(self, servo_id: int, addr: int, length: int, *, retries: int | None = None) -> tuple[bytes | None, int]:
         """(data, error byte); data None when no valid reply after the retries."""
+        timeout = self._sdk().COMM_RX_TIMEOUT
         for _ in range(1 + (self.retries if retries is None else retries)):
             data, comm, err = self._call(self.ph.readTxRx, self.port, servo_id, addr, length)
+            if comm == timeout:
+                # last look: the SDK checks its timeout after an empty read, so a host that was
+                # preempted in between calls "no reply" for a reply that is sitting in the buffer
+                data, comm, err = self._call(self.ph.readRx, self.port, servo_id, length)
             if self._ok(comm) and len(data) == length:
                 return bytes(data), err
         return None, 0
@@ -307,7 +312,9 @@ class SdkBus:
                 break
             pkt, comm = self._call(self._rx_packet)
             if comm == timeout:
-                break
+                pkt, comm = self._call(self._rx_packet)      # last look (see read_bytes)
+                if comm == timeout:
+                    break
             if not self._ok(comm):
                 continue
             sid = pkt[self._ID_IDX]
