@@ -33,26 +33,31 @@ ARMS = ("l", "r")
 
 
 @functools.lru_cache(maxsize=8)
-def _model(path: str, mtime_ns: int, clearance_m: float):
+def _model(path: str, mtime_ns: int, clearance_m: float, forearm_clearance_m: float):
     import mujoco
 
     try:
         m = mujoco.MjModel.from_xml_path(path)
     except Exception as e:
         raise SimulationError(f"could not load the robot model {path}: {e}") from None
-    m.geom_margin[:] = m.geom_margin + clearance_m
+    # MuJoCo takes the larger margin of a geom pair: the forearms (which swing widest and
+    # lag most when tracked by the servos) keep a wider berth than the upper arms.
+    fore = np.array([(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(b)) or "").endswith("_el_link")
+                     for b in m.geom_bodyid])
+    m.geom_margin[:] = m.geom_margin + np.where(fore, forearm_clearance_m, clearance_m)
     return m
 
 
 class _Poser:
     """Poses the robot kinematically and lists which arms touch something."""
 
-    def __init__(self, profile: RobotProfile, clearance_m: float) -> None:
+    def __init__(self, profile: RobotProfile, clearance_m: float, forearm_clearance_m: float | None = None) -> None:
         import mujoco
 
         self.mj = mujoco
         path = Path(profile.mjcf_path())
-        self.m = _model(str(path), path.stat().st_mtime_ns, clearance_m)
+        fc = clearance_m if forearm_clearance_m is None else forearm_clearance_m
+        self.m = _model(str(path), path.stat().st_mtime_ns, clearance_m, fc)
         self.d = mujoco.MjData(self.m)
         m = self.m
         self.qadr = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
@@ -82,20 +87,21 @@ class _Poser:
 
 
 def avoid_self_collision(
-    traj: JointTrajectory, profile: RobotProfile, *, clearance_m: float = 0.004, hold_s: float = 0.15,
-    iterations: int = 7,
+    traj: JointTrajectory, profile: RobotProfile, *, clearance_m: float = 0.004,
+    forearm_clearance_m: float = 0.02, hold_s: float = 0.15, iterations: int = 7,
 ) -> tuple[JointTrajectory, tuple[LimitChange, ...]]:
-    """Pull colliding arms toward the stand pose until they clear by ``clearance_m``.
+    """Pull colliding arms toward the stand pose until they clear by ``clearance_m``
+    (``forearm_clearance_m`` for the forearms).
 
     traj: (T, n) joint angles (rad) in ``profile`` order at ``traj.rate_hz``.
     Returns the repaired trajectory (same shape and rate) and one LimitChange
     (kind "collision_shrink", amount = smallest alpha) per arm and corrected interval.
     """
-    poser = _Poser(profile, clearance_m)
+    poser = _Poser(profile, clearance_m, forearm_clearance_m)
     stand = np.array(profile.stand_pose_rad, dtype=np.float64)
     if poser.arms_in_contact(stand):
         raise SimulationError(f"robot {profile.name!r}: its stand pose has self-contacts within "
-                              f"{clearance_m * 1000:.0f} mm; fix stand_deg in the profile or the MJCF")
+                              f"{forearm_clearance_m * 1000:.0f} mm; fix stand_deg in the profile or the MJCF")
     q = np.array(traj.positions_rad, dtype=np.float64)
     side_idx = []
     for s in ARMS:
@@ -141,6 +147,7 @@ def avoid_self_collision(
         for s0, s1 in zip(edges[::2], edges[1::2]):
             changes.append(LimitChange(joint=f"{ARMS[a]}_arm", kind="collision_shrink", start_s=float(times[s0]),
                                        end_s=float(times[s1 - 1]), amount=float(sm[s0:s1].min()),
-                                       detail=f"arm pulled toward the stand pose to keep {clearance_m * 1000:.0f} mm clear"))
+                                       detail=f"arm pulled toward the stand pose to keep {clearance_m * 1000:.0f}-"
+                                              f"{forearm_clearance_m * 1000:.0f} mm clear"))
     log.info("self-collision repair: %d corrected intervals", len(changes))
     return JointTrajectory(traj.joint_names, traj.rate_hz, out, traj.t0_s), tuple(changes)
