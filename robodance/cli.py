@@ -186,7 +186,7 @@ def _print_report(rep) -> None:
         t.add_row(c.name, f"[{colour.get(c.status, 'white')}]{c.status}[/]", str(c.value), str(c.limit))
     con = Console()
     con.print(t)
-    mr = ", ".join(f"{k} {v:.0%}" for k, v in rep.motion_range.items() if not k.endswith("_min"))
+    mr = ", ".join(f"{k} {v:.0%}" for k, v in rep.motion_range.items())
     con.print(f"motion range swept: {mr}")
     con.print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in rep.timings_s.items())
               + f" (song {rep.duration_s:.1f} s)")

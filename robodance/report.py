@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robodance.robot.profile import GROUPS, RobotProfile
+from robodance.robot.profile import RobotProfile
 from robodance.types import Check, JointTrajectory, LimitReport
 
 #: A dance must sweep at least this fraction of each arm joint's usable range (mean over the arm joints).
@@ -62,22 +62,11 @@ def verdict(checks: list[Check] | tuple[Check, ...]) -> str:
 
 
 def motion_range(traj: JointTrajectory, profile: RobotProfile) -> dict[str, float]:
-    """Fraction of the usable range swept over the song, mean per joint group.
+    """{group: mean fraction of the usable range swept over the song}; the usable range
+    is each joint's range less the margin the limits stage keeps (robot.limits)."""
+    from robodance.robot.limits import LimitConfig, joint_groups_range
 
-    Returns {group: fraction in [0, 1]} for the groups the robot has, plus
-    ``"<group>_min"``: the least-swept joint of the group.
-    """
-    q = traj.positions_rad
-    out: dict[str, float] = {}
-    for g in GROUPS:
-        idx = [i for i, j in enumerate(profile.joints) if j.group == g]
-        if not idx:
-            continue
-        fr = [(q[:, i].max() - q[:, i].min()) / (profile.joints[i].max_rad - profile.joints[i].min_rad)
-              for i in idx]
-        out[g] = float(np.mean(fr))
-        out[f"{g}_min"] = float(np.min(fr))
-    return out
+    return joint_groups_range(traj, profile, margin_rad=LimitConfig().margin_rad)
 
 
 def bar_motion(traj: JointTrajectory, downbeats_s: np.ndarray) -> np.ndarray:
