@@ -96,6 +96,14 @@ def ours(profile, seconds, rate):
                            stream_margin_ms=max(3.0, 400.0 / rate))
     audio = SongClock(clock)
     read_cpu = _meter_reads(bus)
+    writes = []
+    orig_write = bus.write_goals_rad
+
+    def timed_write(q):
+        orig_write(q)
+        writes.append(clock.now_s())
+
+    bus.write_goals_rad = timed_write
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "run.json")
         res = run_live(profile, dance(profile, seconds, rate), bus=bus, clock=clock, audio=audio, rate_hz=rate,
@@ -109,8 +117,16 @@ def ours(profile, seconds, rate):
     bus_s = np.array(ticks["bus_s"])[dance_mask]
     periods = np.diff(t)           # t_s is each tick's start
     jit = np.abs(periods - 1.0 / rate)
+    # song clock vs motion clock: from sampling the song position to the end of the goal write
+    # that carries the pose for that position (the servo's own response comes on top)
     pairs = np.array(audio.pairs)
-    offset = pairs[:, 1] - (pairs[:, 0] - pairs[0, 0]) if len(pairs) else np.array([np.nan])
+    w = np.array(writes)
+    if len(pairs):
+        idx = np.searchsorted(w, pairs[:, 0])
+        ok = idx < len(w)
+        offset = w[idx[ok]] - pairs[ok, 0]
+    else:
+        offset = np.array([np.nan])
     n_ticks_total = res.ticks
     return {
         "result": res,
@@ -121,7 +137,7 @@ def ours(profile, seconds, rate):
         "cpu_ms": float(cpu.mean()) * 1e3,
         "emu_cpu_ms_per_tick": ser.emu_cpu_s / max(1, n_ticks_total) * 1e3,
         "read_cpu_ms_per_tick": read_cpu[0] / max(1, n_ticks_total) * 1e3,
-        "audio_offset_ms": float(np.max(np.abs(offset))) * 1e3,
+        "audio_offset_ms": float(np.mean(offset)) * 1e3, "audio_offset_p99_ms": pct(offset, 99) * 1e3,
         "group": None,
     }
 
@@ -236,7 +252,8 @@ def main() -> int:
               "  (clamp + convert + one sync write)")
         print(f"{'  read path (pos. + health)':28}{o['read_cpu_ms_per_tick']:12.3f}{'':>16}"
               "  (pipelined reads of every servo, incl. the emulator's replies)")
-        print(f"{'audio vs motion clock (ms)':28}{o['audio_offset_ms']:12.3f}   (silent song clock: no sound device)")
+        print(f"{'song -> goal written (ms)':28}{o['audio_offset_ms']:12.3f}   (p99 {o['audio_offset_p99_ms']:.3f}; "
+              "motion lags the song clock by this; silent song clock here: no sound device)")
     return 0
 
 

@@ -693,7 +693,8 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
         armed = arm_watchdog(bus, profile, rate_hz=rate)
         bus.set_stream_timeouts(True)
         say(f"ramping to the first pose, then dancing at {rate:g} Hz"
-            + (f" (reading {run.group} of {run.n} servos per tick)" if run.group < run.n else ""))
+            + (f" (reading {run.group} of {run.n} servos per tick)" if run.group < run.n else "")
+            + "; Ctrl-C stops the dance safely")
         reason, message, code = "completed", "dance completed", EXIT_OK
         try:
             run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
