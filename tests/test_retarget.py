@@ -267,10 +267,11 @@ def test_weight_shift_is_a_small_parallel_hip_roll():
     shift = _u((0, -0.1, -1))
     q = angles(make_pose(l_thigh=shift, r_thigh=shift))
     assert q["l_hip_roll"] == pytest.approx(q["r_hip_roll"])
-    assert 0 < q["l_hip_roll"] <= 0.1 + 1e-12       # positive roll: feet to the right of the hips
+    cap = RetargetConfig().max_sway_rad
+    assert 0 < q["l_hip_roll"] <= cap + 1e-12       # positive roll: feet to the right of the hips
     big = _u((0, -0.6, -1))
     q = angles(make_pose(l_thigh=big, r_thigh=big))
-    assert q["l_hip_roll"] == pytest.approx(0.1)    # clipped to max_sway_rad
+    assert q["l_hip_roll"] == pytest.approx(cap)    # clipped to max_sway_rad
 
 
 # ------------------------------------------------------------------------------------

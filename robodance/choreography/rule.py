@@ -9,6 +9,7 @@ c in {0.5, 1, 2} spanning ``k = n_beats * c`` whole music beats is a candidate, 
             - w_phrase * [segment starts off a bar start and crosses one]
             - w_long   * max(0, bars - 2)              (phrases of 1-2 bars)
             - w_recent * [move used in the last ``variety_window`` segments]
+            - w_still  * [some music bar of the placement holds still (< 3 cm travel)]
 
 where time_warp = authored duration / music duration (> 1 plays faster). Candidates
 with |log2(time_warp)| > log2(max_time_warp) are infeasible, and the previous move is
@@ -44,6 +45,24 @@ class RuleWeights:
     long: float = 0.5
     recent: float = 1.0
     hold: float = 3.0
+    still: float = 6.0
+
+
+#: A placement is "still" when, over some music bar it covers, no keypoint travels this far (m).
+STILL_TRAVEL_M = 0.03
+
+
+def _stillest_bar_travel(mv: Move, *, beat_ratio: float, beats_per_bar: int) -> float:
+    """Least keypoint travel (m, max over joints of peak-to-peak) over any music bar of the
+    move played at ``beat_ratio`` music beats per move beat (bars may start on any music beat)."""
+    p = mv.positions_m
+    fpb = (p.shape[0] - 1) / max(mv.n_beats, 1)          # frames per move beat
+    stride = fpb / beat_ratio                             # frames per music beat
+    w = int(round(beats_per_bar * stride))
+    if w >= p.shape[0] - 1:
+        return float(np.ptp(p, axis=0).max())
+    starts = np.arange(0.0, p.shape[0] - 1 - w + 1e-9, stride)
+    return float(min(np.ptp(p[int(round(a)):int(round(a)) + w + 1], axis=0).max() for a in starts))
 
 
 @dataclass(frozen=True)
@@ -79,6 +98,9 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
     boundary[last] = True
     cum_e = np.concatenate(([0.0], np.cumsum(beat_energy)))
     max_log = math.log2(max_time_warp)
+    # every bar should move: a placement with a music bar that holds the pose is penalised
+    still = {(m, c): _stillest_bar_travel(mv, beat_ratio=c, beats_per_bar=beats_per_bar) < STILL_TRAVEL_M
+             for m, mv in enumerate(library) for c in BEAT_RATIOS}
     plans: list[Plan] = []
     history: list[int] = []
     i = 0
@@ -104,6 +126,8 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
                 s -= weights.long * max(0.0, k / beats_per_bar - 2.0)
                 if m in history[-variety_window:]:
                     s -= weights.recent
+                if still[(m, c)] and k >= beats_per_bar:
+                    s -= weights.still
                 cands.append((s, m, c, k, warp))
         fresh = [cd for cd in cands if not history or cd[1] != history[-1]]
         if fresh:

@@ -141,7 +141,9 @@ class RetargetConfig:
     knee_delta_max_rad: float = 0.35
     hip_share: float = 0.5
     sway_gain: float = 1.0
-    max_sway_rad: float = 0.10
+    # 0.10 rad tipped the simulated OP3 (CoM left the feet) on fast weight shifts in
+    # benchmarks/check_songs.py; 0.05 rad (about 1 cm of pelvis travel) keeps it inside.
+    max_sway_rad: float = 0.05
     hip_yaw_gain: float = 0.0
     max_hip_yaw_rad: float = 0.15
     pitch_hold_below_rad: float = math.radians(4.0)
