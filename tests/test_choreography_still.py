@@ -33,3 +33,26 @@ def test_a_moving_move_is_never_still():
     for c in (0.5, 1.0, 2.0):
         for bpb in (3, 4):
             assert _stillest_bar_travel(mv, beat_ratio=c, beats_per_bar=bpb) > STILL_TRAVEL_M
+
+
+def test_random_method_is_seeded_and_differs_from_rule():
+    from robodance.choreography import ChoreographyOptions, choreograph
+    from robodance.motion.library import load_library
+    from robodance.types import MusicAnalysis
+
+    F = 43 * 40
+    beats = np.arange(0.5, 39.5, 0.5)
+    an = MusicAnalysis(duration_s=40.0, sample_rate_hz=22050, tempo_bpm=120.0, beats_s=beats,
+                       downbeats_s=beats[::4], beats_per_bar=4, frame_rate_hz=43.0,
+                       onset_strength=np.abs(np.sin(np.arange(F) / 7.0)).astype(np.float32),
+                       spectral_flux=np.ones(F, np.float32), rms=np.ones(F, np.float32),
+                       mfcc=np.zeros((13, F), np.float32), mel=np.zeros((128, F), np.float32),
+                       chroma=np.zeros((12, F), np.float32))
+    lib = load_library()
+    rnd = ChoreographyOptions(method="random")
+    a = choreograph(an, lib, seed=4, fps=50.0, options=rnd)
+    b = choreograph(an, lib, seed=4, fps=50.0, options=rnd)
+    r = choreograph(an, lib, seed=4, fps=50.0)
+    np.testing.assert_array_equal(a.poses.positions_m, b.poses.positions_m)
+    names = lambda c: [s.move_name for s in c.segments if s.kind == "move"]  # noqa: E731
+    assert names(a) != names(r)

@@ -15,13 +15,13 @@ import logging
 import math
 import numbers
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from robodance.choreography.energy import EnergyCurve, energy_scale, frame_energy
 from robodance.choreography.grid import beat_grid
-from robodance.choreography.rule import Plan, plan_aligned, plan_unaligned
+from robodance.choreography.rule import Plan, RuleWeights, plan_aligned, plan_unaligned
 from robodance.choreography.seams import Piece, assemble, idle_sway
 from robodance.choreography.warp import monotone_cubic, move_time_knots, sample_move
 from robodance.errors import InputError, MotionError
@@ -30,7 +30,7 @@ from robodance.types import Move, MusicAnalysis, PoseSequence
 
 log = logging.getLogger(__name__)
 
-METHODS = ("rule",)
+METHODS = ("rule", "random")
 PLANNED_METHODS = ("graph", "alignment", "mdn")
 SEAMS = ("blend", "none")
 NO_BEAT = ("tempo", "sway")
@@ -42,7 +42,9 @@ IDLE_PERIOD_S = 1.0
 class ChoreographyOptions:
     """Knobs of :func:`choreograph`, including the ablation switches.
 
-    method: "rule" (the only one so far; "graph"/"alignment"/"mdn" are planned).
+    method: "rule" (moves scored by tempo, energy, phrasing and variety), or "random"
+        (the control of the evaluation: every feasible placement equally likely, with
+        the same beat fitting, warping and seams; "graph"/"alignment"/"mdn" are planned).
     seam: "blend" (cross-fade ``seam_blend_s`` around every seam and at the ends) or
         "none" (plain concatenation, for the ablation).
     beat_align: True warps every move onto the music's beats; False plays every move
@@ -240,13 +242,16 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
             pieces.append(neutral_piece(0.0, float(beats[0])))
             segs.append(SegmentChoice("intro", 0.0, float(beats[0]), -1, 0, None, 0.0, 1.0,
                                       scale.level(curve.mean1(0.0, float(beats[0])))))
+        # "random": all score weights zero, so the softmax draw is uniform over placements
+        weights = RuleWeights(*(0.0 for _ in fields(RuleWeights))) if opts.method == "random" else RuleWeights()
         if opts.beat_align:
             plans = plan_aligned(beats, grid.is_downbeat(), grid.beats_per_bar, beat_e, scale, moves, rng=rng,
                                  temperature=opts.temperature, max_time_warp=opts.max_time_warp,
-                                 variety_window=opts.variety_window)
+                                 variety_window=opts.variety_window, weights=weights)
         else:
             plans = plan_unaligned(float(beats[0]), float(beats[-1]), curve, scale, moves, rng=rng,
-                                   temperature=opts.temperature, variety_window=opts.variety_window)
+                                   temperature=opts.temperature, variety_window=opts.variety_window,
+                                   weights=weights)
         for p in plans:
             p_piece, seg = _realise(p, moves, beats, sway_piece)
             pieces.append(p_piece)

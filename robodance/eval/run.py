@@ -109,18 +109,13 @@ def load_dance_dir(path: Path, *, robot: str | None = None) -> MotionPair:
 
 
 def random_options(options=None):
-    """Choreography options for the 'random segments' control: a uniform move choice.
-
-    The rule choreographer picks moves by a softmax over its scores; at its largest
-    allowed temperature (100, 200x the default 0.5) the choice is practically uniform over
-    the feasible moves (beat alignment, seams and limits unchanged), i.e. library
-    segments chosen at random. A dedicated "random" method in the choreographer would
-    make this exact.
-    """
+    """Choreography options for the 'random segments' control: the choreographer's
+    "random" method, a uniform choice over the feasible placements (beat alignment, seams
+    and limits unchanged), i.e. library segments chosen at random."""
     from robodance.choreography import ChoreographyOptions
 
     base = options if options is not None else ChoreographyOptions()
-    return replace(base, temperature=100.0)
+    return replace(base, method="random")
 
 
 def generate_pairs(songs: Sequence[str | Path], *, seeds: int, robot: str = "op3", simulate: bool = True,
