@@ -7,7 +7,6 @@ Heavy imports (SDKs, numpy-heavy modules) happen inside the handlers so
 
 from __future__ import annotations
 
-import argparse
 import math
 import signal
 import sys

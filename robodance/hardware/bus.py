@@ -32,6 +32,13 @@ from robodance.hardware.tables import ServoModel
 
 log = logging.getLogger(__name__)
 
+try:                                         # a vanished tty raises termios.error, not an OSError
+    import termios
+
+    PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
+except ImportError:                          # Windows
+    PORT_ERRORS = (OSError,)
+
 
 class PortLostError(HardwareError):
     """The serial port failed or disappeared."""
@@ -140,7 +147,7 @@ class SdkBus:
         self.port.baudrate = self.baud
         try:
             ok = self.port.openPort()
-        except (OSError, ValueError) as e:     # serial.SerialException is an OSError
+        except (*PORT_ERRORS, ValueError) as e:     # serial.SerialException is an OSError
             raise PortLostError(
                 f"cannot open {self.port_name}: {e}; check the cable, that no other program uses the port, "
                 "and your permission (Linux: add yourself to the 'dialout' group)"
@@ -185,7 +192,7 @@ class SdkBus:
     def _call(self, fn, *args):
         try:
             return fn(*args)
-        except OSError as e:                 # SerialException included
+        except PORT_ERRORS as e:             # SerialException included
             self.recover()
             raise self._lost(e) from None
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Iterable
 
 from robodance.errors import InputError
@@ -898,7 +898,6 @@ def serve_pty(bus: EmulatedBus, *, on_ready=None, stop=None) -> None:
     import os
     import select
     import termios
-    import time
     import tty
 
     master, slave = os.openpty()
@@ -928,8 +927,6 @@ def serve_pty(bus: EmulatedBus, *, on_ready=None, stop=None) -> None:
             out = bus.host_read(1 << 16)
             if out:
                 os.write(master, out)
-            elif nxt is not None and nxt - bus.clock.now_s() > 0.0005 and not r:
-                time.sleep(0)
     finally:
         os.close(master)
         os.close(slave)

@@ -729,6 +729,9 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
                 run.port_dead = True
                 torque = "unknown (port lost during the stop)"
                 message += f"; then {e}"
+            except Exception as e:                       # never let the stop itself escape
+                log.exception("error during the safe stop")
+                torque = f"unknown (error during the stop: {e!r})"
         if run.port_dead:
             torque = ("unknown: the port is gone; X-series servos stop on their bus watchdog "
                       f"within {armed} ms" if armed else "unknown: the port is gone; the servos keep their last goal")
