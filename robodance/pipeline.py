@@ -15,6 +15,7 @@ never prints.
 
 from __future__ import annotations
 
+import functools
 import logging
 import tempfile
 import time
@@ -131,7 +132,8 @@ def make_dance(
 
     with _timed(timings, "choreography", progress):
         library = load_library()
-        chor = choreograph(analysis, library, seed=seed, fps=POSE_FPS, options=options)
+        chor = choreograph(analysis, library, seed=seed, fps=POSE_FPS, options=options,
+                           still_placements=robot_still_placements(profile))
     with _timed(timings, "retarget", progress):
         raw = retarget(chor.poses, profile)
     with _timed(timings, "self_collision", progress):
@@ -145,6 +147,36 @@ def make_dance(
         poses=chor.poses, raw_trajectory=raw, trajectory=traj, limit_report=report,
         profile=profile, seed=seed, timings_s=timings,
     )
+
+
+@functools.lru_cache(maxsize=8)
+def robot_still_placements(profile: RobotProfile) -> frozenset[tuple[str, float, int]]:
+    """(move, beat ratio, beats per bar) placements of the built-in moves that leave some bar
+    without motion on ``profile``'s joints: motion the robot cannot show (a torso lean with
+    no waist, a twist about the upper arm with no shoulder yaw) does not count. Measured on
+    the retargeted joint angles against the report's bar-motion threshold, with a margin
+    for what the limits stage may shrink."""
+    from robodance.choreography.rule import BEAT_RATIOS, stillest_bar_travel
+    from robodance.motion.library import load_library
+    from robodance.report import MIN_BAR_MOTION_RAD
+    from robodance.robot.retarget import retarget
+
+    moves = load_library()
+    # one retarget call over the whole library (every move starts and ends in the neutral
+    # pose, so chaining them adds no seams), sliced back per move
+    fps = moves[0].fps
+    if any(mv.fps != fps for mv in moves):
+        raise ValueError("library moves must share one frame rate")
+    q_all = retarget(PoseSequence(np.concatenate([mv.positions_m for mv in moves]), fps), profile).positions_rad
+    bounds = np.cumsum([0] + [mv.positions_m.shape[0] for mv in moves])
+    out = set()
+    for mv, a, b in zip(moves, bounds[:-1], bounds[1:]):
+        q = q_all[a:b]
+        for c in BEAT_RATIOS:
+            for bpb in range(2, 8):
+                if stillest_bar_travel(q, n_beats=mv.n_beats, beat_ratio=c, beats_per_bar=bpb) < 1.5 * MIN_BAR_MOTION_RAD:
+                    out.add((mv.name, c, bpb))
+    return frozenset(out)
 
 
 def simulate_dance(dance: Dance, *, progress: Progress | None = None):

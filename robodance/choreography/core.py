@@ -186,8 +186,13 @@ def _nearest_beat(beats: np.ndarray, t: float) -> int:
 
 def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, fps: float,
                 options: ChoreographyOptions | None = None,
-                neutral_pose_m: np.ndarray | None = None) -> Choreography:
+                neutral_pose_m: np.ndarray | None = None,
+                still_placements: frozenset[tuple[str, float, int]] = frozenset()) -> Choreography:
     """Build a dance for ``analysis`` from ``library``, deterministic for a given ``seed``.
+
+    still_placements: (move name, beat ratio, beats per bar) known to hold still for a
+    whole bar on the target robot (see :func:`robodance.choreography.rule.stillest_bar_travel`);
+    the planner avoids them.
 
     fps: output frame rate (frames at i / fps, i = 0 .. ceil(duration_s * fps) - 1).
     neutral_pose_m: (J, 3) metres, the pose the dance starts from and returns to
@@ -247,7 +252,8 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
         if opts.beat_align:
             plans = plan_aligned(beats, grid.is_downbeat(), grid.beats_per_bar, beat_e, scale, moves, rng=rng,
                                  temperature=opts.temperature, max_time_warp=opts.max_time_warp,
-                                 variety_window=opts.variety_window, weights=weights)
+                                 variety_window=opts.variety_window, weights=weights,
+                                 still_placements=still_placements)
         else:
             plans = plan_unaligned(float(beats[0]), float(beats[-1]), curve, scale, moves, rng=rng,
                                    temperature=opts.temperature, variety_window=opts.variety_window,

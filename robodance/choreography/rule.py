@@ -52,17 +52,27 @@ class RuleWeights:
 STILL_TRAVEL_M = 0.03
 
 
-def _stillest_bar_travel(mv: Move, *, beat_ratio: float, beats_per_bar: int) -> float:
-    """Least keypoint travel (m, max over joints of peak-to-peak) over any music bar of the
-    move played at ``beat_ratio`` music beats per move beat (bars may start on any music beat)."""
-    p = mv.positions_m
-    fpb = (p.shape[0] - 1) / max(mv.n_beats, 1)          # frames per move beat
+def stillest_bar_travel(signal: np.ndarray, *, n_beats: int, beat_ratio: float, beats_per_bar: int) -> float:
+    """Least travel (max over channels of peak-to-peak) of ``signal`` over any music bar of a
+    move played at ``beat_ratio`` music beats per move beat (bars may start on any music beat).
+
+    signal: (T, ...) the move's frames (keypoints in m, or joint angles in rad), T spanning
+    ``n_beats`` move beats. Used to keep every bar of the dance moving.
+    """
+    p = np.asarray(signal).reshape(signal.shape[0], -1)
+    fpb = (p.shape[0] - 1) / max(n_beats, 1)             # frames per move beat
     stride = fpb / beat_ratio                             # frames per music beat
     w = int(round(beats_per_bar * stride))
     if w >= p.shape[0] - 1:
         return float(np.ptp(p, axis=0).max())
     starts = np.arange(0.0, p.shape[0] - 1 - w + 1e-9, stride)
     return float(min(np.ptp(p[int(round(a)):int(round(a)) + w + 1], axis=0).max() for a in starts))
+
+
+def _stillest_bar_travel(mv: Move, *, beat_ratio: float, beats_per_bar: int) -> float:
+    """:func:`stillest_bar_travel` of the move's keypoints (m)."""
+    return stillest_bar_travel(mv.positions_m, n_beats=mv.n_beats, beat_ratio=beat_ratio,
+                               beats_per_bar=beats_per_bar)
 
 
 @dataclass(frozen=True)
@@ -87,8 +97,13 @@ def _softmax_pick(rng: np.random.Generator, scores: np.ndarray, temperature: flo
 
 def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: int, beat_energy: np.ndarray,
                  scale: EnergyScale, library: list[Move], *, rng: np.random.Generator, temperature: float,
-                 max_time_warp: float, variety_window: int, weights: RuleWeights = RuleWeights()) -> list[Plan]:
+                 max_time_warp: float, variety_window: int, weights: RuleWeights = RuleWeights(),
+                 still_placements: frozenset[tuple[str, float, int]] = frozenset()) -> list[Plan]:
     """Plans covering beats 0..B-1 of ``beats_s`` (B,) float64 s, B >= 2.
+
+    still_placements: extra (move name, beat ratio, beats per bar) that hold still for a
+    bar on the target robot (the caller measures them, e.g. on retargeted joint angles);
+    they are penalised like placements whose keypoints hold still.
 
     is_downbeat: (B,) bool bar starts. beat_energy: (B-1,) float64 energy of each
     inter-beat interval (:mod:`robodance.choreography.energy` units).
@@ -99,7 +114,8 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
     cum_e = np.concatenate(([0.0], np.cumsum(beat_energy)))
     max_log = math.log2(max_time_warp)
     # every bar should move: a placement with a music bar that holds the pose is penalised
-    still = {(m, c): _stillest_bar_travel(mv, beat_ratio=c, beats_per_bar=beats_per_bar) < STILL_TRAVEL_M
+    still = {(m, c): (mv.name, c, beats_per_bar) in still_placements
+             or _stillest_bar_travel(mv, beat_ratio=c, beats_per_bar=beats_per_bar) < STILL_TRAVEL_M
              for m, mv in enumerate(library) for c in BEAT_RATIOS}
     plans: list[Plan] = []
     history: list[int] = []
