@@ -387,3 +387,11 @@ def test_servo_side_speed_caps_respect_the_velocity_limit(tmp_path):
     units = math.ceil(1.5 * 3.3 / (0.229 * 2 * math.pi / 60))
     assert all(s.get("profile_velocity") == min(units, s.get("velocity_limit")) for s in rig2.emu.servos.values())
     assert all(s.get("profile_acceleration") > 0 for s in rig2.emu.servos.values())
+
+
+def test_ctrl_c_during_setup_never_switches_torque_on(tmp_path):
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    assert rig.play(wave(p), stop_flag=_FlagAt(rig.clock, 0.0, 2)) == 130
+    assert not any(s.torque for s in rig.emu.servos.values())
+    assert _assert_log_whole(rig)["summary"]["reason"] == "interrupted"

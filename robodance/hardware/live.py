@@ -689,6 +689,14 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
         for w in warnings:
             say("warning: " + w)
         start = run.start_pose()
+        if stop_flag is not None and stop_flag.is_set():            # Ctrl-C during the setup
+            sig = getattr(stop_flag, "signum", 2)
+            result = LiveResult(exit_code=EXIT_SIGINT if sig == 2 else EXIT_SIGTERM,
+                                reason="interrupted" if sig == 2 else "terminated",
+                                message="stopped before the robot moved", ticks=0, dance_ticks=0,
+                                missed_deadlines=0, torque="untouched", t0_clock_s=run.t_run0,
+                                warnings=tuple(warnings))
+            return result
         run.torque_on_at(start)
         armed = arm_watchdog(bus, profile, rate_hz=rate)
         bus.set_stream_timeouts(True)
