@@ -10,9 +10,12 @@ Two sets, scored separately, both trackers in the same run:
 * **openmsx** (held-out test set, never used for tuning or training): the
   OpenMSX renders in ../shared/data/music/openmsx (first 120 s of each song).
 
-Per song and on average: mir_eval F-measure (+-70 ms) and AMLt, whether the
-tempo is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat
-F-measure (robodance only), and analysis time per minute of audio.
+Per song and on average, for each tracker (default: ``robodance`` = the default
+analysis, i.e. the learned tracker when models/beatnet.npz is installed,
+``rd-dsp`` = robodance's signal-processing tracker, ``librosa`` = librosa's
+default beat_track): mir_eval F-measure (+-70 ms) and AMLt, whether the tempo
+is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat F-measure
+(robodance only), and analysis time per minute of audio.
 
     python benchmarks/bench_beats.py [--sets dev,openmsx] [--limit N] [--seconds 120] [--dev-n 40] [--quiet]
 
@@ -91,65 +94,77 @@ def dev_songs(n: int, seconds: float):
         yield name, s.samples, s.beats_s, s.downbeats_s
 
 
-def run_set(label: str, songs, *, quiet: bool) -> dict | None:
+def _trackers(names: list[str]):
+    """name -> callable(y) returning (beats_s, downbeats_s or None)."""
     import librosa
-    import mir_eval
 
     from robodance.audio.analysis import analyze
 
-    header = (f"{'song':30s} {'ref':>5s} | {'rd bpm':>6s} {'F':>5s} {'AMLt':>5s} {'tempo':>6s} {'dbF':>5s} |"
-              f" {'lr bpm':>6s} {'F':>5s} {'AMLt':>5s} {'tempo':>6s}")
+    def rd(tracker):
+        def f(y):
+            a = analyze(y, sample_rate_hz=SR, tracker=tracker)
+            return a.beats_s, a.downbeats_s
+        return f
+
+    def lr(y):
+        return librosa.beat.beat_track(y=y, sr=SR, units="time")[1], None
+
+    table = {"robodance": rd("auto"), "rd-learned": rd("learned"), "rd-dsp": rd("dsp"), "librosa": lr}
+    return {n: table[n] for n in names}
+
+
+def run_set(label: str, songs, *, trackers: dict, quiet: bool) -> dict:
+    import mir_eval
+
+    names = list(trackers)
     print(f"\n=== {label} ===")
     if not quiet:
-        print(header)
-        print("-" * len(header))
-    rows = []
-    t_rd = t_lr = total_s = 0.0
+        print(f"{'song':30s} {'ref':>5s} | " + " | ".join(f"{n[:10]:>10s} {'bpm':>6s} {'F':>5s} {'AMLt':>5s} {'tempo':>6s}"
+                                                   f" {'dbF':>5s}" for n in names))
+    res = {n: [] for n in names}
+    t = {n: 0.0 for n in names}
+    total_s = 0.0
     for name, y, ref, ref_db in songs:
-        dur = y.size / SR
+        total_s += y.size / SR
         ref_bpm = float(60.0 / np.median(np.diff(ref)))
-        t0 = time.perf_counter()
-        a = analyze(y, sample_rate_hz=SR)
-        t_rd += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        _, lr_beats = librosa.beat.beat_track(y=y, sr=SR, units="time")
-        t_lr += time.perf_counter() - t0
-        total_s += dur
-
-        f_rd, amlt_rd = _scores(ref, a.beats_s)
-        f_lr, amlt_lr = _scores(ref, lr_beats)
-        db_f = float(mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref_db),
-                                             mir_eval.beat.trim_beats(a.downbeats_s)))
-        rd_bpm, lr_bpm = _beats_tempo(a.beats_s), _beats_tempo(lr_beats)
-        c_rd, c_lr = _tempo_class(rd_bpm, ref_bpm), _tempo_class(lr_bpm, ref_bpm)
-        rows.append((f_rd, amlt_rd, c_rd, db_f, f_lr, amlt_lr, c_lr))
+        cells = []
+        for n, fn in trackers.items():
+            t0 = time.perf_counter()
+            beats, downs = fn(y)
+            t[n] += time.perf_counter() - t0
+            f, amlt = _scores(ref, beats)
+            db_f = (float(mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref_db), mir_eval.beat.trim_beats(downs)))
+                    if downs is not None else float("nan"))
+            bpm = _beats_tempo(beats)
+            c = _tempo_class(bpm, ref_bpm)
+            res[n].append((f, amlt, c, db_f))
+            cells.append(f"{'':10s} {bpm:6.1f} {f:5.3f} {amlt:5.3f} {c:>6s} {db_f:5.3f}")
         if not quiet:
-            print(f"{name[:30]:30s} {ref_bpm:5.0f} | {rd_bpm:6.1f} {f_rd:5.3f} {amlt_rd:5.3f} {c_rd:>6s} {db_f:5.3f} |"
-                  f" {lr_bpm:6.1f} {f_lr:5.3f} {amlt_lr:5.3f} {c_lr:>6s}", flush=True)
-    if not rows:
-        print("no songs found")
-        return None
-    arr = np.array([[r[0], r[1], r[3], r[4], r[5]] for r in rows])
-    oct_rd = np.mean([r[2] == "octave" for r in rows])
-    oth_rd = np.mean([r[2] in ("other", "none") for r in rows])
-    oct_lr = np.mean([r[6] == "octave" for r in rows])
-    oth_lr = np.mean([r[6] in ("other", "none") for r in rows])
-    print(f"{label}: {len(rows)} songs, {total_s / 60:.1f} min of audio")
-    print(f"{'tracker':10s} {'mean F':>7s} {'mean AMLt':>9s} {'octave err':>10s} {'other err':>9s} {'s/min audio':>11s}")
-    print(f"{'robodance':10s} {arr[:, 0].mean():7.3f} {arr[:, 1].mean():9.3f} {oct_rd:10.2f} {oth_rd:9.2f}"
-          f" {t_rd / total_s * 60:11.3f}")
-    print(f"{'librosa':10s} {arr[:, 3].mean():7.3f} {arr[:, 4].mean():9.3f} {oct_lr:10.2f} {oth_lr:9.2f}"
-          f" {t_lr / total_s * 60:11.3f}")
-
-    def ratio(a: float, b: float) -> str:
-        return f"{a / b:.2f}x" if b > 1e-6 else "n/a"
-
-    print(f"ratios robodance/librosa: F {ratio(arr[:, 0].mean(), arr[:, 3].mean())}, "
-          f"AMLt {ratio(arr[:, 1].mean(), arr[:, 4].mean())}, time {ratio(t_rd, t_lr)} "
-          f"(robodance time includes all features)")
-    print(f"robodance downbeat F (mean): {arr[:, 2].mean():.3f}")
-    print(f"robodance analysis time: {t_rd / total_s * 100:.2f} % of the audio duration")
-    return {"F": arr[:, 0].mean(), "AMLt": arr[:, 1].mean()}
+            print(f"{name[:30]:30s} {ref_bpm:5.0f} | " + " | ".join(cells), flush=True)
+    n_songs = len(next(iter(res.values())))
+    print(f"{label}: {n_songs} songs, {total_s / 60:.1f} min of audio")
+    print(f"{'tracker':10s} {'mean F':>7s} {'mean AMLt':>9s} {'octave err':>10s} {'other err':>9s} {'downbeat F':>10s}"
+          f" {'s/min audio':>11s} {'% of dur':>8s}")
+    summary = {}
+    for n in names:
+        r = res[n]
+        f = float(np.mean([x[0] for x in r]))
+        amlt = float(np.mean([x[1] for x in r]))
+        octv = float(np.mean([x[2] == "octave" for x in r]))
+        oth = float(np.mean([x[2] in ("other", "none") for x in r]))
+        dbf = float(np.mean([x[3] for x in r]))
+        summary[n] = (f, amlt)
+        print(f"{n:10s} {f:7.3f} {amlt:9.3f} {octv:10.2f} {oth:9.2f} {dbf:10.3f} {t[n] / total_s * 60:11.3f}"
+              f" {t[n] / total_s * 100:7.2f}%")
+    if "librosa" in summary:
+        base = summary["librosa"]
+        for n in names:
+            if n != "librosa":
+                fr = f"{summary[n][0] / base[0]:.2f}x" if base[0] > 1e-6 else "n/a"
+                ar = f"{summary[n][1] / base[1]:.2f}x" if base[1] > 1e-6 else "n/a"
+                tr = f"{t[n] / t['librosa']:.2f}x" if t["librosa"] > 1e-6 else "n/a"
+                print(f"ratios {n}/librosa: F {fr}, AMLt {ar}, time {tr} (robodance time includes all features)")
+    return summary
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -160,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dev-n", type=int, default=40, help="number of composed dev songs")
     ap.add_argument("--dev-seconds", type=float, default=60.0, help="length of each composed dev song")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
+    ap.add_argument("--trackers", default="robodance,rd-dsp,librosa",
+                    help="comma-separated from: robodance (default analysis), rd-learned, rd-dsp, librosa")
     args = ap.parse_args(argv)
     import librosa
 
@@ -171,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     librosa.beat.beat_track(y=warm, sr=SR)
     analyze(warm, sample_rate_hz=SR)
     sets = [s.strip() for s in args.sets.split(",") if s.strip()]
+    trackers = _trackers([t.strip() for t in args.trackers.split(",") if t.strip()])
     if "dev" in sets:
         try:
             import pretty_midi  # noqa: F401
@@ -179,12 +197,14 @@ def main(argv: list[str] | None = None) -> int:
             print("skipped dev set: pretty_midi/tinysoundfont not installed (pip install pretty_midi; "
                   "pip install --no-deps tinysoundfont==0.3.7)")
         else:
-            run_set("dev (composed MIDI, tuning set)", dev_songs(args.dev_n, args.dev_seconds), quiet=args.quiet)
+            run_set("dev (composed MIDI, tuning set)", dev_songs(args.dev_n, args.dev_seconds), trackers=trackers,
+                    quiet=args.quiet)
     if "openmsx" in sets:
         if not DATA.is_dir():
             print(f"skipped openmsx: beat benchmark data folder {DATA} is absent")
         else:
-            run_set("openmsx (held-out test set)", openmsx_songs(args.seconds, args.limit), quiet=args.quiet)
+            run_set("openmsx (held-out test set)", openmsx_songs(args.seconds, args.limit), trackers=trackers,
+                    quiet=args.quiet)
     return 0
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from robodance.audio.load import load_audio, resample, validate_samples
+from robodance.errors import AudioError
 from robodance.types import MusicAnalysis
 
 log = logging.getLogger(__name__)
@@ -59,7 +60,32 @@ def _frame_max_normalise(x: np.ndarray) -> np.ndarray:
     return np.where(m > 1e-12, x / np.where(m > 1e-12, m, 1.0), 0.0)
 
 
-def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
+def log_mel_spectrogram(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """STFT magnitude and log-mel spectrogram of mono samples at ANALYSIS_SAMPLE_RATE_HZ.
+
+    y: (N,) float32. Returns ``(mag, mel_db)``: (1 + ANALYSIS_N_FFT // 2, F) float32
+    STFT magnitude (hop ANALYSIS_HOP_LENGTH, centred frames) and (N_MELS, F) float64
+    mel power in dB, floored TOP_DB below its maximum. The learned beat activation
+    (:mod:`robodance.audio.beatnet`) is trained on exactly this ``mel_db``.
+    """
+    import librosa
+
+    sr = ANALYSIS_SAMPLE_RATE_HZ
+    stft = librosa.stft(y, n_fft=ANALYSIS_N_FFT, hop_length=ANALYSIS_HOP_LENGTH, center=True)
+    mag = np.abs(stft)                       # float32 (librosa keeps the input's precision)
+    del stft
+    mel_fb = librosa.filters.mel(sr=sr, n_fft=ANALYSIS_N_FFT, n_mels=N_MELS, fmax=MEL_FMAX_HZ)
+    mel_power = (mel_fb @ (mag * mag)).astype(np.float64)
+    mel_db = 10.0 * np.log10(np.maximum(mel_power, 1e-10))
+    mel_db = np.maximum(mel_db, mel_db.max() - TOP_DB)
+    return mag, mel_db
+
+
+#: Beat trackers :func:`analyze` can use.
+TRACKERS = ("auto", "learned", "dsp")
+
+
+def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") -> MusicAnalysis:
     """Analyse a mono song.
 
     samples: (N,) float mono, full scale +-1, at ``sample_rate_hz`` (resampled to
@@ -68,7 +94,15 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
     ``sample_rate_hz`` there is the analysis rate. A song without a steady beat
     (noise, whale song) gets empty ``beats_s``/``downbeats_s``; its ``tempo_bpm``
     is then the strongest periodicity found (not a beat grid).
+
+    tracker: "learned" decodes the beat/downbeat activations of the shipped TCN
+    (:mod:`robodance.audio.beatnet`, weights in models/beatnet.npz; AudioError if
+    they are missing), "dsp" uses the signal-processing onset envelope with phase
+    correction and bass-harmony downbeats, "auto" (default) the learned tracker
+    when its weights are installed, else the DSP one.
     """
+    if tracker not in TRACKERS:
+        raise AudioError(f"unknown beat tracker {tracker!r}; expected one of {', '.join(TRACKERS)}")
     import librosa
 
     from robodance.audio import beats as bt
@@ -80,14 +114,8 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
     frame_rate_hz = sr / ANALYSIS_HOP_LENGTH
     duration_s = y.size / sr
 
-    stft = librosa.stft(y, n_fft=ANALYSIS_N_FFT, hop_length=ANALYSIS_HOP_LENGTH, center=True)
-    mag = np.abs(stft)                       # float32 (librosa keeps the input's precision)
-    del stft
+    mag, mel_db = log_mel_spectrogram(y)
     power = mag * mag
-    mel_fb = librosa.filters.mel(sr=sr, n_fft=ANALYSIS_N_FFT, n_mels=N_MELS, fmax=MEL_FMAX_HZ)
-    mel_power = (mel_fb @ power).astype(np.float64)
-    mel_db = 10.0 * np.log10(np.maximum(mel_power, 1e-10))
-    mel_db = np.maximum(mel_db, mel_db.max() - TOP_DB)
     mel_freqs = librosa.mel_frequencies(n_mels=N_MELS, fmax=MEL_FMAX_HZ)
 
     onset_all, onset_low = bt.band_onset_envelopes(mel_db, mel_frequencies_hz=mel_freqs, frame_rate_hz=frame_rate_hz)
@@ -111,15 +139,32 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
     has_bass = bass_power.sum(axis=0) > 0.01 * np.maximum(power.sum(axis=0), 1e-20)
     bass_chroma = bass_chroma * has_bass[None, :]
 
-    result = bt.track_beats(onset_all, onset_low, rms, frame_rate_hz=frame_rate_hz)
-    beat_frames = result.beat_frames
-    if beat_frames.size:
-        db_idx, beats_per_bar = bt.estimate_downbeats(
-            beat_frames, bass_chroma=bass_chroma, onset_low=onset_low
-        )
+    act = None
+    if tracker != "dsp":
+        from robodance.audio import beatnet
+
+        act = beatnet.beat_activations(mel_db)
+        if act is None and tracker == "learned":
+            raise AudioError(f"the learned beat tracker needs {beatnet.MODEL_FILE} in the models folder, which "
+                             "is missing; reinstall robodance or use tracker='dsp'")
+    if act is not None:
+        result, refined = bt.track_beats_activation(act[0], rms, frame_rate_hz=frame_rate_hz)
+        beat_frames = result.beat_frames
+        if beat_frames.size:
+            db_idx, beats_per_bar = bt.downbeats_from_activation(beat_frames, act[1])
+        else:
+            db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
+        beats_s = refined / frame_rate_hz
     else:
-        db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
-    beats_s = beat_frames.astype(np.float64) / frame_rate_hz
+        result = bt.track_beats(onset_all, onset_low, rms, frame_rate_hz=frame_rate_hz)
+        beat_frames = result.beat_frames
+        if beat_frames.size:
+            db_idx, beats_per_bar = bt.estimate_downbeats(
+                beat_frames, bass_chroma=bass_chroma, onset_low=onset_low
+            )
+        else:
+            db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
+        beats_s = beat_frames.astype(np.float64) / frame_rate_hz
     tempo_bpm = result.tempo.tempo_bpm
     if beats_s.size >= 2:
         # Mean beat rate over the tracked beats (not the frame-quantised median interval).
@@ -145,7 +190,7 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int) -> MusicAnalysis:
     )
 
 
-def analyze_file(path: str | Path) -> MusicAnalysis:
-    """Load a song file (any rate/channels, see load_audio) and analyse it."""
+def analyze_file(path: str | Path, *, tracker: str = "auto") -> MusicAnalysis:
+    """Load a song file (any rate/channels, see load_audio) and analyse it (``tracker``: see analyze)."""
     y, sr = load_audio(path, sample_rate_hz=ANALYSIS_SAMPLE_RATE_HZ)
-    return analyze(y, sample_rate_hz=sr)
+    return analyze(y, sample_rate_hz=sr, tracker=tracker)

@@ -478,3 +478,157 @@ def estimate_downbeats(
     means = [accent[k::beats_per_bar].mean() for k in range(beats_per_bar)]
     k = int(np.argmax(means))
     return np.arange(k, b.size, beats_per_bar, dtype=np.int64), beats_per_bar
+
+
+# --------------------------------------------------------------------------------------
+# Learned activations (robodance.audio.beatnet): decoding into beats and downbeats.
+# --------------------------------------------------------------------------------------
+
+#: Beats whose activation peak is below this are "unheard"; runs of them are dropped.
+ACT_BEAT_THRESHOLD = 0.15
+#: A run of at least this many unheard beats is removed (silence, free time, whale song).
+ACT_MIN_GAP_BEATS = 4
+#: A song needs this many frames per minute with beat activation > 0.5 to be tracked at all.
+ACT_MIN_PEAKS_PER_MIN = 8.0
+#: DP tightness on the activation (unit std), tuned on the composed dev set.
+ACT_DP_TIGHTNESS = 100.0
+#: Bar lengths (beats) considered by the downbeat decoder, with log prior weights.
+METER_LOG_PRIOR = {4: 0.0, 3: -1.0, 2: -2.0, 6: -4.0, 5: -4.0}
+#: Per-beat probability that the bar pointer restarts (phase change, odd bar).
+BAR_RESTART_PROB = 0.01
+
+
+def refine_peaks(frames: np.ndarray, activation: np.ndarray) -> np.ndarray:
+    """Sub-frame beat positions by parabolic interpolation of the activation peak.
+
+    frames: (B,) int beat frames; activation: (F,) float. Each frame first moves to
+    the largest activation within +-1 frame, then by the vertex of the parabola
+    through that frame and its neighbours (|shift| <= 0.5). Returns (B,) float64 frames.
+    """
+    a = np.asarray(activation, dtype=np.float64)
+    n = a.size
+    if frames.size == 0:
+        return frames.astype(np.float64)
+    f = np.asarray(frames, dtype=np.int64)
+    cand = np.clip(f[:, None] + np.arange(-1, 2)[None, :], 0, n - 1)
+    f = cand[np.arange(f.size), np.argmax(a[cand], axis=1)]
+    lo, hi = np.clip(f - 1, 0, n - 1), np.clip(f + 1, 0, n - 1)
+    y0, y1, y2 = a[lo], a[f], a[hi]
+    den = y0 - 2 * y1 + y2
+    shift = np.where(den < -1e-9, 0.5 * (y0 - y2) / np.where(den < -1e-9, den, -1.0), 0.0)
+    return f + np.clip(shift, -0.5, 0.5)
+
+
+def drop_unheard_runs(beat_frames: np.ndarray, activation: np.ndarray, *, threshold: float = ACT_BEAT_THRESHOLD,
+                      min_run: int = ACT_MIN_GAP_BEATS) -> np.ndarray:
+    """Remove runs of >= ``min_run`` consecutive beats whose activation peak is below ``threshold``.
+
+    The DP bridges short gaps (a rest, a missing kick) with the tempo it has, which
+    is right; a long run of beats nobody hears (silence, a free-time intro, a whale
+    song) is not a beat. Leading and trailing runs of any length are removed.
+    """
+    if beat_frames.size == 0:
+        return beat_frames
+    v = _peak_near(activation, beat_frames, before=1, after=1)
+    weak = v < threshold
+    keep = ~weak
+    i = 0
+    n = weak.size
+    while i < n:
+        if weak[i]:
+            j = i
+            while j < n and weak[j]:
+                j += 1
+            inner = i > 0 and j < n
+            if inner and (j - i) < min_run:
+                keep[i:j] = True           # a short gap inside the music: keep the bridging beats
+            i = j
+        else:
+            i += 1
+    return beat_frames[keep]
+
+
+def track_beats_activation(
+    beat_act: np.ndarray,
+    rms: np.ndarray,
+    *,
+    frame_rate_hz: float,
+    tightness: float = ACT_DP_TIGHTNESS,
+) -> tuple[BeatResult, np.ndarray]:
+    """Tempo and beats from a learned beat activation (module docstring steps 2-3 and 6 on the activation).
+
+    beat_act: (F,) float in 0..1 (:mod:`robodance.audio.beatnet`); rms: (F,) RMS.
+    Tempo by the same Fourier x autocorrelation tempogram and prior as the DSP path
+    (the activation has peaks at the beat level only, so octave errors are rarer),
+    beats by the Ellis DP along the local tempo curve, then runs of unheard beats
+    and quiet passages removed. No phase correction: the network decides the phase.
+    Returns ``(result, refined)``: refined is (B,) float64 sub-frame beat positions
+    (:func:`refine_peaks`).
+    """
+    a = np.asarray(beat_act, dtype=np.float64)
+    empty = np.zeros(0, dtype=np.int64)
+    tempo = estimate_tempo(a, frame_rate_hz=frame_rate_hz)
+    minutes = a.size / frame_rate_hz / 60.0
+    n_peaks = int(np.count_nonzero((a[1:-1] > 0.5) & (a[1:-1] >= a[:-2]) & (a[1:-1] >= a[2:])))
+    if n_peaks < ACT_MIN_PEAKS_PER_MIN * max(minutes, 1.0 / 12.0) or n_peaks < 3:
+        log.info("no steady beat (%d activation peaks in %.2f min)", n_peaks, minutes)
+        return BeatResult(beat_frames=empty, tempo=tempo, phase_correction="none"), empty.astype(np.float64)
+    period = local_period_frames(tempo.tempograms, tempo_bpm=tempo.tempo_bpm, n_frames=a.size,
+                                 frame_rate_hz=frame_rate_hz)
+    frames = dp_beats(unit_std(a), period_frames=period, tightness=tightness)
+    frames = drop_unheard_runs(frames, a)
+    frames = drop_quiet_beats(frames, rms)
+    return BeatResult(beat_frames=frames, tempo=tempo, phase_correction="none"), refine_peaks(frames, a)
+
+
+def downbeats_from_activation(
+    beat_frames: np.ndarray, down_act: np.ndarray, *, meters: dict | None = None,
+    restart_prob: float = BAR_RESTART_PROB,
+) -> tuple[np.ndarray, int]:
+    """Meter and downbeats by a beat-level bar-pointer HMM on the learned downbeat activation.
+
+    beat_frames: (B,) int; down_act: (F,) float 0..1. For each bar length M in
+    ``meters`` (default METER_LOG_PRIOR), the hidden state is the position of each
+    beat in its bar (0..M-1); it advances by one per beat, or restarts at 0 with
+    ``restart_prob`` (a phase change or an odd bar); the observation at beat i is
+    d_i, the activation peak near it, with likelihood d_i at position 0 and 1 - d_i
+    elsewhere (the bar pointer of N. Whiteley, A. T. Cemgil and S. Godsill,
+    "Bayesian modelling of temporal structure in musical audio", ISMIR 2006, reduced
+    to the beat level). Viterbi per M; the M with the best log likelihood plus log
+    prior wins. Returns ``(downbeat indices into beat_frames, beats_per_bar)``.
+    """
+    b = np.asarray(beat_frames, dtype=np.int64)
+    meters = METER_LOG_PRIOR if meters is None else meters
+    if b.size < 4:
+        return np.arange(0, b.size, 4, dtype=np.int64), 4
+    d = np.clip(_peak_near(np.asarray(down_act, dtype=np.float64), b, before=1, after=1), 1e-3, 1 - 1e-3)
+    lp_one, lp_other = np.log(d), np.log1p(-d)
+    l_adv, l_rst = np.log1p(-restart_prob), np.log(restart_prob)
+    best: tuple[float, int, np.ndarray] | None = None
+    for m, prior in meters.items():
+        n = b.size
+        delta = np.where(np.arange(m) == 0, lp_one[0], lp_other[0]) - np.log(m)
+        back = np.zeros((n, m), dtype=np.int64)
+        for i in range(1, n):
+            adv = np.roll(delta, 1) + l_adv                    # from position p-1 to p
+            src = np.roll(np.arange(m), 1)
+            rst_src = int(np.argmax(delta))
+            new = adv.copy()
+            bk = src.copy()
+            if delta[rst_src] + l_rst > new[0]:                # restart to position 0 from anywhere
+                new[0] = delta[rst_src] + l_rst
+                bk[0] = rst_src
+            emis = np.full(m, lp_other[i])
+            emis[0] = lp_one[i]
+            delta = new + emis
+            back[i] = bk
+        score = float(delta.max()) + prior
+        if best is None or score > best[0]:
+            pos = np.zeros(n, dtype=np.int64)
+            pos[-1] = int(np.argmax(delta))
+            for i in range(n - 1, 0, -1):
+                pos[i - 1] = back[i, pos[i]]
+            best = (score, m, pos)
+    assert best is not None
+    _, m, pos = best
+    return np.flatnonzero(pos == 0).astype(np.int64), int(m)

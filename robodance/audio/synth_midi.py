@@ -28,7 +28,7 @@ import json
 import logging
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -251,12 +251,19 @@ def _drum_pattern(style: str, bpb: int, subdiv: int, rng: np.random.Generator) -
     return hits
 
 
-def compose(seed: int, *, duration_s: float = 60.0):
-    """Compose a song. Returns ``(pretty_midi.PrettyMIDI, SongSpec)``; deterministic in ``seed``."""
+def compose(seed: int, *, duration_s: float = 60.0, spec: SongSpec | None = None):
+    """Compose a song. Returns ``(pretty_midi.PrettyMIDI, SongSpec)``; deterministic in ``seed``.
+
+    ``spec`` fixes tempo, metre, swing, drums, tempo changes and style (tests with
+    known answers); otherwise they are drawn from the seed too.
+    """
     import pretty_midi
 
     rng = np.random.default_rng(seed)
-    spec = _draw_spec(rng, seed)
+    drawn = _draw_spec(rng, seed)
+    spec = drawn if spec is None else spec
+    if not spec.programs:
+        spec = replace(spec, programs=drawn.programs)
     beat_s0 = 60.0 / spec.tempo_bpm * (1.5 if (spec.denominator == 8 and spec.numerator % 3 == 0)
                                        else 4.0 / spec.denominator)
     probe_bpb = spec.numerator // 3 if (spec.denominator == 8 and spec.numerator % 3 == 0) else spec.numerator
@@ -448,13 +455,13 @@ def render(pm, *, sample_rate_hz: int, duration_s: float) -> np.ndarray:
     return (0.9 * y / peak).astype(np.float32) if peak > 0 else y.astype(np.float32)
 
 
-def make_song(seed: int, *, duration_s: float, sample_rate_hz: int) -> RenderedSong:
+def make_song(seed: int, *, duration_s: float, sample_rate_hz: int, spec: SongSpec | None = None) -> RenderedSong:
     """Compose and render one song; ground truth restricted to where music plays.
 
     Beats before the first note (minus half a beat) and after the last note end
-    are dropped, so a silent lead-in or gap... is not annotated at its ends.
+    are dropped, so a silent lead-in is not annotated.
     """
-    pm, spec = compose(seed, duration_s=duration_s)
+    pm, spec = compose(seed, duration_s=duration_s, spec=spec)
     y = render(pm, sample_rate_hz=sample_rate_hz, duration_s=duration_s)
     beats = np.asarray(pm.get_beats(), dtype=np.float64)
     downs = np.asarray(pm.get_downbeats(), dtype=np.float64)

@@ -1,0 +1,241 @@
+"""Train the beat/downbeat TCN (:mod:`robodance.audio.beatnet`) on composed MIDI, torch on CPU.
+
+Training data: songs composed by :mod:`robodance.audio.synth_midi` from seeds
+TRAIN_SEED0.. (disjoint from the dev seeds 1000.. used for tuning; the OpenMSX
+evaluation songs are never used), rendered with TimGM6mb through tinysoundfont,
+then augmented in the audio domain (gain, reverb, low/high-pass, noise, soft
+clipping) so that the network does not learn one clean soundfont only. Targets
+are the exact beats and downbeats of the tempo map, one frame wide with the two
+neighbouring frames at 0.5 (the target widening of Böck & Davies 2020).
+
+    python -m robodance.audio.train_beatnet --out models/beatnet.npz [--songs 360] [--minutes 15]
+
+Needs the dev extra (pretty_midi, tinysoundfont) and torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+TRAIN_SEED0 = 100_000
+CHANNELS = 40
+DILATIONS = (1, 2, 4, 8, 16, 32, 64)
+
+
+def build_torch_model(n_in: int, *, channels: int = CHANNELS, dilations=DILATIONS, dropout: float = 0.1):
+    """The torch twin of :class:`robodance.audio.beatnet.BeatNet` (same parameter names)."""
+    import torch
+    from torch import nn
+
+    class Block(nn.Module):
+        def __init__(self, d: int):
+            super().__init__()
+            self.dil = nn.Conv1d(channels, channels, 3, padding=d, dilation=d)
+            self.mix = nn.Conv1d(channels, channels, 1)
+            self.drop = nn.Dropout(dropout)
+
+        def forward(self, x):
+            return x + self.mix(self.drop(torch.nn.functional.elu(self.dil(x))))
+
+    class Net(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.front0 = nn.Conv1d(n_in, channels, 3, padding=1)
+            self.front1 = nn.Conv1d(channels, channels, 3, padding=1)
+            self.blocks = nn.ModuleList([Block(d) for d in dilations])
+            self.out = nn.Conv1d(channels, 2, 1)
+            self.in_drop = nn.Dropout(dropout)
+
+        def forward(self, x):
+            h = torch.nn.functional.elu(self.front0(self.in_drop(x)))
+            h = torch.nn.functional.elu(self.front1(h))
+            for b in self.blocks:
+                h = b(h)
+            return self.out(h)
+
+    return Net()
+
+
+def augment(y: np.ndarray, *, rng: np.random.Generator, sample_rate_hz: int) -> np.ndarray:
+    """Random audio-domain augmentation of (N,) float32 samples (returns float32, peak <= 1)."""
+    from scipy.signal import butter, fftconvolve, sosfilt
+
+    x = y.astype(np.float64)
+    if rng.random() < 0.5:                      # reverb: exponentially decaying noise IR
+        rt60 = rng.uniform(0.2, 1.6)
+        n = int(rt60 * sample_rate_hz)
+        ir = rng.standard_normal(n) * np.exp(-6.9 * np.arange(n) / n)
+        wet = fftconvolve(x, ir)[: x.size]
+        wet *= np.std(x) / max(np.std(wet), 1e-12)
+        mix = rng.uniform(0.1, 0.6)
+        x = (1 - mix) * x + mix * wet
+    if rng.random() < 0.3:
+        sos = butter(2, rng.uniform(1500, 8000), "low", fs=sample_rate_hz, output="sos")
+        x = sosfilt(sos, x)
+    if rng.random() < 0.2:
+        sos = butter(2, rng.uniform(80, 400), "high", fs=sample_rate_hz, output="sos")
+        x = sosfilt(sos, x)
+    if rng.random() < 0.3:                      # white or pink-ish noise at 10-40 dB SNR
+        noise = rng.standard_normal(x.size)
+        if rng.random() < 0.5:
+            noise = np.cumsum(noise)
+            noise -= np.convolve(noise, np.ones(64) / 64, mode="same")
+        snr_db = rng.uniform(10, 40)
+        noise *= np.std(x) / max(np.std(noise), 1e-12) * 10 ** (-snr_db / 20)
+        x = x + noise
+    if rng.random() < 0.2:                      # soft clipping / loudness compression
+        g = rng.uniform(2, 6)
+        x = np.tanh(g * x / max(np.max(np.abs(x)), 1e-12))
+    peak = max(float(np.max(np.abs(x))), 1e-12)
+    return (x / peak * rng.uniform(0.2, 0.95)).astype(np.float32)
+
+
+def targets(times_s: np.ndarray, *, n_frames: int, frame_rate_hz: float) -> np.ndarray:
+    """(n_frames,) float32 target: 1 at the nearest frame of each time, 0.5 at its two neighbours."""
+    t = np.zeros(n_frames, dtype=np.float32)
+    idx = np.round(np.asarray(times_s) * frame_rate_hz).astype(np.int64)
+    idx = idx[(idx >= 0) & (idx < n_frames)]
+    for off in (-1, 1):
+        j = np.clip(idx + off, 0, n_frames - 1)
+        t[j] = np.maximum(t[j], 0.5)
+    t[idx] = 1.0
+    return t
+
+
+def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0):
+    """Render, augment and featurise ``n_songs`` composed songs. Returns a list of (x, y, mask)."""
+    from robodance.audio.analysis import ANALYSIS_HOP_LENGTH, ANALYSIS_SAMPLE_RATE_HZ, log_mel_spectrogram
+    from robodance.audio.beatnet import net_input
+    from robodance.audio.synth_midi import make_song
+
+    sr = ANALYSIS_SAMPLE_RATE_HZ
+    fr = sr / ANALYSIS_HOP_LENGTH
+    data = []
+    for k in range(n_songs):
+        s = make_song(seed0 + k, duration_s=seconds, sample_rate_hz=sr)
+        rng = np.random.default_rng(seed0 + k + 7_000_000)
+        y = augment(s.samples, rng=rng, sample_rate_hz=sr) if rng.random() < 0.8 else s.samples
+        _, mel_db = log_mel_spectrogram(y)
+        x = net_input(mel_db)
+        n = x.shape[1]
+        tb = targets(s.beats_s, n_frames=n, frame_rate_hz=fr)
+        td = targets(s.downbeats_s, n_frames=n, frame_rate_hz=fr)
+        # Loss mask: frames before the first annotated beat (silent lead-in) count as "no beat"
+        # only if there is no sound; the annotated region ends at the song's end.
+        mask = np.ones(n, dtype=np.float32)
+        data.append((x, np.stack([tb, td]), mask))
+        if (k + 1) % 50 == 0:
+            log.info("rendered %d/%d training songs", k + 1, n_songs)
+    return data
+
+
+def export(model, path: str | Path, *, meta: dict) -> None:
+    """Write the torch model's weights and ``meta`` (JSON) to an .npz for :func:`robodance.audio.beatnet.load_npz`."""
+    arrays = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in model.state_dict().items()}
+    np.savez_compressed(str(path), meta=np.array(json.dumps(meta)), **arrays)
+
+
+def train(data, *, minutes: float, chunk_frames: int = 768, batch: int = 12, lr: float = 2e-3, seed: int = 0):
+    """Train on random chunks for ``minutes`` of wall clock (AdamW, cosine learning rate). Returns the model."""
+    import torch
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    model = build_torch_model(data[0][0].shape[0])
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
+    pos_w = torch.tensor([[3.0], [10.0]])   # beats ~1 in 20 frames, downbeats ~1 in 70
+    t_end = time.time() + minutes * 60.0
+    t0 = time.time()
+    step = 0
+    ema = None
+    model.train()
+    while time.time() < t_end:
+        frac = (time.time() - t0) / (minutes * 60.0)
+        for g in opt.param_groups:
+            g["lr"] = lr * 0.5 * (1 + np.cos(np.pi * min(frac, 1.0)))
+        xs, ys, ms = [], [], []
+        for _ in range(batch):
+            x, y, m = data[int(rng.integers(len(data)))]
+            n = x.shape[1]
+            s = int(rng.integers(0, max(1, n - chunk_frames)))
+            xc, yc, mc = x[:, s:s + chunk_frames], y[:, s:s + chunk_frames], m[s:s + chunk_frames]
+            if xc.shape[1] < chunk_frames:
+                p = chunk_frames - xc.shape[1]
+                xc = np.pad(xc, ((0, 0), (0, p)))
+                yc = np.pad(yc, ((0, 0), (0, p)))
+                mc = np.pad(mc, (0, p))
+            # Spectral tilt / level augmentation on the 0..1 level channels.
+            nb = xc.shape[0] // 2
+            tilt = rng.uniform(-0.1, 0.1) * np.linspace(-1, 1, nb)[:, None]
+            xc = xc.copy()
+            xc[:nb] = np.clip(xc[:nb] + tilt + rng.uniform(-0.1, 0.1), 0, None)
+            xs.append(xc)
+            ys.append(yc)
+            ms.append(mc)
+        xb = torch.from_numpy(np.stack(xs))
+        yb = torch.from_numpy(np.stack(ys))
+        mb = torch.from_numpy(np.stack(ms))[:, None, :]
+        logits = model(xb)
+        loss_el = torch.nn.functional.binary_cross_entropy_with_logits(logits, yb, reduction="none",
+                                                                       pos_weight=pos_w)
+        loss = (loss_el * mb).sum() / (mb.sum() * 2 + 1e-6)
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        step += 1
+        lv = float(loss.detach())
+        ema = lv if ema is None else 0.98 * ema + 0.02 * lv
+        if step % 50 == 0:
+            log.info("step %d  loss %.4f  (%.1f min)", step, ema, (time.time() - t0) / 60)
+    model.eval()
+    return model, {"steps": step, "final_loss_ema": ema}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="Train the robodance beat/downbeat TCN on composed MIDI (CPU).")
+    ap.add_argument("--out", type=Path, default=Path("models/beatnet.npz"))
+    ap.add_argument("--songs", type=int, default=360)
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--minutes", type=float, default=15.0, help="training wall-clock budget")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--cache", type=Path, default=None, help="optional .npz cache of the rendered features")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    import torch
+
+    torch.set_num_threads(args.threads)
+    t0 = time.time()
+    if args.cache is not None and args.cache.is_file():
+        with np.load(str(args.cache)) as z:
+            n = int(z["n"])
+            data = [(z[f"x{i}"], z[f"y{i}"], z[f"m{i}"]) for i in range(n)]
+    else:
+        data = make_dataset(args.songs, seconds=args.seconds)
+        if args.cache is not None:
+            arrays = {"n": np.array(len(data))}
+            for i, (x, y, m) in enumerate(data):
+                arrays[f"x{i}"], arrays[f"y{i}"], arrays[f"m{i}"] = x.astype(np.float16), y, m
+            np.savez(str(args.cache), **arrays)
+    data = [(x.astype(np.float32), y, m) for x, y, m in data]
+    log.info("dataset: %d songs, %.1f min of audio, %.0f s to build", len(data),
+             sum(x.shape[1] for x, _, _ in data) / 43.066 / 60, time.time() - t0)
+    model, info = train(data, minutes=args.minutes)
+    meta = {"dilations": list(DILATIONS), "channels": CHANNELS, "train_songs": len(data),
+            "train_seconds_each": args.seconds, "train_seed0": TRAIN_SEED0, "minutes": args.minutes, **info}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    export(model, args.out, meta=meta)
+    log.info("wrote %s (%s)", args.out, meta)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

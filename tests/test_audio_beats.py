@@ -1,0 +1,178 @@
+"""Beat tracking with known answers: rendered MIDI songs with their tempo map, swing, metres,
+silence, a beatless tone; the learned-activation decoder and its numpy inference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robodance.audio import beatnet
+from robodance.audio import beats as bt
+from robodance.audio.analysis import analyze
+
+SR = 22050
+HAVE_MODEL = beatnet.load_model() is not None
+TRACKERS = ["dsp"] + (["learned"] if HAVE_MODEL else [])
+
+
+def _synth():
+    pytest.importorskip("pretty_midi", reason="pretty_midi (dev extra) renders the MIDI fixtures")
+    pytest.importorskip("tinysoundfont", reason="tinysoundfont (dev extra) renders the MIDI fixtures")
+    from robodance.audio import synth_midi
+
+    return synth_midi
+
+
+def _f_measure(ref: np.ndarray, est: np.ndarray) -> float:
+    mir_eval = pytest.importorskip("mir_eval")
+    return float(mir_eval.beat.f_measure(ref, est))
+
+
+def _song(*, seed: int, bpm: float, metre=(4, 4), swing=0.0, changes=(), ramp=False, style="rock",
+          drums=True, seconds=24.0):
+    sm = _synth()
+    spec = sm.SongSpec(seed=seed, tempo_bpm=bpm, numerator=metre[0], denominator=metre[1], swing=swing,
+                       drums=drums, tempo_changes=tuple(changes), ramp=ramp, style=style)
+    return sm.make_song(seed, duration_s=seconds, sample_rate_hz=SR, spec=spec)
+
+
+def test_rendered_song_ground_truth_follows_its_tempo_map():
+    s = _song(seed=3, bpm=100.0, changes=[(5, 130.0)])
+    d = np.diff(s.beats_s)
+    assert d[0] == pytest.approx(0.6, abs=1e-3)            # 100 bpm before bar 5
+    assert d[-1] == pytest.approx(60 / 130, abs=1e-3)      # 130 bpm after
+    assert np.allclose(s.downbeats_s, s.beats_s[np.isin(s.beats_s, s.downbeats_s)])
+    assert s.downbeats_s.size == pytest.approx(s.beats_s.size / 4, abs=1)
+    assert s.samples.dtype == np.float32 and np.max(np.abs(s.samples)) <= 1.0
+
+
+# The DSP tracker follows the local tempo within +-20 % of the global tempo; the learned one within +-35 %.
+STEPS = [("dsp", 117.0)] + ([("learned", 130.0)] if HAVE_MODEL else [])
+
+
+@pytest.mark.parametrize("tracker,new_bpm", STEPS)
+def test_rendered_midi_with_tempo_step(tracker, new_bpm):
+    s = _song(seed=11, bpm=100.0, changes=[(6, new_bpm)], style="rock")
+    a = analyze(s.samples, sample_rate_hz=SR, tracker=tracker)
+    assert _f_measure(s.beats_s, a.beats_s) >= 0.9
+
+
+@pytest.mark.parametrize("tracker", TRACKERS)
+def test_rendered_midi_swing_boogie(tracker):
+    # Triplet-ish swing: the off-beat eighth at 2/3 of the beat; beats must stay on the beat.
+    s = _song(seed=21, bpm=112.0, swing=1 / 6, style="boogie")
+    a = analyze(s.samples, sample_rate_hz=SR, tracker=tracker)
+    assert _f_measure(s.beats_s, a.beats_s) >= 0.9
+
+
+@pytest.mark.skipif(not HAVE_MODEL, reason="learned beat model weights not installed")
+@pytest.mark.parametrize("metre,bpb", [((3, 4), 3), ((4, 4), 4)])
+def test_rendered_midi_metre_and_downbeats(metre, bpb):
+    s = _song(seed=31, bpm=120.0, metre=metre, style="rock", seconds=30.0)
+    a = analyze(s.samples, sample_rate_hz=SR, tracker="learned")
+    assert _f_measure(s.beats_s, a.beats_s) >= 0.9
+    assert a.beats_per_bar == bpb
+    assert _f_measure(s.downbeats_s, a.downbeats_s) >= 0.8
+
+
+@pytest.mark.skipif(not HAVE_MODEL, reason="learned beat model weights not installed")
+def test_rendered_midi_six_eight_beats_on_dotted_quarters():
+    s = _song(seed=41, bpm=75.0 * 1.5, metre=(6, 8), style="ballad", seconds=30.0)
+    assert np.median(np.diff(s.beats_s)) == pytest.approx(0.8, abs=1e-3)     # 75 dotted quarters/min
+    a = analyze(s.samples, sample_rate_hz=SR, tracker="learned")
+    assert _f_measure(s.beats_s, a.beats_s) >= 0.85
+
+
+@pytest.mark.parametrize("tracker", TRACKERS)
+def test_no_beats_in_a_long_silence(tracker):
+    # 10 s of drums+bass, 12 s of silence, 10 s of music again.
+    s = _song(seed=51, bpm=120.0, style="four_floor", seconds=10.0)
+    y = np.concatenate([s.samples, np.zeros(12 * SR, dtype=np.float32), s.samples])
+    a = analyze(y, sample_rate_hz=SR, tracker=tracker)
+    in_gap = (a.beats_s > 11.0) & (a.beats_s < 21.0)
+    assert not np.any(in_gap), f"beats in silence at {a.beats_s[in_gap]}"
+    assert np.sum(a.beats_s < 10.0) >= 15 and np.sum(a.beats_s > 22.0) >= 15
+
+
+@pytest.mark.parametrize("tracker", TRACKERS)
+def test_gliding_tone_without_rhythm_gets_few_beats(tracker):
+    # A whale-like slow glide with a slow swell: no pulse, so no steady grid.
+    t = np.arange(20 * SR) / SR
+    f = 300 + 150 * np.sin(2 * np.pi * 0.07 * t)
+    y = (0.5 * np.sin(2 * np.pi * np.cumsum(f) / SR) * (0.6 + 0.4 * np.sin(2 * np.pi * 0.11 * t))).astype(np.float32)
+    a = analyze(y, sample_rate_hz=SR, tracker=tracker)
+    assert a.beats_s.size <= 10
+
+
+def test_refine_peaks_finds_subframe_vertex():
+    x = np.arange(50, dtype=np.float64)
+    true = np.array([10.3, 25.0, 39.7])
+    act = sum(np.exp(-0.5 * ((x - c) / 1.2) ** 2) for c in true)
+    got = bt.refine_peaks(np.array([10, 26, 40]), act)
+    assert np.allclose(got, true, atol=0.08)
+
+
+def test_drop_unheard_runs_keeps_short_gaps_and_drops_long_ones():
+    act = np.zeros(400)
+    frames = np.arange(10, 400, 20)
+    heard = np.ones(frames.size, dtype=bool)
+    heard[5:7] = False           # 2-beat rest inside the music: bridged
+    heard[10:16] = False         # 6-beat silence: dropped
+    heard[-2:] = False           # trailing unheard beats: dropped
+    act[frames[heard]] = 0.9
+    kept = bt.drop_unheard_runs(frames, act)
+    assert set(frames[5:7]) <= set(kept)
+    assert not set(frames[10:16]) & set(kept)
+    assert not set(frames[-2:]) & set(kept)
+
+
+@pytest.mark.parametrize("bpb,phase", [(3, 1), (4, 2), (2, 0)])
+def test_bar_pointer_finds_meter_and_phase(bpb, phase):
+    rng = np.random.default_rng(bpb)
+    frames = np.arange(5, 2000, 20)
+    act = np.zeros(2010)
+    is_one = (np.arange(frames.size) - phase) % bpb == 0
+    act[frames] = np.where(is_one, rng.uniform(0.5, 0.9, frames.size), rng.uniform(0.0, 0.2, frames.size))
+    idx, m = bt.downbeats_from_activation(frames, act)
+    assert m == bpb
+    assert np.array_equal(idx, np.flatnonzero(is_one))
+
+
+def test_bar_pointer_follows_a_phase_change():
+    frames = np.arange(5, 2005, 20)                   # 100 beats
+    truth = np.concatenate([np.arange(0, 50, 4), np.arange(51, 100, 4)])   # one 5-beat bar at 48-50
+    act = np.zeros(2010)
+    act[frames] = 0.05
+    act[frames[truth]] = 0.8
+    idx, m = bt.downbeats_from_activation(frames, act)
+    assert m == 4 and np.array_equal(idx, truth)
+
+
+def test_numpy_inference_matches_torch(tmp_path):
+    torch = pytest.importorskip("torch")
+    from robodance.audio import train_beatnet as tb
+
+    torch.manual_seed(0)
+    model = tb.build_torch_model(2 * 16, channels=8, dilations=(1, 2, 4))
+    model.eval()
+    path = tmp_path / "bn.npz"
+    tb.export(model, path, meta={"dilations": [1, 2, 4]})
+    net = beatnet.load_npz(path)
+    mel_db = np.random.default_rng(0).uniform(-80, 0, size=(16, 300))
+    x = beatnet.net_input(mel_db)
+    assert x.shape == (32, 300) and x.dtype == np.float32
+    with torch.no_grad():
+        ref = torch.sigmoid(model(torch.from_numpy(x[None]))).numpy()[0]
+    np.testing.assert_allclose(net.activations(x), ref, atol=1e-5)
+
+
+def test_learned_tracker_without_weights_raises_and_auto_falls_back(monkeypatch):
+    from robodance.errors import AudioError
+
+    monkeypatch.setattr(beatnet, "load_model", lambda: None)
+    y = (0.1 * np.random.default_rng(1).standard_normal(3 * SR)).astype(np.float32)
+    with pytest.raises(AudioError, match="beatnet.npz"):
+        analyze(y, sample_rate_hz=SR, tracker="learned")
+    assert analyze(y, sample_rate_hz=SR).duration_s == pytest.approx(3.0, abs=0.01)
+    with pytest.raises(AudioError, match="unknown beat tracker"):
+        analyze(y, sample_rate_hz=SR, tracker="madmom")
