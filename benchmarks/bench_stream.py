@@ -20,6 +20,7 @@ the bare loop. Run: ``python benchmarks/bench_stream.py [--seconds 180] [--robot
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -227,15 +228,23 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=180.0, help="dance length (default 180 s)")
     ap.add_argument("--robot", default="op3")
     ap.add_argument("--rates", default="100,250")
+    ap.add_argument("--clamp-bound-deg", type=float, default=None,
+                    help="override the profile's max_clamp_change_deg (a host stall on a loaded machine makes "
+                         "the song clock jump and, by design, stops the dance; raise it to measure timing only)")
     a = ap.parse_args()
     profile = load_profile(a.robot)
+    if a.clamp_bound_deg is not None:
+        profile = dataclasses.replace(profile, bus=dataclasses.replace(
+            profile.bus, max_clamp_change_rad=math.radians(a.clamp_bound_deg)))
     print(f"robot {profile.name}: {profile.n_joints} servos, {profile.bus.kind} protocol {profile.bus.protocol}, "
-          f"emulated bus at {profile.bus.baud} baud, {a.seconds:g} s dance")
+          f"emulated bus at {profile.bus.baud} baud, {a.seconds:g} s dance, "
+          f"clamp-change bound {math.degrees(profile.bus.max_clamp_change_rad):g} deg")
     for rate in [float(r) for r in a.rates.split(",")]:
         o = ours(profile, a.seconds, rate)
         b = bare(profile, a.seconds, rate)
         res = o["result"]
-        print(f"\n== {rate:g} Hz  (ours: {res.reason}, {res.dance_ticks} dance ticks)")
+        print(f"\n== {rate:g} Hz  (ours: {res.reason}, {res.dance_ticks} dance ticks"
+              + (f": {res.message}" if res.reason != "completed" else "") + ")")
         print(f"{'':28}{'robodance':>12}{'bare SDK loop':>16}")
         print(f"{'achieved rate (Hz)':28}{o['achieved_hz']:12.2f}{b['achieved_hz']:16.2f}")
         print(f"{'missed deadlines':28}{o['missed']:12d}{b['missed']:16d}")

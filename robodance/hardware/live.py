@@ -509,8 +509,10 @@ class LiveRun:
         self.bus.request_positions(idx)
         self.pending = True
 
-    def tick(self, goal_rad: np.ndarray, *, phase: int, song_s: float = float("nan"), read: bool = True,
-             check_clamp: bool = False) -> None:
+    def tick(self, goal_rad: np.ndarray | None, *, phase: int, song_s: float = float("nan"), read: bool = True,
+             check_clamp: bool = False, goal_fn=None) -> None:
+        """One control tick. ``goal_fn() -> (song_s, goal_rad)``, when given, is called after the
+        wait and the reads, just before the clamp, so the pose matches the song at the write."""
         late = self._wait_tick()
         t_start = self.now()
         c0 = time.thread_time()
@@ -525,6 +527,8 @@ class LiveRun:
             self._check_readout()
             self._health()
         bus_s = time.perf_counter() - b0
+        if goal_fn is not None:
+            song_s, goal_rad = goal_fn()
         sc = safe_command(goal_rad, previous_rad=self.prev, previous_velocity_rad_s=self.prev_v, dt_s=self.dt,
                           limits=self.limits)
         if check_clamp and (sc.rejected or sc.max_change_rad > self.profile.bus.max_clamp_change_rad):
@@ -601,24 +605,30 @@ class LiveRun:
         """Stream ``traj`` clocked by the song position; a song clock that stops advancing for
         0.5 s (a stalled or vanished sound device) is replaced by the run clock."""
         t_end = traj.t0_s + (traj.n_frames - 1) / traj.rate_hz
+        if self.next_deadline is not None:
+            self.clock.sleep_until(self.next_deadline)    # start the song on a tick
         self.audio.start()
-        last_song, last_move = -1.0, self.clock.now_s()
-        fallback = None                                  # (clock time, song time) of the switch
+        st = {"last": -1.0, "moved": self.clock.now_s(), "fallback": None, "song": 0.0}
+
+        def goal():
+            now = self.clock.now_s()
+            if st["fallback"] is None:
+                song = self.audio.position_s()
+                if song > st["last"]:
+                    st["last"], st["moved"] = song, now
+                elif now - st["moved"] > 0.5 and song < t_end:
+                    st["fallback"] = (now, song)            # (clock time, song time) of the switch
+                    self._fault("audio_stalled", "the song clock stopped advancing; the dance goes on "
+                                "clocked by the system clock")
+            if st["fallback"] is not None:
+                song = st["fallback"][1] + (now - st["fallback"][0])
+            st["song"] = song
+            return song, sample_trajectory(traj, song)
+
         try:
             while True:
-                now = self.clock.now_s()
-                if fallback is None:
-                    song = self.audio.position_s()
-                    if song > last_song:
-                        last_song, last_move = song, now
-                    elif now - last_move > 0.5 and song < t_end:
-                        fallback = (now, song)
-                        self._fault("audio_stalled", "the song clock stopped advancing; the dance goes on "
-                                    "clocked by the system clock")
-                if fallback is not None:
-                    song = fallback[1] + (now - fallback[0])
-                self.tick(sample_trajectory(traj, song), phase=PHASE_DANCE, song_s=song, check_clamp=True)
-                if song >= t_end:
+                self.tick(None, goal_fn=goal, phase=PHASE_DANCE, check_clamp=True)
+                if st["song"] >= t_end:
                     break
         finally:
             self.audio.stop()
