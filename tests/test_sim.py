@@ -11,7 +11,7 @@ import pytest
 from robodance.errors import SimulationError
 from robodance.robot.profile import load_profile
 from robodance.sim.demo import arm_dance, hold
-from robodance.sim.simulate import support_margin, simulate
+from robodance.sim.simulate import load_model, support_margin, simulate
 from robodance.types import JointTrajectory
 
 ROBOTS = ["op3", "sts_kit"]
@@ -88,14 +88,18 @@ def test_same_seed_same_result_other_seed_differs():
     assert not np.array_equal(a.qpos, c.qpos)
 
 
-def test_control_rate_must_be_a_whole_number_of_physics_steps():
+def test_any_control_rate_runs_a_whole_number_of_physics_steps():
     p = load_profile("op3")
-    for bad in (30.0, 60.0, 125.0):      # 33.3 / 16.7 / 8 ms are not whole numbers of 2.5 ms steps
-        with pytest.raises(SimulationError, match="whole multiple"):
-            simulate(hold(p, duration_s=0.5, rate_hz=bad), p, settle_s=0.0)
-    for rate in (50.0, 200.0):
+    nominal = float(load_model(p).opt.timestep)
+    for rate in (30.0, 60.0, 125.0, 250.0, 50.0, 200.0):
         res = simulate(hold(p, duration_s=0.5, rate_hz=rate), p, settle_s=0.0)
         assert res.rate_hz == rate and res.joint_positions_rad.shape[0] == int(0.5 * rate)
+        steps = 1.0 / (rate * res.timestep_s)
+        assert abs(steps - round(steps)) < 1e-9 and res.timestep_s <= nominal + 1e-12
+        assert res.timestep_s > nominal / 2 or rate > 1 / nominal
+    for bad in (0.0, -10.0, float("nan"), 5000.0):
+        with pytest.raises(SimulationError):
+            simulate(JointTrajectory(p.joint_names, bad, np.zeros((3, p.n_joints))), p, settle_s=0.0)
 
 
 def test_joint_order_is_taken_from_the_names():

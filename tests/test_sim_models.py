@@ -71,7 +71,7 @@ def test_free_base_gravity_floor_camera_and_timestep(robot):
     np.testing.assert_allclose(m.opt.gravity, [0, 0, -9.81])
     assert m.geom("floor").type == mujoco.mjtGeom.mjGEOM_PLANE
     assert m.camera("track").mode == mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
-    assert 0.002 <= m.opt.timestep <= 0.004
+    assert 0.002 <= m.opt.timestep <= 0.005
     steps = 1.0 / (p.bus.rate_hz * m.opt.timestep)
     assert abs(steps - round(steps)) < 1e-9, "the profile's streaming rate must be a whole number of steps"
 

@@ -5,8 +5,8 @@ robot on the floor in its stand pose, holds that pose for ``settle_s``, ramps sl
 the trajectory's first frame and plays the trajectory. Every control tick (one per
 trajectory row, at ``traj.rate_hz``) goes through the ONE safety function
 :func:`robodance.robot.safety.safe_command` before it becomes the position actuators'
-``ctrl``; the physics then steps ``1 / (rate_hz * timestep)`` times (a whole number, or
-SimulationError, as dm_control checks its control timestep). Divergence (MuJoCo's bad
+``ctrl``; the physics then steps a whole number of times per tick (the model's timestep,
+or the largest smaller one that divides the control period). Divergence (MuJoCo's bad
 qpos/qvel/qacc warnings, non-finite state) raises SimulationError.
 
 Checks (robodance.types.Check), thresholds in :class:`SimThresholds`:
@@ -156,24 +156,28 @@ class _Index:
 
 
 @functools.lru_cache(maxsize=8)
-def _compile(path: str, mtime_ns: int):
+def _compile(path: str, mtime_ns: int, timestep: float | None):
     import mujoco
 
     try:
-        return mujoco.MjModel.from_xml_path(path)
+        m = mujoco.MjModel.from_xml_path(path)
     except Exception as e:  # mujoco raises ValueError with the parser message
         raise SimulationError(f"could not load the robot model {path}: {e}") from None
+    if timestep is not None:
+        m.opt.timestep = timestep
+    return m
 
 
-def load_model(profile: RobotProfile):
-    """Compile the profile's MJCF (cached); raises SimulationError if missing or invalid."""
+def load_model(profile: RobotProfile, *, timestep: float | None = None):
+    """Compile the profile's MJCF (cached), optionally with another physics timestep (s);
+    raises SimulationError if missing or invalid."""
     path = Path(profile.mjcf_path())
     if not path.is_file():
         raise SimulationError(
             f"robot {profile.name!r}: model file {path} not found; set [robot] mjcf in the profile "
             "to a file in sim/ or an absolute path"
         )
-    return _compile(str(path), path.stat().st_mtime_ns)
+    return _compile(str(path), path.stat().st_mtime_ns, timestep)
 
 
 def _index(model, profile: RobotProfile) -> _Index:
@@ -323,19 +327,25 @@ def _dist_to_points_hull_1d(q: np.ndarray, c: np.ndarray) -> float:
 
 # --------------------------------------------------------------------------- main
 
-def _check_rates(rate_hz: float, timestep: float) -> int:
+def _check_rates(rate_hz: float, timestep: float) -> tuple[int, float]:
+    """(physics steps per control tick, physics timestep s) for a control rate.
+
+    The model's timestep is the largest allowed. When the control period is a whole
+    multiple of it, it is used as is; otherwise the physics runs ``ceil(period / timestep)``
+    equal steps per tick (a slightly smaller timestep), so every control rate works and
+    the control period is always a whole number of physics steps (as dm_control requires).
+    """
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise SimulationError(f"trajectory rate_hz must be positive and finite, found {rate_hz}")
-    ratio = 1.0 / (rate_hz * timestep)
+    if rate_hz > 2000.0:
+        raise SimulationError(f"control rate {rate_hz:g} Hz is above the simulator's 2000 Hz")
+    period = 1.0 / rate_hz
+    ratio = period / timestep
     n_sub = int(round(ratio))
-    if n_sub < 1 or abs(ratio - n_sub) > 1e-6 * max(1.0, ratio):
-        ok = ", ".join(f"{1.0 / (k * timestep):g}" for k in (1, 2, 4, 5, 8, 10, 20) if 1.0 / (k * timestep) >= 20)
-        raise SimulationError(
-            f"control period 1/{rate_hz:g} Hz = {1.0 / rate_hz:.6g} s is not a whole multiple of the physics "
-            f"timestep {timestep:g} s ({ratio:.4g} steps per tick); resample the trajectory to a rate such as "
-            f"{ok} Hz"
-        )
-    return n_sub
+    if n_sub >= 1 and abs(ratio - n_sub) <= 1e-6 * max(1.0, ratio):
+        return n_sub, timestep
+    n_sub = max(1, math.ceil(ratio))
+    return n_sub, period / n_sub
 
 
 def _reorder(traj: JointTrajectory, profile: RobotProfile) -> np.ndarray:
@@ -377,8 +387,8 @@ def simulate(
     ramp_s: seconds of the cosine ramp from the stand pose to frame 0 (None: at most a
     quarter of each joint's velocity limit, at least 0.5 s). seed: perturbs the initial
     joint angles by N(0, 1 mrad); the same seed gives an identical result.
-    Raises SimulationError on a model/trajectory mismatch, a control rate that is not a
-    whole multiple of the physics timestep, or a diverging simulation.
+    Raises SimulationError on a model/trajectory mismatch, a non-positive or too high
+    control rate, or a diverging simulation.
     """
     import mujoco
 
@@ -401,9 +411,9 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     wall0 = time.perf_counter()
     if not (math.isfinite(settle_s) and settle_s >= 0):
         raise SimulationError(f"settle_s must be a finite number >= 0, found {settle_s}")
-    model = load_model(profile)
+    n_sub, timestep = _check_rates(float(traj.rate_hz), float(load_model(profile).opt.timestep))
+    model = load_model(profile, timestep=timestep)
     idx = _index(model, profile)
-    n_sub = _check_rates(float(traj.rate_hz), float(model.opt.timestep))
     goals = _reorder(traj, profile)
     dt = 1.0 / float(traj.rate_hz)
     limits = JointLimits.from_profile(profile)
