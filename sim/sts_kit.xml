@@ -7,7 +7,7 @@
      forcerange +-2.94 N*m (stall torque). -->
 <mujoco model="sts_kit">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.005" integrator="implicitfast" cone="elliptic" solver="Newton" iterations="50" ls_iterations="20" gravity="0 0 -9.81"/>
+  <option timestep="0.003333333" integrator="implicitfast" cone="elliptic" solver="Newton" iterations="50" ls_iterations="20" gravity="0 0 -9.81"/>
   <size memory="4M"/>
   <visual>
     <global offwidth="1920" offheight="1080" azimuth="150" elevation="-20"/>

@@ -73,7 +73,8 @@ def test_free_base_gravity_floor_camera_and_timestep(robot):
     assert m.camera("track").mode == mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
     assert 0.002 <= m.opt.timestep <= 0.005
     steps = 1.0 / (p.bus.rate_hz * m.opt.timestep)
-    assert abs(steps - round(steps)) < 1e-9, "the profile's streaming rate must be a whole number of steps"
+    # the simulator runs whole steps per tick; the written timestep may be rounded (1/300 s)
+    assert abs(steps - round(steps)) < 1e-4, "the profile's streaming rate must be a whole number of steps"
 
 
 def test_mass_inertia_and_servo_model(robot):

@@ -99,7 +99,7 @@ class HumanoidSpec:
     damping: float               # joint damping N*m*s/rad
     armature: float              # kg*m^2 reflected rotor inertia
     frictionloss: float          # N*m
-    timestep: float              # s; 0.005 (implicitfast, as menagerie's SO-101) divides the 100 Hz period (2 steps)
+    timestep: float              # s; 1/300 (implicitfast): 3 steps per 100 Hz tick, ~85x real time
 
 
 OP3 = HumanoidSpec(
@@ -123,7 +123,7 @@ OP3 = HumanoidSpec(
     # menagerie OP3 (retargeting-and-safety.md section 5).
     servo="XM430-W350", kp=21.1, kv=0.0, forcerange=4.1,
     damping=1.084, armature=0.045, frictionloss=0.03,
-    timestep=0.005,
+    timestep=1.0 / 300.0,
 )
 
 STS_KIT = HumanoidSpec(
@@ -148,7 +148,7 @@ STS_KIT = HumanoidSpec(
     # so the 2.94 N*m limit is reached at ~4 deg error (section 5).
     servo="STS3215", kp=40.0, kv=1.0, forcerange=2.94,
     damping=0.6, armature=0.1, frictionloss=0.052,
-    timestep=0.005,
+    timestep=1.0 / 300.0,
 )
 
 SPECS: dict[str, HumanoidSpec] = {OP3.name: OP3, STS_KIT.name: STS_KIT}

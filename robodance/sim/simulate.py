@@ -340,11 +340,8 @@ def _check_rates(rate_hz: float, timestep: float) -> tuple[int, float]:
     if rate_hz > 2000.0:
         raise SimulationError(f"control rate {rate_hz:g} Hz is above the simulator's 2000 Hz")
     period = 1.0 / rate_hz
-    ratio = period / timestep
-    n_sub = int(round(ratio))
-    if n_sub >= 1 and abs(ratio - n_sub) <= 1e-6 * max(1.0, ratio):
-        return n_sub, timestep
-    n_sub = max(1, math.ceil(ratio))
+    # tolerate the rounding of a timestep written in the MJCF (e.g. 0.00333333 for 1/300 s)
+    n_sub = max(1, math.ceil(period / timestep - 1e-4))
     return n_sub, period / n_sub
 
 
