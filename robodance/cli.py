@@ -89,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-audio", action="store_true", help="live: do not play the song on the sound device")
     p.add_argument("--log", type=Path, default=None, help="live: write the run log here")
     p.add_argument("--yes", action="store_true", help="live: do not ask for confirmation before moving the robot")
+    p.add_argument("--calibration", type=Path, default=None,
+                   help="live: calibration file (default: the robot's file written by 'robodance calibrate')")
     p.set_defaults(func=cmd_play)
 
     p = sub.add_parser("check", help="safety dry run: whole pipeline + simulation, no hardware (or --port: verify the bus)")
@@ -96,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--port", default=None, help="verify this servo bus instead (moves nothing)")
     p.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
+    p.add_argument("--calibration", type=Path, default=None,
+                   help="with --port: calibration file to check against (default: the robot's)")
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("robots", help="list the built-in robot profiles")
