@@ -47,24 +47,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _options(args):
-    if args.method is None and args.seam is None and not args.no_beat_align:
-        return None
-    from dataclasses import replace
+    from robodance.pipeline import choreography_options
 
-    from robodance.choreography import ChoreographyOptions
-    from robodance.errors import InputError
-
-    kw = {}
-    if args.method is not None:
-        kw["method"] = args.method
-    if args.seam is not None:
-        kw["seam"] = args.seam
-    if args.no_beat_align:
-        kw["beat_align"] = False
-    try:
-        return replace(ChoreographyOptions(), **kw)
-    except (TypeError, ValueError) as e:
-        raise InputError(f"invalid choreography option: {e}") from None
+    return choreography_options(method=args.method, seam=args.seam, beat_align=not args.no_beat_align)
 
 
 def handler(args) -> int:

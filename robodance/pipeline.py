@@ -28,7 +28,7 @@ import numpy as np
 
 from robodance.errors import InputError
 from robodance.robot.profile import RobotProfile, load_profile
-from robodance.types import Check, JointTrajectory, LimitReport, MusicAnalysis, PoseSequence
+from robodance.types import JointTrajectory, LimitReport, MusicAnalysis, PoseSequence
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +64,26 @@ def _timed(timings: dict[str, float], name: str, progress: Progress | None) -> I
         yield
     finally:
         timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+
+
+def choreography_options(*, method: str | None = None, seam: str | None = None,
+                         beat_align: bool = True):
+    """ChoreographyOptions from the CLI's ablation switches (None: the default options)."""
+    if method is None and seam is None and beat_align:
+        return None
+    from dataclasses import replace as _replace
+
+    from robodance.choreography import ChoreographyOptions
+
+    kw: dict[str, object] = {"beat_align": beat_align}
+    if method is not None:
+        kw["method"] = method
+    if seam is not None:
+        kw["seam"] = seam
+    try:
+        return _replace(ChoreographyOptions(), **kw)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"invalid choreography option: {e}") from None
 
 
 def resolve_song(song: str | Path | None) -> tuple[Path | None, Path]:

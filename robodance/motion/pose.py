@@ -10,12 +10,12 @@ from __future__ import annotations
 import io
 import logging
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from robodance.errors import MotionError
+from robodance.fileio import atomic_write_bytes
 from robodance.motion.skeleton import JOINT_NAMES, PARENTS
 from robodance.types import PoseSequence
 
@@ -129,23 +129,6 @@ def resample(poses: PoseSequence, *, fps: float, keep_bone_lengths: bool = True)
     return PoseSequence(out.astype(np.float32), float(fps), tuple(poses.joint_names), tuple(poses.parents))
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a data file is world-readable
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def save_npz(path: str | os.PathLike, poses: PoseSequence) -> Path:
     """Write ``poses`` to ``path`` atomically (temp file in the same folder + os.replace).
 
@@ -164,7 +147,7 @@ def save_npz(path: str | os.PathLike, poses: PoseSequence) -> Path:
         joint_names=np.array(poses.joint_names, dtype=str),
         parents=np.asarray(poses.parents, dtype=np.int64),
     )
-    _atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue())
     log.info("wrote %d frames at %g fps to %s", poses.n_frames, poses.fps, path)
     return path
 

@@ -367,7 +367,6 @@ def enforce_limits(
     cfg = config
     q_in, beats = _validate(traj, profile, beats_s, rate_hz)
     names = profile.joint_names
-    n = len(names)
     rng = np.array([j.max_rad - j.min_rad for j in profile.joints])
     margin = np.minimum(cfg.margin_rad, rng / 4.0)
     lo = np.array([j.min_rad for j in profile.joints]) + margin
