@@ -14,7 +14,9 @@ SDK's GroupSyncWrite on the same emulator at the same rate. It reports:
 * the offset between the song (audio) clock and the motion clock.
 
 Targets (issue #3): no missed deadline at 100 Hz, p99 jitter <= 1 ms, CPU per tick <= 1.2x
-the bare loop. Run: ``python benchmarks/bench_stream.py [--seconds 180] [--robot op3]``.
+the bare loop. Both loops wait the same way (clock.MonotonicClock.sleep_until) under the same scheduling
+(SCHED_FIFO where permitted, as run_live asks for; ``--no-realtime``: neither).
+Run: ``python benchmarks/bench_stream.py [--seconds 180] [--robot op3] [--no-realtime]``.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from robodance.hardware.audio_out import ClockPlayer  # noqa: E402
-from robodance.hardware.clock import MonotonicClock  # noqa: E402
+from robodance.hardware.clock import MonotonicClock, realtime_priority  # noqa: E402
 from robodance.hardware.emulator import EmulatedBus, EmulatedSerial  # noqa: E402
 from robodance.hardware.joint_map import JointMap  # noqa: E402
 from robodance.hardware.live import open_profile_bus, run_live  # noqa: E402
@@ -89,7 +91,7 @@ def pct(a, q):
     return float(np.percentile(a, q)) if len(a) else float("nan")
 
 
-def ours(profile, seconds, rate):
+def ours(profile, seconds, rate, realtime):
     clock = MonotonicClock()
     emu = EmulatedBus.from_profile(profile, clock=clock)
     ser = MeteredSerial(emu)
@@ -108,7 +110,7 @@ def ours(profile, seconds, rate):
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "run.json")
         res = run_live(profile, dance(profile, seconds, rate), bus=bus, clock=clock, audio=audio, rate_hz=rate,
-                       log_path=path)
+                       log_path=path, realtime=realtime)
         log = json.load(open(path))
     ticks = log["ticks"]
     phase = np.array(ticks["phase"])
@@ -166,7 +168,7 @@ def _meter_reads(bus):
     return acc
 
 
-def bare(profile, seconds, rate):
+def bare(profile, seconds, rate, realtime):
     """The SDK's GroupSyncWrite alone: changeParam for every servo + txPacket, at ``rate``."""
     clock = MonotonicClock()
     emu = EmulatedBus.from_profile(profile, clock=clock)
@@ -196,19 +198,20 @@ def bare(profile, seconds, rate):
     deadline = clock.now_s()
     missed = 0
     period = 1.0 / rate
-    for row in all_ticks:
-        clock.sleep_until(deadline)
-        now = clock.now_s()
-        if now - deadline > period:
-            missed += int((now - deadline) // period)
-            deadline += int((now - deadline) // period) * period
-        starts.append(now)
-        c = time.thread_time()
-        for i, t in zip(jm.servo_ids, row):
-            sw.changeParam(i, [t & 0xFF, (t >> 8) & 0xFF, (t >> 16) & 0xFF, (t >> 24) & 0xFF][:size])
-        sw.txPacket()
-        cpu.append(time.thread_time() - c)
-        deadline += period
+    with realtime_priority(enabled=realtime):      # the same scheduling as run_live's loop
+        for row in all_ticks:
+            clock.sleep_until(deadline)
+            now = clock.now_s()
+            if now - deadline > period:
+                missed += int((now - deadline) // period)
+                deadline += int((now - deadline) // period) * period
+            starts.append(now)
+            c = time.thread_time()
+            for i, t in zip(jm.servo_ids, row):
+                sw.changeParam(i, [t & 0xFF, (t >> 8) & 0xFF, (t >> 16) & 0xFF, (t >> 24) & 0xFF][:size])
+            sw.txPacket()
+            cpu.append(time.thread_time() - c)
+            deadline += period
     jit = np.abs(np.diff(starts) - period)
     return {"achieved_hz": (len(starts) - 1) / (starts[-1] - starts[0]),
             "jitter_p50_ms": pct(jit, 50) * 1e3, "jitter_p99_ms": pct(jit, 99) * 1e3, "jitter_max_ms": float(jit.max()) * 1e3,
@@ -231,17 +234,22 @@ def main() -> int:
     ap.add_argument("--clamp-bound-deg", type=float, default=None,
                     help="override the profile's max_clamp_change_deg (a host stall on a loaded machine makes "
                          "the song clock jump and, by design, stops the dance; raise it to measure timing only)")
+    ap.add_argument("--no-realtime", action="store_true",
+                    help="run both loops without SCHED_FIFO (run_live's default is to ask for it)")
     a = ap.parse_args()
+    rt = not a.no_realtime
+    with realtime_priority(enabled=rt) as probe:
+        sched = "SCHED_FIFO (both loops)" if probe.active else f"normal scheduling (both loops; {probe.reason})"
     profile = load_profile(a.robot)
     if a.clamp_bound_deg is not None:
         profile = dataclasses.replace(profile, bus=dataclasses.replace(
             profile.bus, max_clamp_change_rad=math.radians(a.clamp_bound_deg)))
     print(f"robot {profile.name}: {profile.n_joints} servos, {profile.bus.kind} protocol {profile.bus.protocol}, "
           f"emulated bus at {profile.bus.baud} baud, {a.seconds:g} s dance, "
-          f"clamp-change bound {math.degrees(profile.bus.max_clamp_change_rad):g} deg")
+          f"clamp-change bound {math.degrees(profile.bus.max_clamp_change_rad):g} deg; {sched}")
     for rate in [float(r) for r in a.rates.split(",")]:
-        o = ours(profile, a.seconds, rate)
-        b = bare(profile, a.seconds, rate)
+        o = ours(profile, a.seconds, rate, rt)
+        b = bare(profile, a.seconds, rate, rt)
         res = o["result"]
         print(f"\n== {rate:g} Hz  (ours: {res.reason}, {res.dance_ticks} dance ticks"
               + (f": {res.message}" if res.reason != "completed" else "") + ")")

@@ -40,6 +40,28 @@ except ImportError:                          # Windows
     PORT_ERRORS = (OSError,)
 
 
+def _crc16_table() -> tuple[int, ...]:
+    """Table of the Protocol 2.0 CRC-16 (poly 0x8005, MSB first, init 0), as the SDK's updateCRC."""
+    out = []
+    for i in range(256):
+        c = i << 8
+        for _ in range(8):
+            c = ((c << 1) ^ 0x8005) & 0xFFFF if c & 0x8000 else (c << 1) & 0xFFFF
+        out.append(c)
+    return tuple(out)
+
+
+_CRC16 = _crc16_table()
+
+
+def crc16(data, end: int | None = None) -> int:
+    """Protocol 2.0 CRC of ``data[:end]`` (same value as the SDK's ``updateCRC(0, data, end)``)."""
+    crc, tab = 0, _CRC16
+    for b in (data if end is None else data[:end]):
+        crc = ((crc << 8) & 0xFFFF) ^ tab[(crc >> 8) ^ b]
+    return crc
+
+
 class PortLostError(HardwareError):
     """The serial port failed or disappeared."""
 
@@ -137,6 +159,22 @@ class SdkBus:
     def _encode_goal(self, ticks: int) -> list[int]:
         raise NotImplementedError
 
+    # fast paths (same bytes as the SDK's; any unusual case goes through the SDK)
+    _GOAL_DTYPE = "<i4"                      # wire format of one goal value (numpy dtype)
+
+    def _goal_words(self, ticks: np.ndarray) -> np.ndarray:
+        """(n,) int64 ticks -> (n,) values whose ``_GOAL_DTYPE`` bytes are what ``_encode_goal`` sends."""
+        return ticks
+
+    def _sync_write_packet(self, params: bytes) -> bytes | None:
+        """The whole sync-write packet of the goals around ``params``; None: let the SDK build it."""
+        return None
+
+    def _reply_ok(self, pkt: bytes, size: int) -> bool:
+        """``pkt`` (one reply of exactly the expected length) is a clean status packet of a
+        ``size``-byte read: header, length, instruction, checksum. False: let the SDK parse it."""
+        return False
+
     # ---- lifecycle -----------------------------------------------------------
     def open(self) -> None:
         sdk = self._sdk()
@@ -161,6 +199,10 @@ class SdkBus:
         self._sync_write = self._sdk().GroupSyncWrite(self.port, self.ph, self._goal_reg.addr, self._goal_reg.size)
         for i, m in self.servos:
             self._sync_write.addParam(i, [0] * self._goal_reg.size)
+        # the parameters of the goal sync write as one record array: [id, value] per servo
+        self._sw_rec = np.zeros(len(self.ids), dtype=[("id", "u1"), ("v", self._GOAL_DTYPE)])
+        self._sw_rec["id"] = self.ids
+        self._pos_reply_len = self._PARAM_IDX + self._pos_reg.size + self._TRAILER if self._pos_reg else 0
         log.info("opened %s at %d baud (%s, %d servos)", self.port_name, self.baud, self.protocol, len(self.ids))
 
     def close(self) -> None:
@@ -285,6 +327,23 @@ class SdkBus:
     def write_goals_rad(self, servo_rad: np.ndarray) -> None:
         """One sync write of every goal position (servo angles, rad, (n,))."""
         ticks = self.rad_to_ticks(servo_rad)
+        rec = self._sw_rec
+        rec["v"] = self._goal_words(ticks)
+        pkt = None if self.port.is_using else self._sync_write_packet(rec.tobytes())
+        if pkt is not None:
+            # fast path: the packet the SDK would send, built once per tick without per-servo
+            # Python work (tests/test_hw_stream_fast.py compares it with the SDK's bytes)
+            port = self.port
+            try:
+                port.clearPort()
+                sent = port.writePort(pkt)
+            except PORT_ERRORS as e:
+                self.recover()
+                raise self._lost(e) from None
+            if sent != len(pkt):
+                raise PortLostError(f"the goal sync write failed on {self.port_name} "
+                                    f"({sent} of {len(pkt)} bytes sent); check the port")
+            return
         sw = self._sync_write
         enc = self._encode_goal
         for i, t in zip(self.ids, ticks.tolist()):
@@ -314,6 +373,27 @@ class SdkBus:
         hw: dict[int, int] = {}
         size = self._pos_reg.size
         timeout = self._sdk().COMM_RX_TIMEOUT
+        L = self._pos_reply_len
+        if want and L:
+            # fast path: take every reply that has arrived in one read and accept the ones that
+            # are exactly as expected; the first unusual byte (a stuffed, corrupt, foreign or
+            # partial packet) goes back to the port and the SDK's parser takes over from there
+            buf = self._call(self.port.readPort, L * len(want))
+            off, nb, ok = 0, len(buf), self._reply_ok
+            while off + L <= nb:
+                pkt = buf[off:off + L]
+                sid = pkt[self._ID_IDX]
+                if sid not in want or sid in got or not ok(pkt, size):
+                    break
+                k = self.index[sid]
+                ticks[k] = self.servos[k][1].decode_position(pkt[self._PARAM_IDX:self._PARAM_IDX + size])
+                got.add(sid)
+                err = pkt[self._ERR_IDX]
+                if err and self.hardware_flags(sid, err):
+                    hw[sid] = err
+                off += L
+            if off < nb:
+                self.port.unread(buf[off:])
         for _ in range(2 * len(want) + 2):
             if not want - got:
                 break

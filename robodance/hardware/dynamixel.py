@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import numpy as np
+
 from robodance.hardware import sdk_fixes, tables
-from robodance.hardware.bus import HardwareStatus, SdkBus, ServoInfo
+from robodance.hardware.bus import HardwareStatus, SdkBus, ServoInfo, crc16
 
 
 class DynamixelBus(SdkBus):
@@ -24,9 +26,11 @@ class DynamixelBus(SdkBus):
             self._TRAILER = 2
         else:
             self._ID_IDX, self._ERR_IDX, self._PARAM_IDX = 2, 4, 5
+            self._GOAL_DTYPE = "<u2"
         super().__init__(port_name, **kw)
         self._bulk = None
         self._rr = 0
+        self._sw_head = None
 
     def _sdk(self):
         import dynamixel_sdk
@@ -72,6 +76,36 @@ class DynamixelBus(SdkBus):
         if self.protocol == tables.DXL2:
             return [t & 0xFF, (t >> 8) & 0xFF, (t >> 16) & 0xFF, (t >> 24) & 0xFF]
         return [t & 0xFF, (t >> 8) & 0xFF]
+
+    def _goal_words(self, ticks: np.ndarray) -> np.ndarray:
+        return ticks if self.protocol == tables.DXL2 else ticks & 0xFFFF
+
+    def _sync_write_packet(self, params: bytes) -> bytes | None:
+        """Protocol 2.0: FF FF FD 00 FE LEN 83 addr size params CRC (syncWriteTxOnly's bytes);
+        None when the packet would need byte stuffing (the SDK path, with the fix, sends it).
+        Protocol 1.0: FF FF FE LEN 83 addr size params checksum."""
+        a, size = self._goal_reg.addr, self._goal_reg.size
+        if self.protocol == tables.DXL2:
+            if self._sw_head is None:
+                ln = len(params) + 7
+                self._sw_head = bytes([0xFF, 0xFF, 0xFD, 0x00, 0xFE, ln & 0xFF, ln >> 8, 0x83,
+                                       a & 0xFF, a >> 8, size & 0xFF, size >> 8])
+            body = self._sw_head + params
+            if body.find(b"\xff\xff\xfd", 4) >= 0:
+                return None
+            c = crc16(body)
+            return body + bytes((c & 0xFF, c >> 8))
+        if self._sw_head is None:
+            self._sw_head = bytes([0xFF, 0xFF, 0xFE, len(params) + 4, 0x83, a, size])
+        body = self._sw_head + params
+        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))      # sum from the ID on (minus FF FF)
+
+    def _reply_ok(self, pkt: bytes, size: int) -> bool:
+        if self.protocol == tables.DXL2:
+            return (pkt[0] == 0xFF and pkt[1] == 0xFF and pkt[2] == 0xFD and pkt[3] == 0 and pkt[5] == size + 4
+                    and pkt[6] == 0 and pkt[7] == 0x55 and crc16(pkt, -2) == (pkt[-2] | pkt[-1] << 8))
+        return (pkt[0] == 0xFF and pkt[1] == 0xFF and pkt[3] == size + 2
+                and (~sum(pkt[2:-1])) & 0xFF == pkt[-1])
 
     def hardware_flags(self, servo_id: int, err: int) -> int:
         if self.protocol == tables.DXL2:

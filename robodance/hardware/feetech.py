@@ -10,6 +10,8 @@ clear RX (§5.11), so ``recover()`` calls ``reset_input_buffer()`` itself.
 
 from __future__ import annotations
 
+import numpy as np
+
 from robodance.hardware import tables
 from robodance.hardware.bus import HardwareStatus, SdkBus, ServoInfo, ServoSilentError
 
@@ -22,7 +24,9 @@ class FeetechBus(SdkBus):
             raise ValueError(f"Feetech protocol_end must be 0 (STS/SMS) or 1 (SCS), got {protocol_end}")
         self.protocol = tables.STS if protocol_end == 0 else tables.SCS
         self.protocol_end = protocol_end
+        self._GOAL_DTYPE = "<u2" if protocol_end == 0 else ">u2"
         super().__init__(port_name, **kw)
+        self._sw_head = None
 
     def _sdk(self):
         import scservo_sdk
@@ -50,6 +54,23 @@ class FeetechBus(SdkBus):
             v = (-t) | 0x8000 if t < 0 else t
             return [v & 0xFF, (v >> 8) & 0xFF]
         return [(t >> 8) & 0xFF, t & 0xFF]
+
+    def _goal_words(self, ticks: np.ndarray) -> np.ndarray:
+        if self.protocol == tables.STS:          # sign-magnitude, sign in bit 15 (as _encode_goal)
+            return np.where(ticks < 0, (-ticks) | 0x8000, ticks) & 0xFFFF
+        return ticks & 0xFFFF
+
+    def _sync_write_packet(self, params: bytes) -> bytes | None:
+        """FF FF FE LEN 83 addr size params checksum (the SDK's syncWriteTxOnly bytes)."""
+        if self._sw_head is None:
+            self._sw_head = bytes([0xFF, 0xFF, 0xFE, len(params) + 4, 0x83, self._goal_reg.addr,
+                                   self._goal_reg.size])
+        body = self._sw_head + params
+        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))
+
+    def _reply_ok(self, pkt: bytes, size: int) -> bool:
+        return (pkt[0] == 0xFF and pkt[1] == 0xFF and pkt[3] == size + 2
+                and (~sum(pkt[2:-1])) & 0xFF == pkt[-1])
 
     def hardware_flags(self, servo_id: int, err: int) -> int:
         return err & tables.FEETECH_HARDWARE_MASK

@@ -668,10 +668,26 @@ class LiveRun:
 
 def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus, clock, audio,
              rate_hz: float | None = None, calibration_rad: dict[str, float] | None = None,
-             log_path: str | Path | None = None, stop_flag=None, on_progress=None) -> LiveResult:
+             log_path: str | Path | None = None, stop_flag=None, on_progress=None,
+             realtime: bool = True) -> LiveResult:
     """The whole live path on an (unopened) ``bus``. Never raises for hardware faults once the
     servos are powered: returns a LiveResult with the exit code and one clear message.
-    Setup problems before torque-on (missing IDs, bad models) raise HardwareError."""
+    Setup problems before torque-on (missing IDs, bad models) raise HardwareError.
+
+    ``realtime``: run the loop's thread under SCHED_FIFO where permitted (clock.realtime_priority;
+    real clocks only, and only with 2+ CPUs: a spinning real-time thread on one CPU would starve
+    the kernel's USB-serial work and delay the replies it waits for)."""
+    return _run_live(profile, trajectory, bus=bus, clock=clock, audio=audio, rate_hz=rate_hz,
+                     calibration_rad=calibration_rad, log_path=log_path, stop_flag=stop_flag,
+                     on_progress=on_progress, realtime=realtime)
+
+
+def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus, clock, audio,
+              rate_hz: float | None, calibration_rad: dict[str, float] | None, log_path: str | Path | None,
+              stop_flag, on_progress, realtime: bool) -> LiveResult:
+    import os
+
+    from robodance.hardware.clock import realtime_priority
     if tuple(trajectory.joint_names) != profile.joint_names:
         raise ProfileError(f"the trajectory's joints {trajectory.joint_names[:3]}... do not match robot "
                            f"{profile.name!r} ({profile.joint_names[:3]}...)")
@@ -714,9 +730,14 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
             + (f" (reading {run.group} of {run.n} servos per tick)" if run.group < run.n else "")
             + "; Ctrl-C stops the dance safely")
         reason, message, code = "completed", "dance completed", EXIT_OK
+        want_rt = realtime and not getattr(clock, "virtual", False) and (os.cpu_count() or 1) >= 2
+        rt = realtime_priority(enabled=want_rt)
         try:
-            run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
-            run.dance(trajectory)
+            with rt:                                      # the streaming loop only, not the setup
+                if want_rt:
+                    log.info("real-time scheduling: %s", "SCHED_FIFO" if rt.active else rt.reason)
+                run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
+                run.dance(trajectory)
         except _Stop as s:
             reason, message, code = s.reason, s.message, s.exit_code
         except PortLostError as e:

@@ -46,6 +46,20 @@ def make_port_handler(sdk_port_handler_cls, port_name: str, *, serial_factory=No
 
     class RobodancePortHandler(sdk_port_handler_cls):
         timeout_mode = SETUP
+        _rx_back = b""                               # bytes read ahead and given back (unread)
+
+        def readPort(self, length):                  # noqa: N802
+            back = self._rx_back
+            if not back:
+                return self.ser.read(length)
+            out, self._rx_back = back[:length], back[length:]
+            if len(out) < length:
+                out += self.ser.read(length - len(out))
+            return out
+
+        def unread(self, data: bytes) -> None:
+            """Give bytes back: the next readPort returns them first (as if still in the RX buffer)."""
+            self._rx_back = bytes(data) + self._rx_back
 
         def setupPort(self, cflag_baud):             # noqa: N802 (SDK name)
             if self.is_open:
@@ -77,12 +91,18 @@ def make_port_handler(sdk_port_handler_cls, port_name: str, *, serial_factory=No
         if feetech:
             def clearPort(self):                     # noqa: N802
                 if WORKAROUNDS["feetech_clear_rx"]:
+                    self._rx_back = b""
                     self.ser.reset_input_buffer()
                 self.ser.flush()
+        else:
+            def clearPort(self):                     # noqa: N802
+                self._rx_back = b""                  # dynamixel-sdk 4.x resets RX here
+                super().clearPort()
 
         def recover(self):
             """After an exception mid-transaction: free the busy flag and drop stale RX."""
             self.is_using = False
+            self._rx_back = b""
             try:
                 self.ser.reset_input_buffer()
             except Exception:                        # the port may be gone; callers handle that

@@ -1,0 +1,140 @@
+"""The stream loop's fast paths send and accept exactly what the SDK paths do.
+
+``SdkBus.write_goals_rad`` builds the goal sync write without the SDK's per-servo work and
+``collect_positions`` accepts clean replies without the SDK's parser; both hand anything
+unusual (a packet needing byte stuffing, a corrupt / junk-prefixed / partial reply) to the
+SDK paths. These tests compare the bytes on the wire and the readouts with the SDK's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robodance.hardware import tables
+from robodance.hardware.bus import crc16
+from robodance.hardware.clock import VirtualClock
+from robodance.hardware.dynamixel import DynamixelBus
+from robodance.hardware.emulator import EmulatedBus, EmulatedSerial, EmulatedServo, Fault
+from robodance.hardware.feetech import FeetechBus
+
+CASES = [  # (emulator protocol, model, driver factory)
+    (tables.DXL2, "XM430-W350", lambda **kw: DynamixelBus("emu", protocol=2.0, **kw)),
+    (tables.DXL1, "MX-28", lambda **kw: DynamixelBus("emu", protocol=1.0, **kw)),
+    (tables.STS, "STS3215", lambda **kw: FeetechBus("emu", protocol_end=0, **kw)),
+    (tables.SCS, "SCS0009", lambda **kw: FeetechBus("emu", protocol_end=1, **kw)),
+]
+
+
+def _bus(proto, name, make, *, faults=(), n=6):
+    clock = VirtualClock()
+    m = tables.model(name)
+    emu = EmulatedBus(proto, [EmulatedServo(i, m, memory={"return_delay": 0}) for i in range(1, n + 1)],
+                      clock=clock, faults=faults)
+    ser = EmulatedSerial(emu)
+    bus = make(baud=1_000_000, servos=[(i, m) for i in range(1, n + 1)], serial_factory=lambda *a: ser, clock=clock)
+    bus.open()
+    return bus, ser, emu, m
+
+
+def test_crc16_matches_the_sdk():
+    from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
+
+    rng = np.random.default_rng(0)
+    for n in (0, 1, 7, 40, 200):
+        data = rng.integers(0, 256, n).tolist()
+        assert crc16(data) == Protocol2PacketHandler().updateCRC(0, data, n)
+
+
+@pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
+def test_fast_goal_write_sends_the_sdk_bytes(proto, name, make, monkeypatch):
+    bus, ser, emu, m = _bus(proto, name, make)
+    rng = np.random.default_rng(1)
+    lo, hi = m.tick_range_rad()
+    goals = [rng.uniform(lo, hi, len(bus.ids)) for _ in range(20)] + [np.full(len(bus.ids), lo),
+                                                                      np.full(len(bus.ids), hi)]
+    fast = []
+    for g in goals:
+        n0 = len(ser.tx_log)
+        bus.write_goals_rad(g)
+        fast += ser.tx_log[n0:]
+    monkeypatch.setattr(bus, "_sync_write_packet", lambda params: None)     # the SDK path
+    sdk = []
+    for g in goals:
+        n0 = len(ser.tx_log)
+        bus.write_goals_rad(g)
+        sdk += ser.tx_log[n0:]
+    assert len(fast) == len(sdk) == len(goals)
+    assert fast == sdk
+    # and the servos got the last goal
+    want = bus.rad_to_ticks(goals[-1])
+    for k, i in enumerate(bus.ids):
+        assert emu.servo(i).get("goal_position") == want[k]
+
+
+def test_p2_goal_needing_byte_stuffing_takes_the_sdk_path(monkeypatch):
+    """Extended position mode: tick -131073 is int32 FF FF FD FF, which must go out stuffed;
+    the fast path declines and the SDK path with the stuffing fix sends it (without the fix
+    the goal is lost, so the SDK path is what carried it)."""
+    from robodance.hardware import sdk_fixes
+
+    def run(with_fix):
+        monkeypatch.setitem(sdk_fixes.WORKAROUNDS, "p2_tx_stuffing", with_fix)
+        clock = VirtualClock()
+        m = tables.model("XM430-W350")
+        s1 = EmulatedServo(1, m, memory={"return_delay": 0, "operating_mode": 4})
+        s2 = EmulatedServo(2, m, memory={"return_delay": 0})
+        emu = EmulatedBus(tables.DXL2, [s1, s2], clock=clock)
+        ser = EmulatedSerial(emu)
+        bus = DynamixelBus("emu", protocol=2.0, baud=1_000_000, servos=[(1, m), (2, m)],
+                           serial_factory=lambda *a: ser, clock=clock)
+        bus.open()
+        bus._tmin = np.array([-(1 << 20), 0])          # extended range for servo 1
+        bus.write_goals_rad(bus.ticks_to_rad(np.array([-131073, 2000])))
+        return s1.get("goal_position"), s2.get("goal_position"), ser.tx_log[-1]
+
+    g1, g2, wire = run(True)
+    assert (g1, g2) == (-131073, 2000)
+    assert b"\xff\xff\xfd\xfd" in wire
+    assert run(False)[0] != -131073
+
+
+@pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
+@pytest.mark.parametrize("kind", ["corrupt", "junk", "drop"])
+def test_fast_collect_hands_unusual_replies_to_the_sdk(proto, name, make, kind):
+    bus, ser, emu, m = _bus(proto, name, make, faults=[Fault(kind, servo_id=3, count=1)])
+    bus.set_stream_timeouts(True)
+    idx = None if bus.max_read_group() >= len(bus.ids) else [0]
+    # first readout: servo 3 hit by the fault (when it is asked)
+    bus.request_positions(idx)
+    emu.clock.advance(0.005)
+    r = bus.collect_positions()
+    asked = bus.ids if idx is None else (bus.ids[0],)
+    assert r.requested == tuple(asked)
+    expect_missing = (3,) if (3 in asked and kind in ("corrupt", "drop")) else ()
+    if kind == "junk":
+        expect_missing = ()            # the SDK parser skips junk before a header
+    assert r.missing == expect_missing
+    present = np.array([emu.servo(i).get("present_position") for i in bus.ids], dtype=np.float64)
+    for k, i in enumerate(bus.ids):
+        if i in asked and i not in r.missing:
+            assert r.servo_rad[k] == pytest.approx(bus.ticks_to_rad(present)[k])
+        else:
+            assert np.isnan(r.servo_rad[k])
+    # next readout is clean again
+    bus.request_positions(idx)
+    emu.clock.advance(0.005)
+    r = bus.collect_positions()
+    assert r.missing == ()
+
+
+def test_a_partial_reply_is_completed_by_the_sdk_parser():
+    """The fast path reads what has arrived; a reply still on the wire is finished by the SDK."""
+    bus, ser, emu, m = _bus(*CASES[0], n=4)
+    bus.set_stream_timeouts(True)
+    bus.request_positions(None)
+    # let only part of the replies arrive before the collect starts
+    emu.clock.advance(bus.byte_time_s(14 + 4 + 2 * 15 + 7))
+    r = bus.collect_positions()
+    assert r.missing == ()
+    assert np.all(np.isfinite(r.servo_rad))
