@@ -34,6 +34,8 @@ log = logging.getLogger(__name__)
 
 #: Frame rate of the generated pose sequence (choreography and retargeting).
 POSE_FPS = 50.0
+#: Re-repairs of self-contacts that the limits stage brought back (each: repair + limits).
+MAX_COLLISION_PASSES = 2
 
 Progress = Callable[[str], None]
 
@@ -149,7 +151,7 @@ def make_dance(
 
     from robodance.choreography import choreograph
     from robodance.motion.library import load_library
-    from robodance.robot.collision import avoid_self_collision
+    from robodance.robot.collision import avoid_self_collision, contact_frames
     from robodance.robot.limits import enforce_limits
     from robodance.robot.retarget import retarget
 
@@ -173,7 +175,18 @@ def make_dance(
     with _timed(timings, "limits", progress):
         # the choreography's beats include its fallback grid for songs with no detected beat
         traj, report = enforce_limits(clear, profile, beats_s=chor.beats_s, rate_hz=rate)
-        report = replace(report, changes=collision_changes + tuple(report.changes))
+    # the limits stage reshapes the path between keyframes, which can bring an arm back
+    # onto the body: verify the streamed trajectory and repair it again where it does
+    for _ in range(MAX_COLLISION_PASSES):
+        with _timed(timings, "self_collision", progress):
+            # verified at half the repair's clearances: only a path that nearly touches is redone
+            if contact_frames(traj, profile, clearance_m=0.002, forearm_clearance_m=0.01, stride=2).size == 0:
+                break
+            clear, more = avoid_self_collision(traj, profile)
+            collision_changes += more
+        with _timed(timings, "limits", progress):
+            traj, report = enforce_limits(clear, profile, beats_s=chor.beats_s, rate_hz=rate)
+    report = replace(report, changes=collision_changes + tuple(report.changes))
     return Dance(
         song_path=song_path, audio_path=audio_path, analysis=analysis, choreography=chor,
         poses=chor.poses, raw_trajectory=raw, trajectory=traj, limit_report=report,

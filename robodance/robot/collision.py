@@ -86,6 +86,15 @@ class _Poser:
         return set(int(a) for a in np.unique(arm) if a >= 0)
 
 
+def contact_frames(traj: JointTrajectory, profile: RobotProfile, *, clearance_m: float = 0.004,
+                   forearm_clearance_m: float = 0.02, stride: int = 1) -> np.ndarray:
+    """Indices of the frames (every ``stride``-th) where an arm comes within the clearance
+    of another part of the robot, posed kinematically."""
+    poser = _Poser(profile, clearance_m, forearm_clearance_m)
+    q = np.asarray(traj.positions_rad, dtype=np.float64)
+    return np.array([t for t in range(0, q.shape[0], stride) if poser.arms_in_contact(q[t])], dtype=int)
+
+
 def avoid_self_collision(
     traj: JointTrajectory, profile: RobotProfile, *, clearance_m: float = 0.004,
     forearm_clearance_m: float = 0.02, hold_s: float = 0.15, iterations: int = 7,
