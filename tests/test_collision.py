@@ -53,3 +53,16 @@ def test_clear_motion_is_untouched(name):
     out, changes = avoid_self_collision(_traj(p, q), p)
     assert changes == ()
     np.testing.assert_array_equal(out.positions_rad, q)
+
+
+def test_contact_frames_finds_the_touching_frames_only():
+    from robodance.robot.collision import contact_frames
+
+    p = load_profile("op3")
+    q = _crossing_arms(p)
+    hits = contact_frames(_traj(p, q), p, clearance_m=0.0, forearm_clearance_m=0.0)
+    poser = _Poser(p, 0.0)
+    expected = [t for t in range(len(q)) if poser.arms_in_contact(q[t])]
+    assert hits.tolist() == expected and len(expected) > 0
+    assert contact_frames(_traj(p, q), p, stride=3).tolist() == [t for t in range(0, len(q), 3)
+                                                                  if _Poser(p, 0.004, 0.02).arms_in_contact(q[t])]
