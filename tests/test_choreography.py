@@ -371,7 +371,7 @@ def test_bad_inputs_raise_clear_errors():
     with pytest.raises(MotionError, match="frames"):
         run(song, [bad])
     with pytest.raises(InputError, match="planned"):
-        ChoreographyOptions(method="graph")
+        ChoreographyOptions(method="alignment")
     with pytest.raises(InputError, match="seam"):
         ChoreographyOptions(seam="afoa")
     with pytest.raises(InputError, match="duration"):

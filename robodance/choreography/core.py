@@ -30,8 +30,8 @@ from robodance.types import Move, MusicAnalysis, PoseSequence
 
 log = logging.getLogger(__name__)
 
-METHODS = ("rule", "random")
-PLANNED_METHODS = ("graph", "alignment", "mdn")
+METHODS = ("rule", "random", "graph")
+PLANNED_METHODS = ("alignment", "mdn")
 SEAMS = ("blend", "none")
 NO_BEAT = ("tempo", "sway")
 #: Beat period of the idle sway when the song has no beat grid at all.
@@ -44,7 +44,9 @@ class ChoreographyOptions:
 
     method: "rule" (moves scored by tempo, energy, phrasing and variety), or "random"
         (the control of the evaluation: every feasible placement equally likely, with
-        the same beat fitting, warping and seams; "graph"/"alignment"/"mdn" are planned).
+        the same beat fitting, warping and seams), or "graph" (seed 002 §3.2.2 motion-graph
+        retrieval, :mod:`.graph`; with beat_align=False it falls back to the unaligned
+        planner); "alignment"/"mdn" are planned.
     seam: "blend" (cross-fade ``seam_blend_s`` around every seam and at the ends) or
         "none" (plain concatenation, for the ablation).
     beat_align: True warps every move onto the music's beats; False plays every move
@@ -249,12 +251,25 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
                                       scale.level(curve.mean1(0.0, float(beats[0])))))
         # "random": all score weights zero, so the softmax draw is uniform over placements
         weights = RuleWeights(*(0.0 for _ in fields(RuleWeights))) if opts.method == "random" else RuleWeights()
-        if opts.beat_align:
+        if opts.method == "graph" and opts.beat_align:
+            from robodance.choreography.graph import plan_graph
+
+            plans = plan_graph(beats, grid.is_downbeat(), grid.beats_per_bar, beat_e, scale, moves,
+                               onset_strength=analysis.onset_strength, frame_rate_hz=fr, rng=rng,
+                               temperature=opts.temperature, max_time_warp=opts.max_time_warp,
+                               variety_window=opts.variety_window, neutral_pose_m=neutral,
+                               still_placements=still_placements)
+        elif opts.beat_align:
             plans = plan_aligned(beats, grid.is_downbeat(), grid.beats_per_bar, beat_e, scale, moves, rng=rng,
                                  temperature=opts.temperature, max_time_warp=opts.max_time_warp,
                                  variety_window=opts.variety_window, weights=weights,
                                  still_placements=still_placements)
         else:
+            if opts.method == "graph":
+                msg = ("method 'graph' matches moves to beats; with beat_align=False the moves are "
+                       "chosen by the unaligned rule planner instead")
+                notes.append(msg)
+                log.info(msg)
             plans = plan_unaligned(float(beats[0]), float(beats[-1]), curve, scale, moves, rng=rng,
                                    temperature=opts.temperature, variety_window=opts.variety_window,
                                    weights=weights)
