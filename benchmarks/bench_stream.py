@@ -101,8 +101,11 @@ def ours(profile, seconds, rate, realtime):
     read_cpu = _meter_reads(bus)
     writes = []
     orig_write = bus.write_goals_rad
+    setup = {}                    # emulator / read CPU of the setup (scan, configure): not per tick
 
     def timed_write(q):
+        if not writes:
+            setup["emu"], setup["read"] = ser.emu_cpu_s, read_cpu[0]
         orig_write(q)
         writes.append(clock.now_s())
 
@@ -138,8 +141,8 @@ def ours(profile, seconds, rate, realtime):
         "missed": res.missed_deadlines,
         "bus_ms": float(bus_s.mean()) * 1e3, "bus_p99_ms": pct(bus_s, 99) * 1e3,
         "cpu_ms": float(cpu.mean()) * 1e3,
-        "emu_cpu_ms_per_tick": ser.emu_cpu_s / max(1, n_ticks_total) * 1e3,
-        "read_cpu_ms_per_tick": read_cpu[0] / max(1, n_ticks_total) * 1e3,
+        "emu_cpu_ms_per_tick": (ser.emu_cpu_s - setup.get("emu", 0.0)) / max(1, n_ticks_total) * 1e3,
+        "read_cpu_ms_per_tick": (read_cpu[0] - setup.get("read", 0.0)) / max(1, n_ticks_total) * 1e3,
         "audio_offset_ms": float(np.mean(offset)) * 1e3, "audio_offset_p99_ms": pct(offset, 99) * 1e3,
         "group": None,
     }
