@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -18,7 +19,14 @@ from robodance.choreography.graph import (
     rhythm_match,
     window_distance,
 )
-from tests.test_choreography import NEUTRAL, drifting_song, make_library, make_move, run, steady_song
+from tests.test_choreography import (
+    NEUTRAL,
+    drifting_song,
+    make_library,
+    make_move,
+    run,
+    steady_song,
+)
 
 # ----------------------------------------------------------------------------- eq. 17
 
@@ -104,7 +112,7 @@ def test_graph_is_deterministic_and_seeds_differ():
     song = steady_song(40.0)
     lib = make_library(10)
     a, b, c = _graph(song, lib, 0), _graph(song, lib, 0), _graph(song, lib, 1)
-    names = lambda ch: [s.move_name for s in ch.segments]  # noqa: E731
+    names = lambda ch: [s.move_name for s in ch.segments]
     assert names(a) == names(b)
     np.testing.assert_array_equal(a.poses.positions_m, b.poses.positions_m)
     assert names(a) != names(c)
@@ -121,7 +129,7 @@ def test_graph_plans_whole_phrases_on_bar_starts_without_repeats():
     last = ch.beats_s.size - 1
     assert all(4 <= s.end_beat - s.start_beat <= 8 for s in moves if s.end_beat != last)  # 1-2 bars of 4/4
     names = [s.move_name for s in ch.segments if s.kind == "move"]
-    assert all(x != y for x, y in zip(names, names[1:]))
+    assert all(x != y for x, y in pairwise(names))
     # contiguous cover of the song, warps within the limit
     assert all(abs(x.end_s - y.start_s) < 1e-9 for x, y in zip(ch.segments, ch.segments[1:]))
     assert all(1 / 1.5 - 1e-9 <= s.time_warp <= 1.5 + 1e-9 for s in moves)
@@ -155,7 +163,7 @@ def test_graph_follows_intensity():
     ch = _graph(song, slow + fast)
     first = [s.move_name for s in ch.segments if s.kind == "move" and s.end_s <= 32.0]
     second = [s.move_name for s in ch.segments if s.kind == "move" and s.start_s >= 32.0]
-    frac = lambda xs: np.mean([x.startswith("fast") for x in xs])  # noqa: E731
+    frac = lambda xs: np.mean([x.startswith("fast") for x in xs])
     assert frac(second) > frac(first)
 
 
@@ -182,7 +190,7 @@ def test_graph_real_library_uses_many_moves():
                      options=ChoreographyOptions(method="graph"))
     names = [s.move_name for s in ch.segments if s.kind == "move"]
     assert len(set(names)) >= 10
-    assert all(x != y for x, y in zip(names, names[1:]))
+    assert all(x != y for x, y in pairwise(names))
     assert sum(s.kind == "hold" for s in ch.segments) <= 1
 
 
@@ -192,9 +200,9 @@ def test_graph_real_library_uses_many_moves():
 def test_graph_end_to_end_click_song_passes(tmp_path):
     import soundfile as sf
 
-    from tests.conftest import click_song
     from robodance.pipeline import make_dance, simulate_dance
     from robodance.report import build_report
+    from tests.conftest import click_song
 
     y, _ = click_song(10.0, tempo_bpm=120.0, sample_rate_hz=22050)
     p = tmp_path / "click.wav"

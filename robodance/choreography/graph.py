@@ -61,7 +61,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from robodance.choreography.energy import EnergyScale
-from robodance.choreography.rule import BEAT_RATIOS, STILL_TRAVEL_M, Plan, _stillest_bar_travel
+from robodance.choreography.rule import (
+    BEAT_RATIOS,
+    STILL_TRAVEL_M,
+    Plan,
+    _stillest_bar_travel,
+)
 from robodance.types import Move
 
 log = logging.getLogger(__name__)
@@ -261,6 +266,7 @@ class _Features:
     speed_hist: np.ndarray                      # (M, Q, N_BINS) motion intensity histograms at warp WARP_LEVELS[q]
     conn: np.ndarray                            # (M+1, M+1) mean eq. 16 distance m; index M = neutral/hold
     beat_frac: np.ndarray                       # (M,) how many kinematic beats exist (diagnostics)
+    still_travel: dict                          # beats per bar -> (N,) stillest-bar keypoint travel m per node
 
 
 _CACHE: dict[bytes, _Features] = {}
@@ -320,7 +326,7 @@ def _library_features(library: Sequence[Move], neutral: np.ndarray) -> _Features
         for b, s in enumerate(starts):
             k = min(e.shape[0], s.shape[0])
             conn[a, b] = window_distance(e, s, window=CONN_WINDOW) / (k * nj)
-    feat = _Features(nodes=tuple(nodes), tables=tables, speed_hist=speed_hist, conn=conn, beat_frac=n_points)
+    feat = _Features(nodes=tuple(nodes), tables=tables, speed_hist=speed_hist, conn=conn, beat_frac=n_points, still_travel={})
     if len(_CACHE) >= _CACHE_MAX:
         _CACHE.pop(next(iter(_CACHE)))
     _CACHE[key] = feat
@@ -408,9 +414,13 @@ def plan_graph(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: int,
     off_w = _music_rhythm(beats, onset_at)
     cum_e = np.concatenate(([0.0], np.cumsum(beat_energy)))
     max_log = math.log2(max_time_warp)
-    node_still = np.asarray([(library[m].name, c, bpb) in still_placements
-                             or _stillest_bar_travel(library[m], beat_ratio=c, beats_per_bar=bpb) < STILL_TRAVEL_M
-                             for (m, c, _k) in feat.nodes], dtype=bool)
+    travel = feat.still_travel.get(bpb)
+    if travel is None:
+        travel = np.asarray([_stillest_bar_travel(library[m], beat_ratio=c, beats_per_bar=bpb)
+                             for (m, c, _k) in feat.nodes])
+        feat.still_travel[bpb] = travel
+    node_still = (travel < STILL_TRAVEL_M) | np.asarray(
+        [(library[m].name, c, bpb) in still_placements for (m, c, _k) in feat.nodes], dtype=bool)
     node_move = np.asarray([m for (m, _c, _k) in feat.nodes], dtype=np.int64)
     node_ratio = np.asarray([c for (_m, c, _k) in feat.nodes], dtype=np.float64)
     # bar number of every beat, for the seeded per-move preference of each block of bars
@@ -419,7 +429,6 @@ def plan_graph(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: int,
     pref = float(temperature) * rng.standard_normal((n_moves, n_blocks))
     move_dur = np.asarray([mv.n_beats * mv.beat_period_s for mv in library])
     max_span = max(2 * bpb, 4)
-    edges_e = np.linspace(0.0, INTENSITY_MAX, N_BINS + 1)
     conn_cost = weights.conn * feat.conn / CONN_SCALE_M
     conn_cost = np.where(feat.conn > CONNECT_MAX_M, np.inf, conn_cost)   # not connectable: no edge
     down_idx = np.flatnonzero(boundary)
@@ -493,6 +502,10 @@ def plan_graph(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: int,
         is_move = mv_ids != hold_id
         conn_i = conn_cost[:, mv_ids]                          # (M+1, C)
         for score, prev, recent, ptr, uses in hyps:
+            if isinstance(uses, tuple):                        # materialise lazily: (parent uses, move)
+                parent, m_used = uses
+                uses = parent.copy()
+                uses[m_used] += 1
             trans = node - conn_i[prev] - weights.reuse * uses[mv_ids]
             if not np.isfinite(trans[is_move]).any():          # nothing connectable: allow all
                 trans = node - np.where(np.isfinite(conn_i[prev]), conn_i[prev], 10.0)
@@ -515,10 +528,7 @@ def plan_graph(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: int,
                 for c in top:
                     m = int(mv_ids[c])
                     new_recent = recent + ((m,) if m != hold_id else ())
-                    new_uses = uses
-                    if m != hold_id:
-                        new_uses = uses.copy()
-                        new_uses[m] += 1
+                    new_uses = (uses, m) if m != hold_id else uses
                     bucket.append((score + float(trans[c]), m, new_recent[-max(variety_window, 1):],
                                    (ptr, (i, t_j, m, float(ratios[c]), float(warps[c]))), new_uses))
         for p in list(beams):
