@@ -61,7 +61,7 @@ def _add_dance_options(p: argparse.ArgumentParser) -> None:
                    help="audio file (wav, mp3, ogg, flac); default: the built-in demo song")
     p.add_argument("--robot", default="op3", help="built-in robot name (see 'robodance robots') or a profile .toml")
     p.add_argument("--seed", type=int, default=0, help="choreography seed: same seed, same dance (default 0)")
-    p.add_argument("--method", default=None, help="choreography method: rule (default) or random (ablation control)")
+    p.add_argument("--method", default=None, help="choreography method: rule (default), graph (seed 002 motion graph) or random (ablation control)")
     p.add_argument("--seam", default=None, help="seam treatment between segments: blend (default) or none (ablation)")
     p.add_argument("--no-beat-align", action="store_true", help="ablation: do not align the dance to the beats")
 

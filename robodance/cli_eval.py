@@ -39,7 +39,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--clip-s", type=float, default=20.0, help="feature clip per dance, seconds (protocol: 20)")
     p.add_argument("--hit-tolerance-s", type=float, default=0.1, help="Beat Hit Rate tolerance, seconds (0.1)")
     # ablation switches of the choreography stages (seed papers' Table 1/2)
-    p.add_argument("--method", default=None, help="choreography retrieval method (ablation)")
+    p.add_argument("--method", default=None, help="choreography method: rule, graph or random (ablation)")
     p.add_argument("--seam", default=None, help="seam treatment between segments (ablation)")
     p.add_argument("--no-beat-align", action="store_true", help="ablation: no temporal alignment to the beats")
     p.set_defaults(func=handler)

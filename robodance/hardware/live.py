@@ -23,6 +23,9 @@ two control periods and never stalls a tick for the SDK's 34 ms.
 
 from __future__ import annotations
 
+import contextlib
+import gc
+
 import json
 import logging
 import math
@@ -666,6 +669,23 @@ class LiveRun:
         return "holding the last pose, torque on"
 
 
+@contextlib.contextmanager
+def _collector_paused():
+    """Pause Python's cyclic garbage collector while streaming: a collection in the hot
+    loop is a multi-millisecond pause (a jitter spike). Reference counting still frees
+    everything the loop allocates; the collector runs again right after."""
+    was = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if was:
+            gc.enable()
+
+
 def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus, clock, audio,
              rate_hz: float | None = None, calibration_rad: dict[str, float] | None = None,
              log_path: str | Path | None = None, stop_flag=None, on_progress=None,
@@ -733,7 +753,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
         want_rt = realtime and not getattr(clock, "virtual", False) and (os.cpu_count() or 1) >= 2
         rt = realtime_priority(enabled=want_rt)
         try:
-            with rt:                                      # the streaming loop only, not the setup
+            with rt, _collector_paused():                 # the streaming loop only, not the setup
                 if want_rt:
                     log.info("real-time scheduling: %s", "SCHED_FIFO" if rt.active else rt.reason)
                 run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
