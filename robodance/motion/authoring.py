@@ -669,10 +669,10 @@ def library_bytes(moves: Sequence[Move]) -> bytes:
 
 def write_library(path: str | os.PathLike, moves: Sequence[Move]) -> Path:
     """Write the library file atomically (temp file + os.replace)."""
-    from robodance.motion.pose import _atomic_write_bytes
+    from robodance.fileio import atomic_write_bytes
 
     path = Path(path)
-    _atomic_write_bytes(path, library_bytes(moves))
+    atomic_write_bytes(path, library_bytes(moves))
     return path
 
 
