@@ -64,6 +64,7 @@ def _add_dance_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default=None, help="choreography method: rule (default), graph (seed 002 motion graph) or random (ablation control)")
     p.add_argument("--seam", default=None, help="seam treatment between segments: blend (default) or none (ablation)")
     p.add_argument("--no-beat-align", action="store_true", help="ablation: do not align the dance to the beats")
+    p.add_argument("--rate-hz", type=float, default=None, help="control/stream rate (default: the profile's, 100 Hz)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,7 +86,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", type=Path, default=None, help="render the simulated dance to this MP4, with the song")
     p.add_argument("--port", default=None, help="serial port of the robot's servo bus, e.g. /dev/ttyUSB0")
     p.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
-    p.add_argument("--rate-hz", type=float, default=None, help="control/stream rate (default: the profile's, 100 Hz)")
     p.add_argument("--no-audio", action="store_true", help="live: do not play the song on the sound device")
     p.add_argument("--log", type=Path, default=None, help="live: write the run log here")
     p.add_argument("--yes", action="store_true", help="live: do not ask for confirmation before moving the robot")
@@ -195,8 +195,9 @@ def _write_outputs(out: Path, dance, rep) -> None:
         "rate_hz": tr.rate_hz,
         "times_s": [round(float(t), 6) for t in tr.times_s],
         "positions_rad": [[round(float(x), 6) for x in row] for row in tr.positions_rad],
-        "beats_s": [round(float(b), 6) for b in dance.analysis.beats_s],
-        "downbeats_s": [round(float(b), 6) for b in dance.analysis.downbeats_s],
+        # the grid the dance was built on (the choreography's: includes its no-beat fallback)
+        "beats_s": [round(float(b), 6) for b in dance.choreography.beats_s],
+        "downbeats_s": [round(float(b), 6) for b in dance.choreography.downbeats_s],
         "seed": dance.seed,
         "segments": [asdict(s) for s in dance.choreography.segments],
     })
@@ -218,6 +219,13 @@ def cmd_play(args) -> int:
 
     if args.port is not None and args.video is not None:
         raise InputError("--video renders the simulation; use it without --port")
+    if args.port is not None and args.sim:
+        raise InputError("--sim and --port exclude each other: --sim only simulates, --port moves the robot "
+                         "(after simulating it)")
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise InputError(f"--out {str(args.out)!r} is a file; give a folder (it is created if missing)")
+    if args.port is not None and not args.yes and not sys.stdin.isatty():
+        raise InputError("refusing to move the robot without confirmation: run on a terminal or pass --yes")
     if args.video is not None and "MUJOCO_GL" not in os.environ and not _has_display():
         # headless rendering needs OSMesa chosen before mujoco is first imported
         os.environ["MUJOCO_GL"] = "osmesa"
@@ -232,7 +240,14 @@ def cmd_play(args) -> int:
 
             if args.video.parent and not args.video.parent.exists():
                 args.video.parent.mkdir(parents=True, exist_ok=True)
-            render_video(sim, dance.profile, out_path=args.video, fps=30, audio_path=dance.audio_path)
+            # rendered beside the target, then renamed: an interrupted render never leaves a torn MP4
+            tmp = args.video.with_name(f".{args.video.stem}.partial{args.video.suffix or '.mp4'}")
+            try:
+                render_video(sim, dance.profile, out_path=tmp, fps=30, audio_path=dance.audio_path)
+                os.replace(tmp, args.video)
+            finally:
+                if tmp.exists():
+                    tmp.unlink()
     finally:
         prog.close()
     if args.out is not None:
@@ -247,9 +262,6 @@ def cmd_play(args) -> int:
             _err("the simulation check FAILED; refusing to stream this dance to the robot")
             return EXIT_FAIL
         if not args.yes:
-            if not sys.stdin.isatty():
-                _err("refusing to move the robot without confirmation: run on a terminal or pass --yes")
-                return EXIT_USAGE
             ans = input(f"Stream this dance to {dance.profile.name} on {args.port}? Keep clear of the robot. [y/N] ")
             if ans.strip().lower() not in ("y", "yes"):
                 print("not streamed")
@@ -308,6 +320,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _err("interrupted")
         return EXIT_INTERRUPT
+    except OSError as e:  # a file or device the user named cannot be read or written
+        where = f" {e.filename}" if getattr(e, "filename", None) else ""
+        _err(f"cannot access{where}: {e.strerror or e}")
+        return EXIT_USAGE
     except BrokenPipeError:
         return EXIT_OK
     except Exception as e:  # never a traceback for the user; --debug shows it

@@ -146,7 +146,12 @@ def make_dance(
     """
     # validate the cheap inputs before any heavy stage runs
     profile = robot if isinstance(robot, RobotProfile) else load_profile(robot)
-    if song is not None:
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, found {seed!r}")
+    rate = float(rate_hz if rate_hz is not None else profile.bus.rate_hz)
+    if not 1.0 <= rate <= 1000.0:
+        raise InputError(f"control rate must be between 1 and 1000 Hz, got {rate:g}")
+    if song is not None and analysis is None:
         resolve_song(song)
 
     from robodance.choreography import choreograph
@@ -160,9 +165,6 @@ def make_dance(
         song_path, audio_path, analysis = analyze_song(song, progress=progress, timings=timings)
     else:
         song_path, audio_path = resolve_song(song)
-    rate = float(rate_hz if rate_hz is not None else profile.bus.rate_hz)
-    if not 1.0 <= rate <= 1000.0:
-        raise InputError(f"control rate must be between 1 and 1000 Hz, got {rate:g}")
 
     with _timed(timings, "choreography", progress):
         library = load_library()
@@ -177,10 +179,15 @@ def make_dance(
         traj, report = enforce_limits(clear, profile, beats_s=chor.beats_s, rate_hz=rate)
     # the limits stage reshapes the path between keyframes, which can bring an arm back
     # onto the body: verify the streamed trajectory and repair it again where it does
-    for _ in range(MAX_COLLISION_PASSES):
+    for attempt in range(MAX_COLLISION_PASSES + 1):
         with _timed(timings, "self_collision", progress):
             # verified at half the repair's clearances: only a path that nearly touches is redone
-            if contact_frames(traj, profile, clearance_m=0.002, forearm_clearance_m=0.01, stride=2).size == 0:
+            near = contact_frames(traj, profile, clearance_m=0.002, forearm_clearance_m=0.01, stride=2)
+            if near.size == 0:
+                break
+            if attempt == MAX_COLLISION_PASSES:
+                log.warning("%d frames still bring an arm within 2-10 mm of the body after %d repairs; "
+                            "the simulation's self_collision check decides", near.size, attempt)
                 break
             clear, more = avoid_self_collision(traj, profile)
             collision_changes += more

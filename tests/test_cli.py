@@ -104,3 +104,22 @@ def test_analyze_json_on_six_channel_96k(tmp_path):
     assert abs(out["duration_s"] - 12.0) < 0.05
     assert abs(out["tempo_bpm"] - 120.0) < 3.0
     assert len(out["beats_s"]) >= 15
+
+
+def test_out_pointing_at_a_file_is_refused_before_any_work(tmp_path):
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    r = run("play", "--sim", "--out", str(f))
+    assert_one_line_error(r, 2, "is a file")
+    assert "... audio" not in r.stderr  # refused before the pipeline ran
+
+
+def test_sim_and_port_exclude_each_other():
+    assert_one_line_error(run("play", "--sim", "--port", "/dev/null"), 2, "exclude")
+
+
+def test_bad_rate_and_seed_are_refused_before_the_audio_stage():
+    for args, needle in ((["--rate-hz", "0"], "control rate"), (["--seed", "-1"], "seed")):
+        r = run("check", *args)
+        assert_one_line_error(r, 2, needle)
+        assert "... audio" not in r.stderr

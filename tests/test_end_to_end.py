@@ -54,5 +54,6 @@ def test_seeds_make_the_same_and_different_dances(short_song):
     d1b = make_dance(short_song, seed=1, analysis=a)
     d2 = make_dance(short_song, seed=2, analysis=a)
     np.testing.assert_array_equal(d1.trajectory.positions_rad, d1b.trajectory.positions_rad)
-    diff = np.abs(d1.trajectory.positions_rad - d2.trajectory.positions_rad).mean()
+    n = min(d1.trajectory.n_frames, d2.trajectory.n_frames)  # the limits may append a braking tail
+    diff = np.abs(d1.trajectory.positions_rad[:n] - d2.trajectory.positions_rad[:n]).mean()
     assert diff > 0.05, f"seeds 1 and 2 give nearly the same dance (mean |dq| {diff:.3f} rad)"

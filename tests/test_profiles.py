@@ -7,6 +7,7 @@ import math
 import pytest
 
 from robodance.errors import ProfileError
+from tests.conftest import REPO
 from robodance.robot.profile import builtin_profiles, load_profile, parse_profile
 
 PROFILES = builtin_profiles()
@@ -69,10 +70,40 @@ def _minimal(**over):
     ({"group": "tail"}, "group"),
     ({"id": 300}, "servo id"),
     ({"stand_deg": 40}, "outside"),
+    ({"offset_deg": float("nan")}, "finite"),
+    ({"min_deg": float("-inf")}, "finite"),
+    ({"max_deg": 1e6}, "between"),
+    ({"sign": True}, "sign"),
+    ({"ofset_deg": 30}, "did you mean 'offset_deg'"),
+    ({"id": 1.5}, "servo id"),
 ])
 def test_bad_profiles_are_refused_with_a_reason(over, needle):
     with pytest.raises(ProfileError, match=needle):
         parse_profile(_minimal(**over))
+
+
+@pytest.mark.parametrize("bus, needle", [
+    ({"baud": -5}, "baud"),
+    ({"baud": 1.7}, "baud"),
+    ({"protocol": 7}, "protocol"),
+    ({"rate_hz": 0}, "rate_hz"),
+    ({"rate_hz": float("nan")}, "finite"),
+    ({"ramp_speed_rad_s": float("inf")}, "finite"),
+    ({"bauds": 1000000}, "did you mean 'baud'"),
+])
+def test_bad_bus_settings_are_refused(bus, needle):
+    raw = _minimal()
+    raw["bus"].update(bus)
+    with pytest.raises(ProfileError, match=needle):
+        parse_profile(raw)
+
+
+def test_a_profile_whose_model_file_is_missing_is_refused(tmp_path):
+    src = (REPO / "hardware" / "op3.toml").read_text().replace('mjcf = "op3.xml"', 'mjcf = "nosuch.xml"')
+    p = tmp_path / "nomodel.toml"
+    p.write_text(src)
+    with pytest.raises(ProfileError, match="does not exist"):
+        load_profile(p)
 
 
 def test_missing_key_and_bad_toml(tmp_path):

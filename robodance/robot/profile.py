@@ -113,7 +113,13 @@ def load_profile(name_or_path: str | Path) -> RobotProfile:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ProfileError(f"robot profile {path} is not valid TOML: {e}") from None
-    return parse_profile(raw, source=str(path))
+    except OSError as e:
+        raise ProfileError(f"cannot read robot profile {path}: {e.strerror or e}") from None
+    profile = parse_profile(raw, source=str(path))
+    if not profile.mjcf_path().is_file():
+        raise ProfileError(f"robot profile {path}: its model file {profile.mjcf_path()} does not exist; "
+                           "set [robot] mjcf to a file in sim/ or next to the profile, or an absolute path")
+    return profile
 
 
 def _req(table: dict, key: str, where: str):
@@ -122,65 +128,121 @@ def _req(table: dict, key: str, where: str):
     return table[key]
 
 
+_MISSING = object()
+
+
+def _num(table: dict, key: str, where: str, default=_MISSING, *, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """A finite number (not a bool) in [lo, hi] from ``table[key]`` (or ``default``)."""
+    v = _req(table, key, where) if default is _MISSING else table.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ProfileError(f"{where}: {key} must be a finite number, found {v!r}")
+    if not lo <= v <= hi:
+        raise ProfileError(f"{where}: {key} must be between {lo:g} and {hi:g}, found {v!r}")
+    return float(v)
+
+
+def _int(table: dict, key: str, where: str, default=_MISSING, *, lo: int, hi: int) -> int:
+    v = _req(table, key, where) if default is _MISSING else table.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ProfileError(f"{where}: {key} must be a whole number, found {v!r}")
+    if not lo <= v <= hi:
+        raise ProfileError(f"{where}: {key} must be between {lo} and {hi}, found {v}")
+    return v
+
+
+def _known(table: dict, keys: set[str], where: str) -> None:
+    """Refuse misspelled keys: a silently ignored 'ofset_deg' would map a servo wrongly."""
+    import difflib
+
+    for k in table:
+        if k not in keys:
+            near = difflib.get_close_matches(k, sorted(keys), n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else f"; known keys: {', '.join(sorted(keys))}"
+            raise ProfileError(f"{where}: unknown key {k!r}{hint}")
+
+
+ROBOT_KEYS = {"name", "description", "mjcf", "on_stop"}
+BUS_KEYS = {"kind", "protocol", "baud", "rate_hz", "return_delay_us", "watchdog_ms", "max_clamp_change_deg",
+            "ramp_speed_rad_s", "sit_pose_deg"}
+JOINT_KEYS = {"name", "group", "id", "model", "sign", "offset_deg", "min_deg", "max_deg", "stand_deg",
+              "max_velocity_rad_s", "max_acceleration_rad_s2"}
+PROTOCOLS = {"dynamixel": (1.0, 2.0), "feetech": (0.0, 1.0)}
+
+
 def parse_profile(raw: dict, *, source: str = "") -> RobotProfile:
-    """Build and validate a RobotProfile from a parsed TOML dict (angles in degrees)."""
+    """Build and validate a RobotProfile from a parsed TOML dict (angles in degrees).
+
+    Every number must be finite and in range, every key known (a misspelling is refused
+    with a suggestion), the protocol must fit the bus kind.
+    """
     where = source or "robot profile"
     try:
+        _known(raw, {"robot", "bus", "joints"}, where)
         robot = _req(raw, "robot", where)
         bus_t = _req(raw, "bus", where)
         joints_t = _req(raw, "joints", where)
         if not isinstance(joints_t, list) or not joints_t:
             raise ProfileError(f"{where}: [[joints]] must list at least one joint")
+        _known(robot, ROBOT_KEYS, f"{where} [robot]")
+        bw = f"{where} [bus]"
+        _known(bus_t, BUS_KEYS, bw)
+        kind = str(_req(bus_t, "kind", bw))
+        if kind not in PROTOCOLS:
+            raise ProfileError(f"{where}: bus kind must be 'dynamixel' or 'feetech', found {kind!r}")
+        protocol = _num(bus_t, "protocol", bw)
+        if protocol not in PROTOCOLS[kind]:
+            raise ProfileError(f"{bw}: protocol for {kind} must be one of {PROTOCOLS[kind]}, found {protocol:g}")
+        sit = bus_t.get("sit_pose_deg", {})
+        if not isinstance(sit, dict):
+            raise ProfileError(f"{bw}: sit_pose_deg must be a table of joint = degrees")
         bus = BusSpec(
-            kind=str(_req(bus_t, "kind", f"{where} [bus]")),
-            protocol=float(_req(bus_t, "protocol", f"{where} [bus]")),
-            baud=int(_req(bus_t, "baud", f"{where} [bus]")),
-            rate_hz=float(bus_t.get("rate_hz", 100.0)),
-            return_delay_us=int(bus_t.get("return_delay_us", 0)),
-            watchdog_ms=int(bus_t.get("watchdog_ms", 100)),
-            max_clamp_change_rad=math.radians(float(bus_t.get("max_clamp_change_deg", 10.0))),
-            ramp_speed_rad_s=float(bus_t.get("ramp_speed_rad_s", 0.3)),
-            sit_pose_rad=tuple((str(k), math.radians(float(v))) for k, v in dict(bus_t.get("sit_pose_deg", {})).items()),
+            kind=kind,
+            protocol=protocol,
+            baud=_int(bus_t, "baud", bw, lo=1200, hi=10_500_000),
+            rate_hz=_num(bus_t, "rate_hz", bw, 100.0, lo=1.0, hi=1000.0),
+            return_delay_us=_int(bus_t, "return_delay_us", bw, 0, lo=0, hi=508),
+            watchdog_ms=_int(bus_t, "watchdog_ms", bw, 100, lo=0, hi=2540),
+            max_clamp_change_rad=math.radians(_num(bus_t, "max_clamp_change_deg", bw, 10.0, lo=0.01, hi=180.0)),
+            ramp_speed_rad_s=_num(bus_t, "ramp_speed_rad_s", bw, 0.3, lo=0.01, hi=10.0),
+            sit_pose_rad=tuple((str(k), math.radians(_num(sit, k, f"{bw} sit_pose_deg", lo=-360, hi=360)))
+                               for k in sit),
         )
-        if not (0 <= bus.return_delay_us <= 508 and 0 <= bus.watchdog_ms <= 2540
-                and bus.max_clamp_change_rad > 0 and bus.ramp_speed_rad_s > 0):
-            raise ProfileError(f"{where} [bus]: return_delay_us must be 0-508, watchdog_ms 0-2540, "
-                               "max_clamp_change_deg and ramp_speed_rad_s positive")
-        if bus.kind not in ("dynamixel", "feetech"):
-            raise ProfileError(f"{where}: bus kind must be 'dynamixel' or 'feetech', found {bus.kind!r}")
         joints = []
         stand = []
         for k, jt in enumerate(joints_t):
             jw = f"{where} joint #{k + 1}"
+            if not isinstance(jt, dict):
+                raise ProfileError(f"{jw}: each [[joints]] entry must be a table")
             name = str(_req(jt, "name", jw))
             jw = f"{where} joint {name!r}"
-            lo = math.radians(float(_req(jt, "min_deg", jw)))
-            hi = math.radians(float(_req(jt, "max_deg", jw)))
+            _known(jt, JOINT_KEYS, jw)
+            lo = math.radians(_num(jt, "min_deg", jw, lo=-360.0, hi=360.0))
+            hi = math.radians(_num(jt, "max_deg", jw, lo=-360.0, hi=360.0))
             if not lo < hi:
                 raise ProfileError(
                     f"{jw}: min_deg ({math.degrees(lo):g}) must be below max_deg ({math.degrees(hi):g}); "
                     "the limits are inverted or equal"
                 )
-            vmax = float(_req(jt, "max_velocity_rad_s", jw))
-            amax = float(_req(jt, "max_acceleration_rad_s2", jw))
-            if not (vmax > 0 and amax > 0 and math.isfinite(vmax) and math.isfinite(amax)):
+            vmax = _num(jt, "max_velocity_rad_s", jw)
+            amax = _num(jt, "max_acceleration_rad_s2", jw)
+            if not (vmax > 0 and amax > 0):
                 raise ProfileError(f"{jw}: velocity and acceleration limits must be positive and finite")
-            sign = int(jt.get("sign", 1))
-            if sign not in (1, -1):
-                raise ProfileError(f"{jw}: sign must be 1 or -1, found {sign}")
+            sign = jt.get("sign", 1)
+            if isinstance(sign, bool) or sign not in (1, -1):
+                raise ProfileError(f"{jw}: sign must be 1 or -1, found {sign!r}")
             group = str(_req(jt, "group", jw))
             if group not in GROUPS:
                 raise ProfileError(f"{jw}: group must be one of {GROUPS}, found {group!r}")
-            sid = int(_req(jt, "id", jw))
-            if not 0 <= sid <= 252:
-                raise ProfileError(f"{jw}: servo id must be 0-252, found {sid}")
-            st = math.radians(float(jt.get("stand_deg", 0.0)))
+            sid = _req(jt, "id", jw)
+            if isinstance(sid, bool) or not isinstance(sid, int) or not 0 <= sid <= 252:
+                raise ProfileError(f"{jw}: servo id must be a whole number 0-252, found {sid!r}")
+            st = math.radians(_num(jt, "stand_deg", jw, 0.0, lo=-360.0, hi=360.0))
             if not lo <= st <= hi:
                 raise ProfileError(f"{jw}: stand_deg {math.degrees(st):g} lies outside its limits")
             joints.append(
                 JointSpec(
                     name=name, group=group, servo_id=sid, servo_model=str(_req(jt, "model", jw)),
-                    sign=sign, offset_rad=math.radians(float(jt.get("offset_deg", 0.0))),
+                    sign=int(sign), offset_rad=math.radians(_num(jt, "offset_deg", jw, 0.0, lo=-180.0, hi=180.0)),
                     min_rad=lo, max_rad=hi, max_velocity_rad_s=vmax, max_acceleration_rad_s2=amax,
                 )
             )
@@ -199,6 +261,10 @@ def parse_profile(raw: dict, *, source: str = "") -> RobotProfile:
         unknown_sit = {k for k, _ in bus.sit_pose_rad} - set(names)
         if unknown_sit:
             raise ProfileError(f"{where} [bus] sit_pose_deg: unknown joints {sorted(unknown_sit)}")
+        spec = {j.name: j for j in joints}
+        for k, v in bus.sit_pose_rad:
+            if not spec[k].min_rad <= v <= spec[k].max_rad:
+                raise ProfileError(f"{where} [bus] sit_pose_deg: {k} = {math.degrees(v):g} lies outside its limits")
         if on_stop == "sit" and not bus.sit_pose_rad:
             raise ProfileError(f"{where}: on_stop = 'sit' needs a [bus] sit_pose_deg table (joint = degrees)")
         return RobotProfile(

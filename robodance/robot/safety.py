@@ -76,6 +76,19 @@ class SafeCommand:
     max_change_rad: float
 
 
+def _brake_speed(dist: np.ndarray, amax: np.ndarray, dt_s: float) -> np.ndarray:
+    """Largest speed from which a joint slowing by amax*dt_s per tick stops within ``dist``:
+    the distance covered is v**2/(2 amax) + v*dt_s/2; solved for v."""
+    return amax * (np.sqrt(0.25 * dt_s**2 + 2.0 * np.maximum(dist, 0.0) / amax) - 0.5 * dt_s)
+
+
+def _edge_brake(at: np.ndarray, v: np.ndarray, limits: JointLimits, amax: np.ndarray, dt_s: float) -> np.ndarray:
+    """Speed cap so a joint at ``at`` moving with velocity ``v`` can still stop before the
+    edge of its range it is heading to."""
+    to_edge = np.where(v >= 0, limits.max_rad - at, at - limits.min_rad)
+    return _brake_speed(to_edge, amax, dt_s)
+
+
 def safe_command(
     goal_rad: np.ndarray,
     *,
@@ -90,8 +103,10 @@ def safe_command(
     (n,) the last command and its velocity (rad, rad/s). dt_s: control period, s (> 0).
     Returns the command, always inside [min_rad, max_rad] and finite, whose velocity
     (command - previous) / dt_s stays within the velocity limit and changes by at most
-    max_acceleration * dt_s from the previous velocity (except when the previous command
-    lay outside the position range: then the range wins). A goal reachable within the
+    max_acceleration * dt_s from the previous velocity, and that can always brake to a stop
+    before the edge of the range it is heading to (except when the previous command lay
+    outside the range, or already moved too fast to stop before its edge: then the range
+    wins over the acceleration limit). A goal reachable within the
     limits this tick passes unchanged, so a feasible streamed trajectory goes through
     untouched; any other goal is slewed toward at the limits, braking into it, and every
     joint whose command differs from its goal is reported.
@@ -110,9 +125,11 @@ def safe_command(
     # fast path (the common streaming case): every goal finite, in range and reachable
     # within the speed and acceleration limits passes unchanged
     v_fast = (goal - prev) / dt_s
+    amax = limits.max_acceleration_rad_s2
     if (np.all(np.isfinite(goal)) and np.all(goal >= limits.min_rad) and np.all(goal <= limits.max_rad)
             and np.all(np.abs(v_fast) <= limits.max_velocity_rad_s + 1e-9)
-            and np.all(np.abs(v_fast - prev_v) <= limits.max_acceleration_rad_s2 * dt_s + 1e-9)):
+            and np.all(np.abs(v_fast - prev_v) <= amax * dt_s + 1e-9)
+            and np.all(np.abs(v_fast) <= _edge_brake(goal, v_fast, limits, amax, dt_s) + 1e-9)):
         return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
                            max_change_rad=0.0)
 
@@ -131,13 +148,15 @@ def safe_command(
     dist = clipped - prev
     v_want = dist / dt_s
     tol = 1e-9
-    passes = (np.abs(v_want) <= vmax + tol) & (np.abs(v_want - prev_v) <= amax * dt_s + tol)
+    v_edge = _edge_brake(clipped, v_want, limits, amax, dt_s)
+    passes = ((np.abs(v_want) <= vmax + tol) & (np.abs(v_want - prev_v) <= amax * dt_s + tol)
+              & (np.abs(v_want) <= v_edge + tol))
     # 3. slew: otherwise move toward the goal at the limits, capping speed by the
     #    discrete-time braking bound so the joint decelerates into the goal instead of
     #    overshooting it. Distance covered while slowing by amax*dt_s per tick from v is
     #    v**2/(2 amax) + v*dt_s/2; solve for v.
-    v_brake = amax * (np.sqrt(0.25 * dt_s**2 + 2.0 * np.abs(dist) / amax) - 0.5 * dt_s)
-    v_cap = np.minimum(vmax, v_brake)
+    v_brake = _brake_speed(np.abs(dist), amax, dt_s)
+    v_cap = np.minimum(np.minimum(vmax, v_brake), v_edge)
     v_speed = np.clip(v_want, -v_cap, v_cap)
     v = np.clip(v_speed, prev_v - amax * dt_s, prev_v + amax * dt_s)
     v = np.clip(v, -vmax, vmax)
