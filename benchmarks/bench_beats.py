@@ -7,6 +7,8 @@ Two sets, scored separately, both trackers in the same run:
   60-200 bpm, 4/4 3/4 6/8 2/4 5/4 12/8, swing, tempo steps and ramps, drum
   breaks, songs without drums) with exact beats from the tempo map. Needs the
   dev extra (pretty_midi, tinysoundfont); skipped when absent.
+* **beatless** (with dev): sounds without a beat (free-time notes, whale-like
+  glides, noise): beats per minute reported (should be ~0).
 * **openmsx** (held-out test set, never used for tuning or training): the
   OpenMSX renders in ../shared/data/music/openmsx (first 120 s of each song).
 
@@ -35,8 +37,10 @@ from pathlib import Path
 import numpy as np
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "music" / "openmsx"
+RECORDINGS = Path(__file__).resolve().parents[2] / "shared" / "data" / "music" / "cc-recordings"
 SR = 22050
 DEV_SEED0 = 1000
+BEATLESS_SEED0 = 5000
 
 
 def _scores(ref: np.ndarray, est: np.ndarray) -> tuple[float, float]:
@@ -167,6 +171,76 @@ def run_set(label: str, songs, *, trackers: dict, quiet: bool) -> dict:
     return summary
 
 
+def run_beatless(n: int, seconds: float, *, trackers: dict) -> None:
+    """Beats per minute each tracker reports on ``n`` sounds without a beat (synth_midi.make_beatless)."""
+    from robodance.audio.synth_midi import make_beatless
+
+    print(f"\n=== beatless sounds (free-time notes, whale-like glides, noise; seeds {BEATLESS_SEED0}..) ===")
+    per = {name: [] for name in trackers}
+    kinds = []
+    for k in range(n):
+        s = make_beatless(BEATLESS_SEED0 + k, duration_s=seconds, sample_rate_hz=SR)
+        kinds.append(s.spec.style)
+        for name, fn in trackers.items():
+            beats, _ = fn(s.samples)
+            per[name].append(len(beats) / (seconds / 60.0))
+    print(f"{n} sounds ({', '.join(sorted(set(kinds)))}), {seconds:g} s each")
+    print(f"{'tracker':10s} {'beats/min mean':>14s} {'median':>7s} {'share with > 10/min':>19s}")
+    for name, v in per.items():
+        v = np.asarray(v)
+        print(f"{name:10s} {v.mean():14.1f} {np.median(v):7.1f} {np.mean(v > 10):19.2f}")
+
+
+def plot_recordings(out: Path, *, seconds: float, trackers: list[str]) -> None:
+    """Beats of each robodance tracker over the onset envelope of the real recordings (no annotations).
+
+    Writes OUT/NAME.png (one panel per tracker, the first ``seconds`` s) and prints
+    beat count, tempo and the median onset at the beats relative to the median
+    onset overall (beats on onsets give a ratio well above 1).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from robodance.audio.analysis import analyze
+    from robodance.audio.load import load_audio
+
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"\n=== real recordings ({RECORDINGS.name}, first {seconds:g} s): plots in {out} ===")
+    print(f"{'recording':40s} " + " ".join(f"{t:>10s} {'beats':>5s} {'bpm':>6s} {'on/med':>6s}" for t in trackers))
+    for path in sorted(RECORDINGS.glob("*.ogg")):
+        y, _ = load_audio(path, sample_rate_hz=SR)
+        y = y[: int(seconds * SR)]
+        fig, axes = plt.subplots(len(trackers), 1, figsize=(14, 2.6 * len(trackers)), sharex=True, squeeze=False)
+        cells = []
+        for ax, tr in zip(axes[:, 0], trackers):
+            a = analyze(y, sample_rate_hz=SR, tracker=tr)
+            env = a.onset_strength / max(float(a.onset_strength.max()), 1e-9)
+            ax.plot(a.times_s, env, lw=0.6, color="0.3", label="onset envelope")
+            if tr == "learned":
+                from robodance.audio import beatnet
+
+                act = beatnet.beat_activations(a.mel.astype(np.float64))
+                ax.plot(a.times_s, act[0], lw=0.6, color="tab:green", label="beat activation")
+                ax.legend(loc="upper right", fontsize=7)
+            ax.vlines(a.beats_s, 0, 1, color="tab:red", lw=0.8, alpha=0.7)
+            ax.vlines(a.downbeats_s, 0, 1, color="tab:blue", lw=1.6, alpha=0.8)
+            ax.set_ylabel(tr)
+            ax.set_title(f"{path.stem[:60]} - {tr}: {a.beats_s.size} beats, {a.tempo_bpm:.1f} bpm, "
+                         f"{a.beats_per_bar}/bar", fontsize=9)
+            fr = a.frame_rate_hz
+            idx = np.clip(np.round(a.beats_s * fr).astype(int), 0, env.size - 1)
+            near = np.array([env[max(0, i - 2):i + 3].max() for i in idx]) if idx.size else np.zeros(0)
+            ratio = float(np.median(near) / max(np.median(env), 1e-9)) if near.size else float("nan")
+            cells.append(f"{'':10s} {a.beats_s.size:5d} {a.tempo_bpm:6.1f} {ratio:6.2f}")
+        axes[-1, 0].set_xlabel("time (s)")
+        fig.tight_layout()
+        fig.savefig(out / f"{path.stem[:40]}.png", dpi=80)
+        plt.close(fig)
+        print(f"{path.stem[:40]:40s} " + " ".join(cells), flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default="dev,openmsx", help="comma-separated: dev, openmsx")
@@ -174,9 +248,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=120.0, help="analyse the first S seconds of each OpenMSX song")
     ap.add_argument("--dev-n", type=int, default=40, help="number of composed dev songs")
     ap.add_argument("--dev-seconds", type=float, default=60.0, help="length of each composed dev song")
+    ap.add_argument("--beatless-n", type=int, default=12, help="number of beatless dev sounds")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
     ap.add_argument("--trackers", default="robodance,rd-dsp,librosa",
                     help="comma-separated from: robodance (default analysis), rd-learned, rd-dsp, librosa")
+    ap.add_argument("--plot-recordings", type=Path, default=None, metavar="DIR",
+                    help="also plot learned and DSP beats over the onset envelope of the real recordings into DIR")
     args = ap.parse_args(argv)
     import librosa
 
@@ -199,12 +276,21 @@ def main(argv: list[str] | None = None) -> int:
         else:
             run_set("dev (composed MIDI, tuning set)", dev_songs(args.dev_n, args.dev_seconds), trackers=trackers,
                     quiet=args.quiet)
+            run_beatless(args.beatless_n, 30.0, trackers=trackers)
     if "openmsx" in sets:
         if not DATA.is_dir():
             print(f"skipped openmsx: beat benchmark data folder {DATA} is absent")
         else:
             run_set("openmsx (held-out test set)", openmsx_songs(args.seconds, args.limit), trackers=trackers,
                     quiet=args.quiet)
+    if args.plot_recordings is not None:
+        if not RECORDINGS.is_dir():
+            print(f"skipped recordings: {RECORDINGS} is absent")
+        else:
+            from robodance.audio import beatnet
+
+            trs = (["learned"] if beatnet.load_model() is not None else []) + ["dsp"]
+            plot_recordings(args.plot_recordings, seconds=60.0, trackers=trs)
     return 0
 
 

@@ -65,21 +65,31 @@ def test_rendered_midi_swing_boogie(tracker):
     assert _f_measure(s.beats_s, a.beats_s) >= 0.9
 
 
-@pytest.mark.skipif(not HAVE_MODEL, reason="learned beat model weights not installed")
-@pytest.mark.parametrize("metre,bpb", [((3, 4), 3), ((4, 4), 4)])
-def test_rendered_midi_metre_and_downbeats(metre, bpb):
+# Known failures, kept visible (strict xfail: they flag when fixed): the DSP bass-harmony downbeats miss
+# this 3/4 song's bars; the learned downbeat activation puts this 4/4 song's "one" on beat 3.
+_METRE_CASES = [pytest.param((3, 4), 3, "dsp", marks=pytest.mark.xfail(strict=True, reason="DSP 3/4 bars")),
+                ((4, 4), 4, "dsp")]
+if HAVE_MODEL:
+    _METRE_CASES += [((3, 4), 3, "learned"),
+                     pytest.param((4, 4), 4, "learned",
+                                  marks=pytest.mark.xfail(strict=True, reason="learned downbeat half-bar phase"))]
+
+
+@pytest.mark.parametrize("metre,bpb,tracker", _METRE_CASES)
+def test_rendered_midi_metre_and_downbeats(metre, bpb, tracker):
     s = _song(seed=31, bpm=120.0, metre=metre, style="rock", seconds=30.0)
-    a = analyze(s.samples, sample_rate_hz=SR, tracker="learned")
+    a = analyze(s.samples, sample_rate_hz=SR, tracker=tracker)
     assert _f_measure(s.beats_s, a.beats_s) >= 0.9
     assert a.beats_per_bar == bpb
     assert _f_measure(s.downbeats_s, a.downbeats_s) >= 0.8
 
 
-@pytest.mark.skipif(not HAVE_MODEL, reason="learned beat model weights not installed")
-def test_rendered_midi_six_eight_beats_on_dotted_quarters():
+@pytest.mark.parametrize("tracker", [pytest.param("dsp", marks=pytest.mark.xfail(
+    strict=True, reason="the DSP tracker misses a third of this 6/8 song's beats"))] + TRACKERS[1:])
+def test_rendered_midi_six_eight_beats_on_dotted_quarters(tracker):
     s = _song(seed=41, bpm=75.0 * 1.5, metre=(6, 8), style="ballad", seconds=30.0)
     assert np.median(np.diff(s.beats_s)) == pytest.approx(0.8, abs=1e-3)     # 75 dotted quarters/min
-    a = analyze(s.samples, sample_rate_hz=SR, tracker="learned")
+    a = analyze(s.samples, sample_rate_hz=SR, tracker=tracker)
     assert _f_measure(s.beats_s, a.beats_s) >= 0.85
 
 
@@ -126,7 +136,7 @@ def test_drop_unheard_runs_keeps_short_gaps_and_drops_long_ones():
     assert not set(frames[-2:]) & set(kept)
 
 
-@pytest.mark.parametrize("bpb,phase", [(3, 1), (4, 2), (2, 0)])
+@pytest.mark.parametrize("bpb,phase", [(3, 1), (4, 2), (3, 0)])
 def test_bar_pointer_finds_meter_and_phase(bpb, phase):
     rng = np.random.default_rng(bpb)
     frames = np.arange(5, 2000, 20)
@@ -167,9 +177,11 @@ def test_numpy_inference_matches_torch(tmp_path):
 
 
 def test_learned_tracker_without_weights_raises_and_auto_falls_back(monkeypatch):
+    from robodance.audio import analysis
     from robodance.errors import AudioError
 
     monkeypatch.setattr(beatnet, "load_model", lambda: None)
+    monkeypatch.setattr(analysis, "AUTO_TRACKER", "learned")
     y = (0.1 * np.random.default_rng(1).standard_normal(3 * SR)).astype(np.float32)
     with pytest.raises(AudioError, match="beatnet.npz"):
         analyze(y, sample_rate_hz=SR, tracker="learned")

@@ -83,6 +83,10 @@ def log_mel_spectrogram(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 #: Beat trackers :func:`analyze` can use.
 TRACKERS = ("auto", "learned", "dsp")
+#: What "auto" means. The learned tracker (models/beatnet.npz) is far ahead on the composed dev set
+#: but not yet ahead of the DSP tracker on the held-out OpenMSX set (see models/beatnet.md), so the
+#: DSP tracker stays the default until a model beats it there.
+AUTO_TRACKER = "dsp"
 
 
 def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") -> MusicAnalysis:
@@ -98,8 +102,8 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     tracker: "learned" decodes the beat/downbeat activations of the shipped TCN
     (:mod:`robodance.audio.beatnet`, weights in models/beatnet.npz; AudioError if
     they are missing), "dsp" uses the signal-processing onset envelope with phase
-    correction and bass-harmony downbeats, "auto" (default) the learned tracker
-    when its weights are installed, else the DSP one.
+    correction and bass-harmony downbeats, "auto" (default) AUTO_TRACKER, falling
+    back to the DSP tracker when AUTO_TRACKER is "learned" and the weights are missing.
     """
     if tracker not in TRACKERS:
         raise AudioError(f"unknown beat tracker {tracker!r}; expected one of {', '.join(TRACKERS)}")
@@ -140,6 +144,8 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     bass_chroma = bass_chroma * has_bass[None, :]
 
     act = None
+    if tracker == "auto":
+        tracker = "auto-learned" if AUTO_TRACKER == "learned" else "dsp"
     if tracker != "dsp":
         from robodance.audio import beatnet
 

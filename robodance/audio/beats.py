@@ -378,18 +378,27 @@ def drop_quiet_beats(beat_frames: np.ndarray, rms: np.ndarray, *, quiet_db: floa
     return beat_frames[level_db > -quiet_db]
 
 
-def trim_weak_ends(beat_frames: np.ndarray, onset: np.ndarray, *, ratio: float = 0.5) -> np.ndarray:
+def trim_weak_ends(beat_frames: np.ndarray, onset: np.ndarray, *, ratio: float = 0.5, run: int = 1) -> np.ndarray:
     """Drop leading and trailing beats whose onset is below ``ratio`` x the RMS beat onset.
 
     The DP path runs on through a fade-out or a ringing last chord; a beat with
     no onset at either end of the song is not heard as a beat. (librosa's
-    beat_track trims the same way, with a smoothed envelope.)
+    beat_track trims the same way, with a smoothed envelope.) With ``run`` > 1 the
+    first and last kept beats must start/end a run of ``run`` strong beats (an
+    isolated strong onset in a ringing tail is not a beat).
     """
     if beat_frames.size < 3:
         return beat_frames
     v = _peak_near(onset, beat_frames)
     thr = ratio * float(np.sqrt(np.mean(v ** 2)))
-    strong = np.flatnonzero(v >= thr)
+    ok = v >= thr
+    if run > 1:
+        win = np.convolve(ok.astype(int), np.ones(run, dtype=int), mode="valid") == run   # ok[i:i+run] all
+        starts = np.flatnonzero(win)
+        if starts.size == 0:
+            return beat_frames[:0]
+        return beat_frames[starts[0]:starts[-1] + run]
+    strong = np.flatnonzero(ok)
     if strong.size == 0:
         return beat_frames[:0]
     return beat_frames[strong[0]:strong[-1] + 1]
@@ -488,12 +497,20 @@ def estimate_downbeats(
 ACT_BEAT_THRESHOLD = 0.15
 #: A run of at least this many unheard beats is removed (silence, free time, whale song).
 ACT_MIN_GAP_BEATS = 4
+#: Leading/trailing beats with activation below this x the RMS beat activation are trimmed.
+ACT_END_RATIO = 0.3
 #: A song needs this many frames per minute with beat activation > 0.5 to be tracked at all.
 ACT_MIN_PEAKS_PER_MIN = 8.0
 #: DP tightness on the activation (unit std), tuned on the composed dev set.
 ACT_DP_TIGHTNESS = 100.0
-#: Bar lengths (beats) considered by the downbeat decoder, with log prior weights.
-METER_LOG_PRIOR = {4: 0.0, 3: -1.0, 2: -2.0, 6: -4.0, 5: -4.0}
+#: "dp" (Ellis DP along the tempogram's local tempo) or "dbn" (beat DBN, :func:`dbn_beats`); tied on the
+#: dev set (F 0.931 vs 0.932), the DP is 2-3x cheaper.
+ACT_DECODER = "dp"
+#: The DBN searches tempi within the tempogram estimate x/÷ this factor (0: 55-215 bpm).
+DBN_TEMPO_SPAN = 1.4
+#: Bar lengths (beats) considered by the downbeat decoder, with log prior weights (2/4 and 6/8 are
+#: reported as bars of 4 beats, like the DSP path; 2 vs 4 only changes where the choreography's phrases start).
+METER_LOG_PRIOR = {4: 0.0, 3: -1.0}
 #: Per-beat probability that the bar pointer restarts (phase change, odd bar).
 BAR_RESTART_PROB = 0.01
 
@@ -554,6 +571,7 @@ def track_beats_activation(
     *,
     frame_rate_hz: float,
     tightness: float = ACT_DP_TIGHTNESS,
+    decoder: str | None = None,
 ) -> tuple[BeatResult, np.ndarray]:
     """Tempo and beats from a learned beat activation (module docstring steps 2-3 and 6 on the activation).
 
@@ -566,6 +584,7 @@ def track_beats_activation(
     (:func:`refine_peaks`).
     """
     a = np.asarray(beat_act, dtype=np.float64)
+    decoder = ACT_DECODER if decoder is None else decoder
     empty = np.zeros(0, dtype=np.int64)
     tempo = estimate_tempo(a, frame_rate_hz=frame_rate_hz)
     minutes = a.size / frame_rate_hz / 60.0
@@ -575,8 +594,16 @@ def track_beats_activation(
         return BeatResult(beat_frames=empty, tempo=tempo, phase_correction="none"), empty.astype(np.float64)
     period = local_period_frames(tempo.tempograms, tempo_bpm=tempo.tempo_bpm, n_frames=a.size,
                                  frame_rate_hz=frame_rate_hz)
-    frames = dp_beats(unit_std(a), period_frames=period, tightness=tightness)
+    if decoder == "dbn":
+        lo, hi = (tempo.tempo_bpm / DBN_TEMPO_SPAN, tempo.tempo_bpm * DBN_TEMPO_SPAN) if DBN_TEMPO_SPAN else (55, 215)
+        pos = dbn_beats(a, frame_rate_hz=frame_rate_hz, min_bpm=lo, max_bpm=hi)
+        frames = np.unique(np.clip(np.round(pos).astype(np.int64), 0, a.size - 1))
+    else:
+        period = local_period_frames(tempo.tempograms, tempo_bpm=tempo.tempo_bpm, n_frames=a.size,
+                                     frame_rate_hz=frame_rate_hz)
+        frames = dp_beats(unit_std(a), period_frames=period, tightness=tightness)
     frames = drop_unheard_runs(frames, a)
+    frames = trim_weak_ends(frames, a, ratio=ACT_END_RATIO, run=2)
     frames = drop_quiet_beats(frames, rms)
     return BeatResult(beat_frames=frames, tempo=tempo, phase_correction="none"), refine_peaks(frames, a)
 
@@ -632,3 +659,91 @@ def downbeats_from_activation(
     assert best is not None
     _, m, pos = best
     return np.flatnonzero(pos == 0).astype(np.int64), int(m)
+
+
+#: Beat DBN: relative tempo change penalty at each beat and width of the beat region (1/lambda of a beat).
+DBN_TRANSITION_LAMBDA = 100.0
+DBN_OBSERVATION_LAMBDA = 16
+#: The DBN runs on the activation upsampled by this factor (finer tempo resolution).
+DBN_UPSAMPLE = 2
+
+
+def dbn_beats(
+    beat_act: np.ndarray,
+    *,
+    frame_rate_hz: float,
+    min_bpm: float,
+    max_bpm: float,
+    transition_lambda: float = DBN_TRANSITION_LAMBDA,
+    observation_lambda: int = DBN_OBSERVATION_LAMBDA,
+    upsample: int = DBN_UPSAMPLE,
+) -> np.ndarray:
+    """Beats by Viterbi decoding of a bar-less beat dynamic Bayesian network on an activation.
+
+    beat_act: (F,) float 0..1 beat activation at ``frame_rate_hz``. The hidden state
+    is (beat interval tau in frames, position in the beat 0..tau-1); the position
+    advances by one each frame; at the end of a beat the interval may change to
+    tau' with probability proportional to ``exp(-lambda |tau'/tau - 1|)``. The
+    first 1/``observation_lambda`` of each beat is the "beat" region, observed with
+    likelihood a(t); the rest with (1 - a(t)) / (observation_lambda - 1). This is
+    the state space of F. Krebs, S. Böck and G. Widmer, "An efficient state-space
+    model for joint tempo and meter tracking", ISMIR 2015, with the observation
+    model of madmom's DBNBeatTrackingProcessor (code written here, not copied).
+    The activation is linearly upsampled by ``upsample`` for a finer tempo grid.
+    Returns (B,) float64 beat positions in frames of the input rate (the frame
+    of each beat start, not yet refined).
+    """
+    a = np.clip(np.asarray(beat_act, dtype=np.float64), 1e-6, 1 - 1e-6)
+    n_in = a.size
+    if n_in < 4:
+        return np.zeros(0)
+    fr = frame_rate_hz * upsample
+    t_up = np.arange(n_in * upsample) / upsample
+    a = np.clip(np.interp(t_up, np.arange(n_in), a), 1e-6, 1 - 1e-6)
+    n = a.size
+    tau_min = max(2, int(np.floor(60.0 * fr / max_bpm)))
+    tau_max = max(tau_min + 1, int(np.ceil(60.0 * fr / min_bpm)))
+    taus = np.arange(tau_min, tau_max + 1)
+    k_n = taus.size
+    starts = np.concatenate([[0], np.cumsum(taus)[:-1]])
+    ends = starts + taus - 1
+    n_states = int(taus.sum())
+    phase = np.concatenate([np.arange(t) for t in taus])
+    beat_region = np.concatenate([np.arange(t) < max(1.0, t / observation_lambda) for t in taus])
+    # Interval transitions at beat ends.
+    ratio = taus[None, :] / taus[:, None]
+    trans = np.exp(-transition_lambda * np.abs(ratio - 1.0))
+    trans /= trans.sum(axis=1, keepdims=True)
+    log_t = np.log(np.maximum(trans, 1e-30))
+    log_t[trans < 1e-12] = -np.inf
+    beat_idx = np.flatnonzero(beat_region)
+    lb = np.log(a)
+    lnb = np.log((1.0 - a) / (observation_lambda - 1))
+    gain = lb - lnb                                   # extra log likelihood of the beat region
+    delta = np.full(n_states, -np.log(n_states)) + np.where(beat_region, lb[0], lnb[0])
+    back_start = np.zeros((n, k_n), dtype=np.int16)
+    cols = np.arange(k_n)
+    new = np.empty(n_states)
+    for t in range(1, n):
+        cand = delta[ends][:, None] + log_t               # (from k, to j)
+        j_best = np.argmax(cand, axis=0)
+        new[1:] = delta[:-1]                              # position advances by one frame
+        new[starts] = cand[j_best, cols]
+        back_start[t] = j_best
+        new[beat_idx] += gain[t]
+        delta, new = new, delta                           # (lnb[t] is common to all states: dropped)
+        if t % 64 == 0:
+            delta -= delta.max()
+    # Backtrack.
+    state_k = np.repeat(np.arange(k_n), taus)
+    s = int(np.argmax(delta))
+    beats = []
+    for t in range(n - 1, 0, -1):
+        if phase[s] == 0:
+            beats.append(t)
+            s = int(ends[back_start[t, state_k[s]]])
+        else:
+            s -= 1
+    if phase[s] == 0:
+        beats.append(0)
+    return np.asarray(beats[::-1], dtype=np.float64) / upsample

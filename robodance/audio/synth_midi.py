@@ -95,7 +95,8 @@ def _draw_spec(rng: np.random.Generator, seed: int) -> SongSpec:
     elif u < 0.35:
         ramp = True
         changes.append((int(rng.integers(4, 12)), quarter_bpm * float(rng.choice([0.85, 0.9, 1.1, 1.2]))))
-    style = str(rng.choice(["rock", "four_floor", "boogie", "oompah", "funk", "ballad", "latin", "march"]))
+    style = str(rng.choice(["rock", "four_floor", "boogie", "oompah", "funk", "ballad", "latin", "march", "shuffle",
+                            "tresillo"]))
     # Slow expressive tempo drift (relative amplitude of a sinusoidal tempo modulation).
     drift = float(rng.uniform(0.01, 0.05)) if rng.random() < 0.3 else 0.0
     programs = {
@@ -227,6 +228,19 @@ def _drum_pattern(style: str, bpb: int, subdiv: int, rng: np.random.Generator) -
                 hits.append((SNARE, b, 105))
             for k in range(subdiv * 2):
                 hits.append((hat, b + k * step / 2, 55 + (15 if k % 2 == 0 else 0)))
+        elif style == "shuffle":              # triplet ride/hat: on the beat and 2/3 through it
+            hits.append((KICK if b % 2 == 0 else SNARE, b, 100))
+            hits.append((hat, b, 75))
+            hits.append((hat, b + 2.0 / 3.0, 65))
+        elif style == "tresillo":             # 3+3+2 sixteenths kick over straight snare backbeat
+            if b % 2 == 0:
+                hits.append((KICK, b, 105))
+                hits.append((KICK, b + 0.75, 90))
+            else:
+                hits.append((KICK, b + 0.5, 90))
+                hits.append((SNARE, b, 100))
+            hits.append((hat, b, 70))
+            hits.append((hat, b + 0.5, 60))
         elif style == "latin":
             if b % 2 == 0:
                 hits.append((KICK, b, 100))
@@ -296,7 +310,9 @@ def compose(seed: int, *, duration_s: float = 60.0, spec: SongSpec | None = None
         s = int(rng.integers(6, max(7, n_bars - 3)))
         gap = set(range(s, s + 2))
     base_pattern = _drum_pattern(spec.style, bpb, sub, rng)
-    bass_rhythm = rng.choice(["roots", "root_fifth", "walking", "eighths", "syncop"])
+    bass_rhythm = rng.choice(["roots", "root_fifth", "walking", "eighths", "syncop", "tresillo", "dotted",
+                              "boogie_walk"])
+    triplet_lead = sub == 2 and rng.random() < 0.25
     chord_rhythm = rng.choice(["whole", "beats", "offbeats", "oompah", "arp", "stride", "charleston", "syncop"])
     syncopated_lead = rng.random() < 0.35
     accent_offbeat = rng.random() < 0.25
@@ -334,6 +350,18 @@ def compose(seed: int, *, duration_s: float = 60.0, spec: SongSpec | None = None
                     for k in range(sub):
                         c.note(bass, b_root + (12 if (k == sub - 1 and rng.random() < 0.3) else 0), bar,
                                b + k * step, step * 0.9, 95 if k == 0 else 80)
+                elif bass_rhythm == "tresillo" and b % 2 == 0:   # 3+3+2 sixteenths over two beats
+                    for pos, up in ((0.0, 0), (0.75, 7), (1.5, 12)):
+                        if b + pos < bpb:
+                            c.note(bass, b_root + up, bar, b + pos, 0.6, 100 if pos == 0 else 88)
+                elif bass_rhythm == "dotted":                      # dotted eighth + sixteenth
+                    c.note(bass, b_root, bar, b, 0.7, 98)
+                    c.note(bass, b_root + int(rng.choice([0, 7, 12])), bar, b + 0.75, 0.25, 85)
+                elif bass_rhythm == "boogie_walk":                 # root-3-5-6-b7-6-5-3 eighths
+                    line = [0, 4, 7, 9, 10, 9, 7, 4]
+                    for k in range(sub):
+                        c.note(bass, b_root + line[(2 * b + k) % 8], bar, b + k * step, step * 0.9,
+                               95 if k == 0 else 82)
                 elif bass_rhythm == "syncop":
                     if b == 0:
                         c.note(bass, b_root, bar, 0, 0.7, 105)
@@ -393,6 +421,8 @@ def compose(seed: int, *, duration_s: float = 60.0, spec: SongSpec | None = None
             pos = 0.0
             while pos < bpb:
                 dur = float(rng.choice([step, step, 2 * step, 1.0, 1.5 if sub == 2 else 1.0, 2.0]))
+                if triplet_lead and rng.random() < 0.5 and pos == int(pos):
+                    dur = 1.0 / 3.0
                 if rng.random() < melody_density:
                     deg = int(rng.integers(0, 7))
                     pitch = lead_oct + key0 + scale[deg] + (12 if rng.random() < 0.2 else 0)
@@ -455,14 +485,80 @@ def render(pm, *, sample_rate_hz: int, duration_s: float) -> np.ndarray:
     return (0.9 * y / peak).astype(np.float32) if peak > 0 else y.astype(np.float32)
 
 
-def make_song(seed: int, *, duration_s: float, sample_rate_hz: int, spec: SongSpec | None = None) -> RenderedSong:
+def render_synth_drums(notes, *, sample_rate_hz: int, n_samples: int, rng: np.random.Generator) -> np.ndarray:
+    """Render drum notes with synthetic sounds instead of the soundfont kit ((N,) float64).
+
+    One random kit per call: kick = decaying sine (45-130 Hz) with a pitch drop,
+    snare/clap = band-limited noise burst with a tone, hats/ride/shaker = short
+    high-passed noise or a high sine click, other keys = mid sine bursts. Click
+    tracks and electronic music sound like this rather than like General MIDI.
+    """
+    sr = int(sample_rate_hz)
+    y = np.zeros(n_samples)
+    kick_f = rng.uniform(45, 130)
+    kick_dec = rng.uniform(0.03, 0.25)
+    snare_dec = rng.uniform(0.04, 0.2)
+    hat_dec = rng.uniform(0.01, 0.06)
+    hat_sine = rng.random() < 0.4
+    hat_f = rng.uniform(2500, 9000)
+    click_f = rng.uniform(300, 3000)
+    cache: dict[int, np.ndarray] = {}
+
+    def sound(key: int) -> np.ndarray:
+        if key in cache:
+            return cache[key]
+        if key in (KICK, 35):
+            n = int(4 * kick_dec * sr)
+            t = np.arange(n) / sr
+            f = kick_f * (1 + 1.5 * np.exp(-t / 0.01))
+            x = np.sin(2 * np.pi * np.cumsum(f) / sr) * np.exp(-t / kick_dec)
+        elif key in (SNARE, CLAP, 40, RIM):
+            n = int(4 * snare_dec * sr)
+            t = np.arange(n) / sr
+            x = (rng.standard_normal(n) * 0.8 + np.sin(2 * np.pi * 190 * t)) * np.exp(-t / snare_dec)
+        elif key in (HAT_CLOSED, HAT_PEDAL, HAT_OPEN, RIDE, SHAKER, CRASH):
+            dec = hat_dec * (4 if key in (HAT_OPEN, CRASH, RIDE) else 1)
+            n = int(4 * dec * sr)
+            t = np.arange(n) / sr
+            x = (np.sin(2 * np.pi * hat_f * t) if hat_sine else np.diff(rng.standard_normal(n + 1))) * np.exp(-t / dec)
+        else:
+            n = int(0.12 * sr)
+            t = np.arange(n) / sr
+            x = np.sin(2 * np.pi * click_f * (1 + (key % 7) / 7) * t) * np.exp(-t / 0.02)
+        cache[key] = x
+        return x
+
+    for note in notes:
+        x = sound(int(note.pitch)) * (note.velocity / 127.0)
+        k = int(round(note.start * sr))
+        m = min(x.size, n_samples - k)
+        if m > 0:
+            y[k:k + m] += x[:m]
+    return y
+
+
+def make_song(seed: int, *, duration_s: float, sample_rate_hz: int, spec: SongSpec | None = None,
+              synth_drums: bool = False) -> RenderedSong:
     """Compose and render one song; ground truth restricted to where music plays.
 
     Beats before the first note (minus half a beat) and after the last note end
     are dropped, so a silent lead-in is not annotated.
     """
     pm, spec = compose(seed, duration_s=duration_s, spec=spec)
-    y = render(pm, sample_rate_hz=sample_rate_hz, duration_s=duration_s)
+    if synth_drums and any(i.is_drum for i in pm.instruments):
+        # Drums synthesised here (louder or softer than the rest), other parts through the soundfont.
+        rng = np.random.default_rng(seed + 31337)
+        drum_notes = [n for i in pm.instruments if i.is_drum for n in i.notes]
+        pm.instruments = [i for i in pm.instruments if not i.is_drum]
+        n = int(duration_s * sample_rate_hz)
+        d = render_synth_drums(drum_notes, sample_rate_hz=sample_rate_hz, n_samples=n, rng=rng)
+        if pm.instruments and rng.random() < 0.8:
+            rest = render(pm, sample_rate_hz=sample_rate_hz, duration_s=duration_s).astype(np.float64)
+            d = d / max(np.std(d), 1e-9) * np.std(rest) * rng.uniform(0.3, 2.0) + rest
+        peak = float(np.max(np.abs(d))) or 1.0
+        y = (0.9 * d / peak).astype(np.float32)
+    else:
+        y = render(pm, sample_rate_hz=sample_rate_hz, duration_s=duration_s)
     beats = np.asarray(pm.get_beats(), dtype=np.float64)
     downs = np.asarray(pm.get_downbeats(), dtype=np.float64)
     starts = [n.start for i in pm.instruments for n in i.notes]
@@ -472,6 +568,70 @@ def make_song(seed: int, *, duration_s: float, sample_rate_hz: int, spec: SongSp
     return RenderedSong(samples=y, sample_rate_hz=int(sample_rate_hz),
                         beats_s=beats[(beats >= lo) & (beats < hi)], downbeats_s=downs[(downs >= lo) & (downs < hi)],
                         spec=spec)
+
+
+def make_beatless(seed: int, *, duration_s: float, sample_rate_hz: int) -> RenderedSong:
+    """A sound without a beat (empty ground truth): negatives for the learned tracker.
+
+    Drawn from the seed, one of: "free" (notes of a few GM instruments at Poisson
+    times with random lengths: free-time music without a pulse), "glide" (a
+    whale-song-like harmonic tone whose pitch and loudness wander slowly, over
+    coloured noise) or "noise" (coloured noise with a slow random envelope and
+    sparse irregular knocks).
+    """
+    import pretty_midi
+
+    rng = np.random.default_rng(seed)
+    kind = str(rng.choice(["free", "glide", "noise"], p=[0.5, 0.3, 0.2]))
+    sr = int(sample_rate_hz)
+    n = int(duration_s * sr)
+    t = np.arange(n) / sr
+
+    def coloured_noise(alpha: float) -> np.ndarray:
+        spec = np.fft.rfft(rng.standard_normal(n))
+        f = np.fft.rfftfreq(n, 1 / sr)
+        spec /= np.maximum(f, 20.0) ** (alpha / 2)
+        x = np.fft.irfft(spec, n)
+        return x / max(np.std(x), 1e-12)
+
+    def slow_walk(n_points: int, scale: float) -> np.ndarray:
+        pts = np.cumsum(rng.normal(0, scale, n_points))
+        return np.interp(t, np.linspace(0, duration_s, n_points), pts)
+
+    if kind == "free":
+        pm = pretty_midi.PrettyMIDI(initial_tempo=120.0)
+        for _ in range(int(rng.integers(1, 4))):
+            inst = pretty_midi.Instrument(program=int(rng.choice(CHORD_PROGRAMS + LEAD_PROGRAMS)))
+            rate = rng.uniform(0.3, 3.0)
+            tt = float(rng.exponential(1 / rate))
+            centre = int(rng.integers(45, 80))
+            while tt < duration_s:
+                dur = float(rng.uniform(0.2, 3.0))
+                inst.notes.append(pretty_midi.Note(velocity=int(rng.integers(40, 110)),
+                                                   pitch=int(np.clip(centre + rng.integers(-12, 13), 21, 108)),
+                                                   start=tt, end=tt + dur))
+                tt += float(rng.exponential(1 / rate))
+            pm.instruments.append(inst)
+        y = render(pm, sample_rate_hz=sr, duration_s=duration_s).astype(np.float64)
+    elif kind == "glide":
+        f0 = 150.0 * np.exp(slow_walk(12, 0.35)) * rng.uniform(0.7, 2.5)
+        phase = 2 * np.pi * np.cumsum(f0) / sr
+        tone = sum((0.6 ** h) * np.sin((h + 1) * phase) for h in range(5))
+        env = np.clip(0.5 + slow_walk(20, 0.4), 0, None)
+        y = tone * env + rng.uniform(0.05, 0.6) * coloured_noise(rng.uniform(0.5, 2.0)) * np.std(tone * env)
+    else:
+        y = coloured_noise(rng.uniform(0.0, 2.0)) * np.exp(slow_walk(16, 0.5))
+        for tk in np.cumsum(rng.exponential(rng.uniform(0.5, 4.0), 200)):
+            k = int(tk * sr)
+            if k >= n:
+                break
+            m = min(n - k, int(0.05 * sr))
+            y[k:k + m] += rng.uniform(1, 6) * np.exp(-np.arange(m) / (0.005 * sr)) * rng.standard_normal(m)
+    peak = float(np.max(np.abs(y))) or 1.0
+    spec = SongSpec(seed=seed, tempo_bpm=0.0, numerator=4, denominator=4, swing=0.0, drums=False,
+                    tempo_changes=(), ramp=False, style=f"beatless_{kind}")
+    return RenderedSong(samples=(0.9 * y / peak).astype(np.float32), sample_rate_hz=sr, beats_s=np.zeros(0),
+                        downbeats_s=np.zeros(0), spec=spec)
 
 
 def main(argv: list[str] | None = None) -> int:

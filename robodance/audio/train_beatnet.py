@@ -1,7 +1,8 @@
 """Train the beat/downbeat TCN (:mod:`robodance.audio.beatnet`) on composed MIDI, torch on CPU.
 
 Training data: songs composed by :mod:`robodance.audio.synth_midi` from seeds
-TRAIN_SEED0.. (disjoint from the dev seeds 1000.. used for tuning; the OpenMSX
+TRAIN_SEED0.. (every NEGATIVE_EVERY-th one a sound without a beat, free-time
+notes, a whale-like glide or noise, with all-zero targets; disjoint from the dev seeds 1000.. used for tuning; the OpenMSX
 evaluation songs are never used), rendered with TimGM6mb through tinysoundfont,
 then augmented in the audio domain (gain, reverb, low/high-pass, noise, soft
 clipping) so that the network does not learn one clean soundfont only. Targets
@@ -28,6 +29,10 @@ log = logging.getLogger(__name__)
 TRAIN_SEED0 = 100_000
 CHANNELS = 40
 DILATIONS = (1, 2, 4, 8, 16, 32, 64)
+#: Every NEGATIVE_EVERY-th training item is a sound without a beat (synth_midi.make_beatless).
+NEGATIVE_EVERY = 8
+#: Every SYNTH_DRUMS_EVERY-th song has synthetic drums (sine/noise bursts) instead of the soundfont kit.
+SYNTH_DRUMS_EVERY = 4
 
 
 def build_torch_model(n_in: int, *, channels: int = CHANNELS, dilations=DILATIONS, dropout: float = 0.1):
@@ -114,13 +119,17 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0):
     """Render, augment and featurise ``n_songs`` composed songs. Returns a list of (x, y, mask)."""
     from robodance.audio.analysis import ANALYSIS_HOP_LENGTH, ANALYSIS_SAMPLE_RATE_HZ, log_mel_spectrogram
     from robodance.audio.beatnet import net_input
-    from robodance.audio.synth_midi import make_song
+    from robodance.audio.synth_midi import make_beatless, make_song
 
     sr = ANALYSIS_SAMPLE_RATE_HZ
     fr = sr / ANALYSIS_HOP_LENGTH
     data = []
     for k in range(n_songs):
-        s = make_song(seed0 + k, duration_s=seconds, sample_rate_hz=sr)
+        if k % NEGATIVE_EVERY == NEGATIVE_EVERY - 1:
+            s = make_beatless(seed0 + k, duration_s=seconds, sample_rate_hz=sr)
+        else:
+            s = make_song(seed0 + k, duration_s=seconds, sample_rate_hz=sr,
+                          synth_drums=(k % SYNTH_DRUMS_EVERY == 1))
         rng = np.random.default_rng(seed0 + k + 7_000_000)
         y = augment(s.samples, rng=rng, sample_rate_hz=sr) if rng.random() < 0.8 else s.samples
         _, mel_db = log_mel_spectrogram(y)
@@ -143,13 +152,20 @@ def export(model, path: str | Path, *, meta: dict) -> None:
     np.savez_compressed(str(path), meta=np.array(json.dumps(meta)), **arrays)
 
 
-def train(data, *, minutes: float, chunk_frames: int = 768, batch: int = 12, lr: float = 2e-3, seed: int = 0):
-    """Train on random chunks for ``minutes`` of wall clock (AdamW, cosine learning rate). Returns the model."""
+def train(data, *, minutes: float, chunk_frames: int = 768, batch: int = 12, lr: float = 2e-3, seed: int = 0,
+          init: Path | None = None):
+    """Train on random chunks for ``minutes`` of wall clock (AdamW, cosine learning rate). Returns the model.
+
+    ``init``: an exported .npz to continue from (same architecture).
+    """
     import torch
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     model = build_torch_model(data[0][0].shape[0])
+    if init is not None:
+        with np.load(str(init), allow_pickle=False) as z:
+            model.load_state_dict({k: torch.from_numpy(z[k]) for k in z.files if k != "meta"})
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
     pos_w = torch.tensor([[3.0], [10.0]])   # beats ~1 in 20 frames, downbeats ~1 in 70
     t_end = time.time() + minutes * 60.0
@@ -207,6 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--minutes", type=float, default=15.0, help="training wall-clock budget")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--init", type=Path, default=None, help="continue training from these exported weights")
+    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cache", type=Path, default=None, help="optional .npz cache of the rendered features")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
@@ -228,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     data = [(x.astype(np.float32), y, m) for x, y, m in data]
     log.info("dataset: %d songs, %.1f min of audio, %.0f s to build", len(data),
              sum(x.shape[1] for x, _, _ in data) / 43.066 / 60, time.time() - t0)
-    model, info = train(data, minutes=args.minutes)
+    model, info = train(data, minutes=args.minutes, init=args.init, lr=args.lr, seed=args.seed)
     meta = {"dilations": list(DILATIONS), "channels": CHANNELS, "train_songs": len(data),
             "train_seconds_each": args.seconds, "train_seed0": TRAIN_SEED0, "minutes": args.minutes, **info}
     args.out.parent.mkdir(parents=True, exist_ok=True)
