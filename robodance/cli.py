@@ -56,6 +56,11 @@ class _Progress:
             self._status = None
 
 
+def _add_tracker_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tracker", choices=("auto", "dsp", "learned"), default="auto",
+                   help="beat tracker: auto (= dsp for now), dsp, or learned (the opt-in network in models/)")
+
+
 def _add_dance_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("song", nargs="?", default=None,
                    help="audio file (wav, mp3, ogg, flac); default: the built-in demo song")
@@ -65,6 +70,7 @@ def _add_dance_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seam", default=None, help="seam treatment between segments: blend (default) or none (ablation)")
     p.add_argument("--no-beat-align", action="store_true", help="ablation: do not align the dance to the beats")
     p.add_argument("--rate-hz", type=float, default=None, help="control/stream rate (default: the profile's, 100 Hz)")
+    _add_tracker_option(p)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -77,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("analyze", help="beats, downbeats and tempo of a song")
     p.add_argument("song", help="audio file (wav, mp3, ogg, flac)")
     p.add_argument("--json", action="store_true", help="print JSON")
+    _add_tracker_option(p)
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("play", help="generate a dance and run it in simulation (--sim) or on a robot (--port)")
@@ -131,7 +138,7 @@ def cmd_robots(args) -> int:
 def cmd_analyze(args) -> int:
     from robodance.pipeline import analyze_song
 
-    _, _, a = analyze_song(args.song)
+    _, _, a = analyze_song(args.song, tracker=args.tracker)
     out = {
         "duration_s": round(float(a.duration_s), 4),
         "tempo_bpm": round(float(a.tempo_bpm), 3),
@@ -160,7 +167,7 @@ def _dance(args, progress):
     from robodance.pipeline import make_dance
 
     return make_dance(args.song, robot=args.robot, seed=args.seed, rate_hz=getattr(args, "rate_hz", None),
-                      options=_options(args), progress=progress)
+                      options=_options(args), tracker=args.tracker, progress=progress)
 
 
 def _print_report(rep) -> None:
@@ -320,12 +327,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _err("interrupted")
         return EXIT_INTERRUPT
+    except BrokenPipeError:  # the reader of our output went away (e.g. `| head`)
+        return EXIT_OK
     except OSError as e:  # a file or device the user named cannot be read or written
         where = f" {e.filename}" if getattr(e, "filename", None) else ""
         _err(f"cannot access{where}: {e.strerror or e}")
         return EXIT_USAGE
-    except BrokenPipeError:
-        return EXIT_OK
     except Exception as e:  # never a traceback for the user; --debug shows it
         if args.debug:
             raise

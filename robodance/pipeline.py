@@ -116,15 +116,15 @@ def resolve_song(song: str | Path | None) -> tuple[Path | None, Path]:
     return p, p
 
 
-def analyze_song(song: str | Path | None, *, progress: Progress | None = None,
+def analyze_song(song: str | Path | None, *, tracker: str = "auto", progress: Progress | None = None,
                  timings: dict[str, float] | None = None) -> tuple[Path | None, Path, MusicAnalysis]:
-    """Load and analyse a song (the demo song when None)."""
+    """Load and analyse a song (the demo song when None); ``tracker``: robodance.audio.analysis.TRACKERS."""
     from robodance.audio.analysis import analyze_file
 
     timings = {} if timings is None else timings
     with _timed(timings, "audio", progress):
         song_path, audio_path = resolve_song(song)
-        analysis = analyze_file(audio_path)
+        analysis = analyze_file(audio_path, tracker=tracker)
     return song_path, audio_path, analysis
 
 
@@ -136,13 +136,14 @@ def make_dance(
     rate_hz: float | None = None,
     options: object | None = None,
     analysis: MusicAnalysis | None = None,
+    tracker: str = "auto",
     progress: Progress | None = None,
 ) -> Dance:
     """Generate a dance for ``song`` on ``robot``: every stage up to the limited trajectory.
 
     ``rate_hz`` is the control rate (default: the profile's bus rate). ``options`` is a
     ``robodance.choreography.ChoreographyOptions`` (ablation switches). ``analysis`` may be
-    passed in to skip re-analysing the same song.
+    passed in to skip re-analysing the same song; ``tracker`` picks the beat tracker.
     """
     # validate the cheap inputs before any heavy stage runs
     profile = robot if isinstance(robot, RobotProfile) else load_profile(robot)
@@ -162,7 +163,7 @@ def make_dance(
 
     timings: dict[str, float] = {}
     if analysis is None:
-        song_path, audio_path, analysis = analyze_song(song, progress=progress, timings=timings)
+        song_path, audio_path, analysis = analyze_song(song, tracker=tracker, progress=progress, timings=timings)
     else:
         song_path, audio_path = resolve_song(song)
 

@@ -123,3 +123,10 @@ def test_bad_rate_and_seed_are_refused_before_the_audio_stage():
         r = run("check", *args)
         assert_one_line_error(r, 2, needle)
         assert "... audio" not in r.stderr
+
+
+def test_analyze_with_the_learned_tracker(short_song):
+    r = run("analyze", str(short_song), "--json", "--tracker", "learned")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert abs(out["tempo_bpm"] - 120.0) < 3.0 and len(out["beats_s"]) >= 20
