@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import numbers
 import tempfile
 import time
 from contextlib import contextmanager
@@ -147,7 +148,7 @@ def make_dance(
     """
     # validate the cheap inputs before any heavy stage runs
     profile = robot if isinstance(robot, RobotProfile) else load_profile(robot)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise InputError(f"seed must be a non-negative integer, found {seed!r}")
     rate = float(rate_hz if rate_hz is not None else profile.bus.rate_hz)
     if not 1.0 <= rate <= 1000.0:
