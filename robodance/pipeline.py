@@ -93,21 +93,10 @@ def resolve_song(song: str | Path | None) -> tuple[Path | None, Path]:
     """(user song path or None, playable audio path). Writes the demo song when song is None."""
     if song is None:
         import getpass
-        import os
 
         from robodance.audio.demo import write_demo_wav
 
-        # per user, written under a unique name, then renamed: concurrent runs never read
-        # a torn file
-        out = Path(tempfile.gettempdir()) / f"robodance-demo-song-{getpass.getuser()}.wav"
-        fd, tmp = tempfile.mkstemp(prefix=".robodance-demo-", suffix=".wav", dir=out.parent)
-        os.close(fd)
-        try:
-            write_demo_wav(tmp)
-            os.replace(tmp, out)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        out = write_demo_wav(Path(tempfile.gettempdir()) / f"robodance-demo-song-{getpass.getuser()}.wav")
         return None, out
     p = Path(song)
     if not p.exists():

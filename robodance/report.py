@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robodance.robot.profile import RobotProfile
-from robodance.types import Check, JointTrajectory, LimitReport
+from robodance.types import Check, JointTrajectory, LimitReport, worst_status
 
 #: A dance must sweep at least this fraction of each arm joint's usable range (mean over the arm joints).
 MIN_ARM_RANGE_FRACTION = 0.5
@@ -53,12 +53,7 @@ class CheckReport:
 
 
 def verdict(checks: list[Check] | tuple[Check, ...]) -> str:
-    statuses = {c.status for c in checks}
-    if "FAIL" in statuses:
-        return "FAIL"
-    if "WARN" in statuses:
-        return "WARN"
-    return "PASS"
+    return worst_status(checks)
 
 
 def motion_range(traj: JointTrajectory, profile: RobotProfile) -> dict[str, float]:
@@ -84,8 +79,9 @@ def bar_motion(traj: JointTrajectory, downbeats_s: np.ndarray) -> np.ndarray:
 
 
 def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_report: LimitReport,
-                      downbeats_s: np.ndarray) -> list[Check]:
-    """Static and kinematic checks of the trajectory that would be streamed."""
+                      downbeats_s: np.ndarray, ranges: dict[str, float] | None = None) -> list[Check]:
+    """Static and kinematic checks of the trajectory that would be streamed
+    (``ranges``: :func:`motion_range` of ``traj`` when the caller has it already)."""
     q = traj.positions_rad
     checks: list[Check] = []
     finite = bool(np.all(np.isfinite(q)))
@@ -117,7 +113,7 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
     checks.append(Check("beat_lag_s", "PASS" if lag <= MAX_BEAT_LAG_WARN_S else "WARN", round(lag, 4),
                         MAX_BEAT_LAG_WARN_S,
                         f"limits: {n_shrink} segments shrunk, {n_retime} retimed, {n_clamp} last-resort clamps"))
-    rng = motion_range(traj, profile)
+    rng = motion_range(traj, profile) if ranges is None else ranges
     if "arms" in rng:
         checks.append(Check("arm_range_fraction", "PASS" if rng["arms"] >= MIN_ARM_RANGE_FRACTION else "FAIL",
                             round(rng["arms"], 3), MIN_ARM_RANGE_FRACTION,
@@ -132,8 +128,9 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
 
 def build_report(dance, sim_result=None) -> CheckReport:
     """Combine trajectory checks and (optionally) simulation checks into a CheckReport."""
+    ranges = motion_range(dance.trajectory, dance.profile)
     checks = trajectory_checks(dance.trajectory, dance.profile, limit_report=dance.limit_report,
-                               downbeats_s=dance.choreography.downbeats_s)
+                               downbeats_s=dance.choreography.downbeats_s, ranges=ranges)
     extra: dict[str, object] = {
         "robot": dance.profile.name,
         "seed": dance.seed,
@@ -148,6 +145,6 @@ def build_report(dance, sim_result=None) -> CheckReport:
             extra["sim_realtime_factor"] = round(float(rtf), 1)
     return CheckReport(
         verdict=verdict(checks), checks=tuple(checks), timings_s=dict(dance.timings_s),
-        duration_s=float(dance.analysis.duration_s), motion_range=motion_range(dance.trajectory, dance.profile),
+        duration_s=float(dance.analysis.duration_s), motion_range=ranges,
         extra=extra,
     )

@@ -102,6 +102,14 @@ class Check:
     detail: str = ""
 
 
+_STATUS_ORDER = {"PASS": 0, "WARN": 1, "FAIL": 2}
+
+
+def worst_status(checks) -> str:
+    """The verdict of a list of checks: the worst status among them (PASS when empty)."""
+    return max((c.status for c in checks), key=_STATUS_ORDER.__getitem__, default="PASS")
+
+
 @dataclass(frozen=True)
 class LimitChange:
     """One modification the limit enforcement made (for the report)."""

@@ -167,10 +167,15 @@ def demo_song(*, sample_rate_hz: int) -> tuple[np.ndarray, int]:
 
 
 def write_demo_wav(path: str | Path, *, sample_rate_hz: int = DEMO_SAMPLE_RATE_HZ) -> Path:
-    """Write the demo song to ``path`` as 16-bit PCM mono WAV; return the path."""
+    """Write the demo song to ``path`` as 16-bit PCM mono WAV, atomically (concurrent runs
+    never read a torn file); return the path."""
+    import io
+
     import soundfile as sf
 
+    from robodance.fileio import atomic_write_bytes
+
     y, sr = demo_song(sample_rate_hz=sample_rate_hz)
-    out = Path(path)
-    sf.write(str(out), y, sr, subtype="PCM_16")
-    return out
+    buf = io.BytesIO()
+    sf.write(buf, y, sr, format="WAV", subtype="PCM_16")
+    return atomic_write_bytes(Path(path), buf.getvalue())

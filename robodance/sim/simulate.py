@@ -45,7 +45,7 @@ import numpy as np
 from robodance.errors import SimulationError
 from robodance.robot.profile import RobotProfile
 from robodance.robot.safety import JointLimits, safe_command
-from robodance.types import Check, JointTrajectory, LimitChange
+from robodance.types import Check, JointTrajectory, LimitChange, worst_status
 
 log = logging.getLogger(__name__)
 
@@ -122,8 +122,7 @@ class SimResult:
     @property
     def verdict(self) -> str:
         """Worst status over the checks."""
-        order = {PASS: 0, WARN: 1, FAIL: 2}
-        return max((c.status for c in self.checks), key=order.__getitem__, default=PASS)
+        return worst_status(self.checks)
 
     @property
     def fell(self) -> bool:
