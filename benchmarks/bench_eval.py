@@ -1,4 +1,10 @@
-"""Evaluation benchmark over the OpenMSX songs: pipeline vs half-beat and random controls.
+"""Evaluation benchmark over the OpenMSX songs: pipeline vs controls and the seam ablation.
+
+Rows: pipeline (default options); half_beat (same dances, beats shifted by half a
+beat); random_aligned (random retrieval, still warped onto the beats); random_unaligned
+(library segments chosen at random and not aligned to the music: method random, beat
+alignment off); seam_none / seam_blend / seam_srm (the pipeline with each seam treatment;
+the one equal to the default reuses the pipeline's dances).
 
     python benchmarks/bench_eval.py                       # all songs, 5 seeds, robot from the commanded trajectory
     python benchmarks/bench_eval.py --sim                 # robot side from the MuJoCo simulation (slow)
@@ -28,39 +34,60 @@ def main(argv=None) -> int:
     ap.add_argument("--sim", action="store_true", help="robot side from the simulation")
     ap.add_argument("--robot", default="op3")
     ap.add_argument("--out", type=Path, default=Path("/tmp/robodance-bench-eval"))
+    ap.add_argument("--controls", nargs="+", default=None,
+                    help="controls to run (default: all of robodance.eval.run.CONTROLS)")
     args = ap.parse_args(argv)
     if not MUSIC.is_dir():
         print(f"skipped: {MUSIC} is absent (shared data exists only on development machines)")
         return 0
     songs = sorted(MUSIC.glob("*.ogg"))[: args.songs]
 
+    from robodance.choreography import ChoreographyOptions
     from robodance.eval.evaluate import EvalConfig
-    from robodance.eval.report import markdown_table, plot_metrics_per_song, write_report
-    from robodance.eval.run import (evaluate_pairs, generate_pairs, load_reference, random_options)
-    from robodance.eval.report import build_report
+    from robodance.eval.report import build_report, markdown_table, plot_metrics_per_song, write_report
+    from robodance.eval.run import CONTROLS, control_options, evaluate_pairs, generate_variants, load_reference
 
     cfg = EvalConfig()
+    default = ChoreographyOptions()
+    default_seam = default.seam + (" (all seams)" if default.srm_all_seams else "")
+    controls = list(args.controls or CONTROLS)
+    variants = {"pipeline": None}
+    same = {c for c in controls if c != "half_beat" and control_options(c) == default}
+    for c in controls:
+        if c != "half_beat" and c not in same:
+            variants[c] = control_options(c)
+    timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    pairs = generate_pairs(songs, seeds=args.seeds, robot=args.robot, simulate=args.sim)
+    made = generate_variants(songs, seeds=args.seeds, robot=args.robot, simulate=args.sim, variants=variants,
+                             timings=timings)
     t_gen = time.perf_counter() - t0
-    rand = generate_pairs(songs, seeds=args.seeds, robot=args.robot, simulate=args.sim, options=random_options())
+    for c in same:
+        made[c] = made["pipeline"]
+    pairs = made["pipeline"]
     t1 = time.perf_counter()
     evals = evaluate_pairs(pairs, variant="pipeline", config=cfg)
     t_eval = time.perf_counter() - t1
-    evals += evaluate_pairs(pairs, variant="half_beat", config=cfg, shift_fraction=0.5)
-    evals += evaluate_pairs(rand, variant="random", config=cfg)
+    notes = [f"{len(songs)} OpenMSX songs x {args.seeds} seeds, robot {args.robot}, "
+             f"robot side from {'the simulation' if args.sim else 'the commanded trajectory (base fixed)'}; "
+             f"pipeline = default options (seam {default_seam!r})."]
+    for c in controls:
+        if c == "half_beat":
+            evals += evaluate_pairs(pairs, variant="half_beat", config=cfg, shift_fraction=0.5)
+        else:
+            evals += evaluate_pairs(made[c], variant=c, config=cfg)
+        notes.append(f"{c}: {CONTROLS[c]}" + (" (same dances as pipeline)" if c in same else ""))
     ref = load_reference(None, config=cfg)
-    rep = build_report(evals, reference=ref, config=cfg, notes=[
-        f"{len(songs)} OpenMSX songs x {args.seeds} seeds, robot {args.robot}, "
-        f"robot side from {'the simulation' if args.sim else 'the commanded trajectory (base fixed)'}.",
-        "half_beat: same dances, beats shifted by half a beat; random: uniformly random library moves."])
+    rep = build_report(evals, reference=ref, config=cfg, notes=notes)
     args.out.mkdir(parents=True, exist_ok=True)
     figs = [plot_metrics_per_song(args.out / "metrics_per_song.png", rep)]
     write_report(args.out, rep, figures=[f for f in figs if f is not None])
     print(markdown_table(rep))
     n = max(1, len(pairs))
-    print(f"\ngeneration {t_gen / n:.2f} s/dance; metrics {t_eval / n:.3f} s/dance "
-          f"(ratio metrics/generation {t_eval / max(t_gen, 1e-9):.3f}); report in {args.out}")
+    n_all = max(1, n * (len(variants)))
+    print(f"\ngeneration {t_gen / n_all:.2f} s/dance over {len(variants)} generated variants "
+          f"({t_gen / max(1, len(songs)):.1f} s/song); metrics {t_eval / n:.3f} s/dance "
+          f"(ratio metrics/generation {t_eval / max(t_gen / len(variants), 1e-9):.3f}); report in {args.out}")
+    print("generation seconds per variant: " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()))
     return 0
 
 

@@ -1,8 +1,10 @@
 """Evaluation report: Markdown + JSON tables, PNG plots.
 
-Rows are (variant, side): variant is "pipeline" or a control ("half_beat": the same
-dances scored against beats moved by half a beat; "random": library segments chosen
-at random), side is "human" (the choreography on the canonical skeleton) or "robot"
+Rows are (variant, side): variant is "pipeline" or a control of
+:data:`robodance.eval.run.CONTROLS` ("half_beat": the same dances scored against beats
+moved by half a beat; "random_aligned" / "random_unaligned": library segments chosen at
+random, warped onto the beats or not aligned at all; "seam_none" / "seam_blend" /
+"seam_srm": the seam ablation), side is "human" (the choreography on the canonical skeleton) or "robot"
 (FK of the robot's motion, scaled to human height). The reference ("GT") row comes
 from the real clips. Caveats that make absolute numbers incomparable with published
 ones are written into the report itself.

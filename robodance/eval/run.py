@@ -22,8 +22,21 @@ from robodance.eval.report import EvalReport, build_report
 
 log = logging.getLogger(__name__)
 
-#: variants a run can produce
-VARIANTS = ("pipeline", "half_beat", "random")
+#: controls a run can add (name -> what the row is); the pipeline's own row is "pipeline".
+CONTROLS = {
+    "half_beat": "the pipeline's dances scored against the music's beats shifted by half a beat",
+    "random_aligned": ("random retrieval, beat-aligned: library moves chosen uniformly at random among the "
+                       "feasible placements, still warped onto the beats (seams and limits unchanged)"),
+    "random_unaligned": ("library segments chosen at random and not aligned to the music: method random "
+                         "with beat alignment off (moves at their authored tempo, back to back from the first beat)"),
+    "seam_none": "the pipeline with seam treatment none (plain concatenation; seed 000 Table 2 ablation)",
+    "seam_blend": "the pipeline with the blend seam treatment (cross-fade)",
+    "seam_srm": "the pipeline with seam srm (seed 000 AFOA: abnormal frames by eq. 3, SRM infill)",
+    "seam_srm_all": "the pipeline with seam srm and srm_all_seams (the SRM regenerates a window around every seam)",
+}
+#: older name of the aligned random control (``--controls random``)
+CONTROL_ALIASES = {"random": "random_aligned"}
+VARIANTS = ("pipeline",) + tuple(CONTROLS)
 Progress = Callable[[str], None]
 
 
@@ -108,28 +121,68 @@ def load_dance_dir(path: Path, *, robot: str | None = None) -> MotionPair:
                       human_fps=float(poses.fps), robot_m=robot_m, robot_fps=robot_fps, robot_source=source)
 
 
-def random_options(options=None):
-    """Choreography options for the 'random segments' control: the choreographer's
-    "random" method, a uniform choice over the feasible placements (beat alignment, seams
-    and limits unchanged), i.e. library segments chosen at random."""
+def random_options(options=None, *, beat_align: bool = True):
+    """Choreography options for the random-retrieval controls: the choreographer's
+    "random" method, a uniform choice over the feasible placements (seams and limits
+    unchanged). beat_align=True: still warped onto the beats ("random_aligned");
+    False: also not aligned to the music ("random_unaligned")."""
     from robodance.choreography import ChoreographyOptions
 
     base = options if options is not None else ChoreographyOptions()
-    return replace(base, method="random")
+    return replace(base, method="random", beat_align=beat_align)
+
+
+def control_options(name: str, options=None):
+    """ChoreographyOptions of a generated control (``random_*``, ``seam_*``); None for half_beat."""
+    from robodance.choreography import ChoreographyOptions
+
+    name = CONTROL_ALIASES.get(name, name)
+    base = options if options is not None else ChoreographyOptions()
+    if name == "random_aligned":
+        return random_options(base, beat_align=True)
+    if name == "random_unaligned":
+        return random_options(base, beat_align=False)
+    if name == "seam_srm_all":
+        return replace(base, seam="srm", srm_all_seams=True)
+    if name.startswith("seam_"):
+        return replace(base, seam=name[len("seam_"):], srm_all_seams=False)
+    if name == "half_beat":
+        return None
+    raise InputError(f"unknown control {name!r}; use {', '.join(CONTROLS)}")
 
 
 def generate_pairs(songs: Sequence[str | Path], *, seeds: int, robot: str = "op3", simulate: bool = True,
                    options=None, progress: Progress | None = None) -> list[MotionPair]:
     """make_dance for every (song, seed) and the robot side of each."""
+    return generate_variants(songs, seeds=seeds, robot=robot, simulate=simulate, variants={"pipeline": options},
+                             progress=progress)["pipeline"]
+
+
+def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict, robot: str = "op3",
+                      simulate: bool = True, progress: Progress | None = None,
+                      timings: dict[str, float] | None = None) -> dict[str, list[MotionPair]]:
+    """make_dance for every (variant, song, seed), each song analysed once.
+
+    variants: name -> ChoreographyOptions (or None for the defaults). timings (optional):
+    filled with the wall-clock seconds spent per variant (and "audio").
+    """
+    import time
+
     from robodance.pipeline import analyze_song, make_dance
 
-    pairs = []
+    out: dict[str, list[MotionPair]] = {v: [] for v in variants}
+    tm = timings if timings is not None else {}
     for song in songs:
+        t0 = time.perf_counter()
         _, _, analysis = analyze_song(song, progress=progress)
-        for seed in range(seeds):
-            d = make_dance(song, robot=robot, seed=seed, options=options, analysis=analysis, progress=progress)
-            pairs.append(pair_from_dance(d, song=Path(str(song)).stem, simulate=simulate, progress=progress))
-    return pairs
+        tm["audio"] = tm.get("audio", 0.0) + time.perf_counter() - t0
+        for name, opts in variants.items():
+            t0 = time.perf_counter()
+            for seed in range(seeds):
+                d = make_dance(song, robot=robot, seed=seed, options=opts, analysis=analysis, progress=progress)
+                out[name].append(pair_from_dance(d, song=Path(str(song)).stem, simulate=simulate, progress=progress))
+            tm[name] = tm.get(name, 0.0) + time.perf_counter() - t0
+    return out
 
 
 def evaluate_pairs(pairs: Sequence[MotionPair], *, variant: str, config: EvalConfig,
@@ -157,33 +210,36 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
              progress: Progress | None = None) -> tuple[EvalReport, list[MotionPair]]:
     """Evaluate generated dances (``songs`` x ``seeds``) and/or saved ``dance_dirs``.
 
-    controls: any of "half_beat" (same dances, beats shifted by half a beat) and
-    "random" (library segments chosen at random; needs songs). Returns the report and
-    the pipeline's motion pairs (for plots).
+    controls: any of :data:`CONTROLS` ("random" = "random_aligned"): "half_beat" (same
+    dances, beats shifted by half a beat), "random_aligned" / "random_unaligned" (library
+    segments chosen at random, warped onto the beats or not aligned at all), "seam_none" /
+    "seam_blend" / "seam_srm" (the seam ablation). All but half_beat generate dances and
+    need songs. Returns the report and the pipeline's motion pairs (for plots).
     """
-    bad = [c for c in controls if c not in VARIANTS[1:]]
+    controls = list(dict.fromkeys(CONTROL_ALIASES.get(c, c) for c in controls))
+    bad = [c for c in controls if c not in CONTROLS]
     if bad:
-        raise InputError(f"unknown control(s) {bad}; use {', '.join(VARIANTS[1:])}")
+        raise InputError(f"unknown control(s) {bad}; use {', '.join(CONTROLS)} (or 'random')")
     if not songs and not dance_dirs:
         raise InputError("nothing to evaluate: give songs or --dance folders")
     if seeds < 1:
         raise InputError(f"--seeds must be >= 1, got {seeds}")
-    pairs = generate_pairs(songs, seeds=seeds, robot=robot, simulate=simulate, options=options,
-                           progress=progress) if songs else []
-    pairs += [load_dance_dir(Path(d)) for d in dance_dirs]
+    generated = [c for c in controls if c != "half_beat"]
+    if generated and not songs:
+        raise InputError(f"the control(s) {generated} generate dances: give songs")
+    variants = {"pipeline": options}
+    variants.update({c: control_options(c, options) for c in generated})
+    made = generate_variants(songs, seeds=seeds, robot=robot, simulate=simulate, variants=variants,
+                             progress=progress) if songs else {"pipeline": []}
+    pairs = made["pipeline"] + [load_dance_dir(Path(d)) for d in dance_dirs]
     evals = evaluate_pairs(pairs, variant="pipeline", config=config)
     notes = []
-    if "half_beat" in controls:
-        evals += evaluate_pairs(pairs, variant="half_beat", config=config, shift_fraction=0.5)
-        notes.append("half_beat: the pipeline's dances scored against the music's beats shifted by half a beat.")
-    if "random" in controls:
-        if not songs:
-            raise InputError("the 'random' control generates dances: give songs")
-        rp = generate_pairs(songs, seeds=seeds, robot=robot, simulate=simulate,
-                            options=random_options(options), progress=progress)
-        evals += evaluate_pairs(rp, variant="random", config=config)
-        notes.append("random: library moves chosen uniformly at random (choice temperature 100, the maximum), "
-                     "still warped onto the beats.")
+    for c in controls:
+        if c == "half_beat":
+            evals += evaluate_pairs(pairs, variant="half_beat", config=config, shift_fraction=0.5)
+        else:
+            evals += evaluate_pairs(made[c], variant=c, config=config)
+        notes.append(f"{c}: {CONTROLS[c]}.")
     src = {p.robot_source for p in pairs if p.robot_m is not None}
     if src:
         notes.append("robot side from " + ", ".join(
