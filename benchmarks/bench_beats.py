@@ -1,6 +1,6 @@
 """Beat-tracking benchmark: robodance's tracker against librosa's default beat_track.
 
-Two sets, scored separately, both trackers in the same run:
+Sets scored separately, every tracker in the same run:
 
 * **dev** (tuning set): songs composed and rendered by
   :mod:`robodance.audio.synth_midi` (seeds 1000.., 60 s each, random tempi
@@ -9,6 +9,9 @@ Two sets, scored separately, both trackers in the same run:
   dev extra (pretty_midi, tinysoundfont); skipped when absent.
 * **beatless** (with dev): sounds without a beat (free-time notes, whale-like
   glides, noise): beats per minute reported (should be ~0).
+* **devx** (tuning set too): composed songs with the training extras of
+  :func:`robodance.audio.synth_midi.draw_extras` (rubato, looser timing,
+  arrangement sections), one in 3 with synthetic drums (seeds 2000..).
 * **openmsx** (held-out test set, never used for tuning or training): the
   OpenMSX renders in ../shared/data/music/openmsx (first 120 s of each song).
 
@@ -19,7 +22,7 @@ default beat_track): mir_eval F-measure (+-70 ms) and AMLt, whether the tempo
 is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat F-measure
 (robodance only), and analysis time per minute of audio.
 
-    python benchmarks/bench_beats.py [--sets dev,openmsx] [--limit N] [--seconds 120] [--dev-n 40] [--quiet]
+    python benchmarks/bench_beats.py [--sets dev,devx,openmsx] [--limit N] [--seconds 120] [--dev-n 40] [--quiet]
 
 Both trackers get the same 22.05 kHz mono samples. robodance's time is the full
 ``analyze`` (all features); librosa's is ``beat_track(y=...)`` alone (its onset
@@ -40,6 +43,7 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "music" / "open
 RECORDINGS = Path(__file__).resolve().parents[2] / "shared" / "data" / "music" / "cc-recordings"
 SR = 22050
 DEV_SEED0 = 1000
+DEVX_SEED0 = 2000
 BEATLESS_SEED0 = 5000
 
 
@@ -95,6 +99,19 @@ def dev_songs(n: int, seconds: float):
         s = make_song(DEV_SEED0 + k, duration_s=seconds, sample_rate_hz=SR)
         sp = s.spec
         name = f"synth_{DEV_SEED0 + k}_{sp.numerator}-{sp.denominator}_{sp.style}"
+        yield name, s.samples, s.beats_s, s.downbeats_s
+
+
+def devx_songs(n: int, seconds: float):
+    """Yield (name, samples, beats, downbeats) of ``n`` composed songs with the training extras
+    (rubato, looser timing, arrangement sections; one in 3 with synthetic drums), seeds DEVX_SEED0..."""
+    from robodance.audio.synth_midi import make_song
+
+    for k in range(n):
+        seed = DEVX_SEED0 + k
+        s = make_song(seed, duration_s=seconds, sample_rate_hz=SR, extras=True, synth_drums=(seed % 3 == 0))
+        sp = s.spec
+        name = f"synthx_{seed}_{sp.numerator}-{sp.denominator}_{sp.style}{'_rubato' if sp.rubato else ''}"
         yield name, s.samples, s.beats_s, s.downbeats_s
 
 
@@ -243,11 +260,12 @@ def plot_recordings(out: Path, *, seconds: float, trackers: list[str]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sets", default="dev,openmsx", help="comma-separated: dev, openmsx")
+    ap.add_argument("--sets", default="dev,devx,openmsx", help="comma-separated: dev, devx, openmsx")
     ap.add_argument("--limit", type=int, default=0, help="only the first N OpenMSX songs (quick run)")
     ap.add_argument("--seconds", type=float, default=120.0, help="analyse the first S seconds of each OpenMSX song")
     ap.add_argument("--dev-n", type=int, default=40, help="number of composed dev songs")
     ap.add_argument("--dev-seconds", type=float, default=60.0, help="length of each composed dev song")
+    ap.add_argument("--devx-n", type=int, default=20, help="number of composed dev songs with the training extras")
     ap.add_argument("--beatless-n", type=int, default=12, help="number of beatless dev sounds")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
     ap.add_argument("--trackers", default="robodance,rd-dsp,librosa",
@@ -266,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     analyze(warm, sample_rate_hz=SR)
     sets = [s.strip() for s in args.sets.split(",") if s.strip()]
     trackers = _trackers([t.strip() for t in args.trackers.split(",") if t.strip()])
-    if "dev" in sets:
+    if "dev" in sets or "devx" in sets:
         try:
             import pretty_midi  # noqa: F401
             import tinysoundfont  # noqa: F401
@@ -274,9 +292,13 @@ def main(argv: list[str] | None = None) -> int:
             print("skipped dev set: pretty_midi/tinysoundfont not installed (pip install pretty_midi; "
                   "pip install --no-deps tinysoundfont==0.3.7)")
         else:
-            run_set("dev (composed MIDI, tuning set)", dev_songs(args.dev_n, args.dev_seconds), trackers=trackers,
-                    quiet=args.quiet)
-            run_beatless(args.beatless_n, 30.0, trackers=trackers)
+            if "dev" in sets:
+                run_set("dev (composed MIDI, tuning set)", dev_songs(args.dev_n, args.dev_seconds),
+                        trackers=trackers, quiet=args.quiet)
+                run_beatless(args.beatless_n, 30.0, trackers=trackers)
+            if "devx" in sets:
+                run_set("dev-x (composed MIDI with rubato, loose timing, sections, synthetic drums; tuning set)",
+                        devx_songs(args.devx_n, args.dev_seconds), trackers=trackers, quiet=args.quiet)
     if "openmsx" in sets:
         if not DATA.is_dir():
             print(f"skipped openmsx: beat benchmark data folder {DATA} is absent")

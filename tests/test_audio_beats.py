@@ -136,7 +136,7 @@ def test_drop_unheard_runs_keeps_short_gaps_and_drops_long_ones():
     assert not set(frames[-2:]) & set(kept)
 
 
-@pytest.mark.parametrize("bpb,phase", [(3, 1), (4, 2), (3, 0)])
+@pytest.mark.parametrize("bpb,phase", [(3, 1), (4, 2), (3, 0), (5, 3)])
 def test_bar_pointer_finds_meter_and_phase(bpb, phase):
     rng = np.random.default_rng(bpb)
     frames = np.arange(5, 2000, 20)
@@ -188,3 +188,36 @@ def test_learned_tracker_without_weights_raises_and_auto_falls_back(monkeypatch)
     assert analyze(y, sample_rate_hz=SR).duration_s == pytest.approx(3.0, abs=0.01)
     with pytest.raises(AudioError, match="unknown beat tracker"):
         analyze(y, sample_rate_hz=SR, tracker="madmom")
+
+
+def test_ensemble_file_averages_its_members(tmp_path):
+    torch = pytest.importorskip("torch")
+    from robodance.audio import train_beatnet as tb
+
+    paths = []
+    for seed in (0, 1):
+        torch.manual_seed(seed)
+        model = tb.build_torch_model(2 * 16, channels=8, dilations=(1, 2))
+        model.eval()
+        paths.append(tmp_path / f"bn{seed}.npz")
+        tb.export(model, paths[-1], meta={"dilations": [1, 2]})
+    tb.export_ensemble(paths, tmp_path / "ens.npz", meta={"note": "test"})
+    ens = beatnet.load_npz(tmp_path / "ens.npz")
+    one, two = (beatnet.load_npz(p) for p in paths)
+    x = beatnet.net_input(np.random.default_rng(2).uniform(-80, 0, size=(16, 200)))
+    assert isinstance(ens, beatnet.BeatNetEnsemble) and len(ens.members) == 2
+    np.testing.assert_allclose(ens.activations(x), (one.activations(x) + two.activations(x)) / 2, atol=1e-6)
+    assert not np.allclose(one.activations(x), two.activations(x))
+
+
+def test_extras_add_rubato_without_changing_the_song_drawn_without_them():
+    sm = _synth()
+    seed = next(k for k in range(200, 400) if sm.draw_extras(sm._draw_spec(np.random.default_rng(k), k)).rubato > 0)
+    plain = sm.make_song(seed, duration_s=12.0, sample_rate_hz=SR)
+    again = sm.make_song(seed, duration_s=12.0, sample_rate_hz=SR)
+    extra = sm.make_song(seed, duration_s=12.0, sample_rate_hz=SR, extras=True)
+    np.testing.assert_array_equal(plain.beats_s, again.beats_s)          # deterministic in the seed
+    assert plain.spec.rubato == 0 and extra.spec.rubato > 0
+    ratio = np.diff(extra.beats_s) / np.median(np.diff(extra.beats_s))
+    assert ratio.max() - ratio.min() > 0.05                              # the tempo pushes and pulls
+    assert extra.spec.tempo_bpm == plain.spec.tempo_bpm and extra.spec.style == plain.spec.style

@@ -101,16 +101,40 @@ def model_path() -> Path | None:
     return p if p.is_file() else None
 
 
-def load_npz(path: str | Path) -> BeatNet:
-    """Load weights exported by :func:`robodance.audio.train_beatnet.export`."""
+@dataclass(frozen=True, eq=False)
+class BeatNetEnsemble:
+    """Several :class:`BeatNet` members whose activations are averaged (an ensemble of independently
+    trained networks: their errors are partly independent, so the mean activation is more reliable)."""
+
+    members: tuple[BeatNet, ...]
+    meta: dict
+
+    def activations(self, x: np.ndarray) -> np.ndarray:
+        """(2, F) float32 mean of the members' activations of ``net_input`` x."""
+        acc = self.members[0].activations(x).astype(np.float64)
+        for m in self.members[1:]:
+            acc += m.activations(x)
+        return (acc / len(self.members)).astype(np.float32)
+
+
+def load_npz(path: str | Path) -> BeatNet | BeatNetEnsemble:
+    """Load weights exported by :func:`robodance.audio.train_beatnet.export` (one network) or by
+    :func:`robodance.audio.train_beatnet.export_ensemble` (parameters prefixed ``m{i}/``, meta["members"])."""
     with np.load(str(path), allow_pickle=False) as z:
         meta = json.loads(str(z["meta"]))
         params = {k: z[k].astype(np.float32) for k in z.files if k != "meta"}
+    if "members" in meta:
+        members = []
+        for i, mm in enumerate(meta["members"]):
+            pre = f"m{i}/"
+            members.append(BeatNet(params={k[len(pre):]: v for k, v in params.items() if k.startswith(pre)},
+                                   dilations=tuple(int(d) for d in mm["dilations"]), meta=mm))
+        return BeatNetEnsemble(members=tuple(members), meta=meta)
     return BeatNet(params=params, dilations=tuple(int(d) for d in meta["dilations"]), meta=meta)
 
 
 @lru_cache(maxsize=1)
-def load_model() -> BeatNet | None:
+def load_model() -> BeatNet | BeatNetEnsemble | None:
     """The shipped beat network (cached), or None when its weights are not installed."""
     p = model_path()
     if p is None:
@@ -123,7 +147,7 @@ def load_model() -> BeatNet | None:
         return None
 
 
-def beat_activations(mel_db: np.ndarray, *, model: BeatNet | None = None) -> np.ndarray | None:
+def beat_activations(mel_db: np.ndarray, *, model: BeatNet | BeatNetEnsemble | None = None) -> np.ndarray | None:
     """(2, F) float32 beat/downbeat activations of a log-mel spectrogram, or None without a model."""
     net = model if model is not None else load_model()
     if net is None:

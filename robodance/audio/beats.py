@@ -510,7 +510,9 @@ ACT_DECODER = "dp"
 DBN_TEMPO_SPAN = 1.4
 #: Bar lengths (beats) considered by the downbeat decoder, with log prior weights (2/4 and 6/8 are
 #: reported as bars of 4 beats, like the DSP path; 2 vs 4 only changes where the choreography's phrases start).
-METER_LOG_PRIOR = {4: 0.0, 3: -1.0}
+#: 5 added in session 2, its weight chosen on the composed dev sets (dev + dev-x, 120 songs: downbeat F
+#: 0.678 -> 0.691, meter right 87 % -> 89 %; -1, -2 and -3 tied, the middle one kept).
+METER_LOG_PRIOR = {4: 0.0, 3: -1.0, 5: -2.0}
 #: Per-beat probability that the bar pointer restarts (phase change, odd bar).
 BAR_RESTART_PROB = 0.01
 

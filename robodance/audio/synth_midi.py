@@ -72,6 +72,10 @@ class SongSpec:
     style: str
     drift: float = 0.0
     programs: dict = field(default_factory=dict)
+    #: Extra variation (:func:`draw_extras`): phrase-scale expressive tempo modulation (relative
+    #: amplitude) and note-onset timing jitter (s, std).
+    rubato: float = 0.0
+    jitter_s: float = 0.004
 
 
 def _draw_spec(rng: np.random.Generator, seed: int) -> SongSpec:
@@ -162,6 +166,13 @@ class _Composer:
             period_q = float(self.rng.uniform(16.0, 64.0))
             phase = float(self.rng.uniform(0, 2 * np.pi))
             bpm = bpm * (1.0 + spec.drift * np.sin(2 * np.pi * np.arange(n_q) / period_q + phase))
+        if spec.rubato > 0:
+            # Phrase-scale push and pull: a random piecewise-linear curve with knots every 4-12 quarters
+            # (drawn from its own stream, so the rest of the song is the same as without rubato).
+            xr = np.random.default_rng(spec.seed + 424_242)
+            knots = np.arange(0, n_q + 12, float(xr.uniform(4.0, 12.0)))
+            curve = np.interp(np.arange(n_q), knots, xr.uniform(-1.0, 1.0, knots.size))
+            bpm = bpm * (1.0 + spec.rubato * curve)
         self.q_bpm = bpm
         self.q_time = np.concatenate([[0.0], np.cumsum(60.0 / bpm)])
         # Write tempo changes into the MIDI at every quarter whose tempo differs from the previous.
@@ -192,8 +203,9 @@ class _Composer:
         return beat
 
     def note(self, inst, pitch: int, bar: int, beat: float, length_beats: float, velocity: int,
-             jitter_s: float = 0.004) -> None:
-        start = self.time_of(bar, self.swung(beat)) + float(self.rng.normal(0.0, jitter_s))
+             jitter_s: float | None = None) -> None:
+        js = self.spec.jitter_s if jitter_s is None else jitter_s
+        start = self.time_of(bar, self.swung(beat)) + float(self.rng.normal(0.0, js))
         end = self.time_of(bar, self.swung(beat) + length_beats)
         start = max(0.0, start)
         v = int(np.clip(velocity + self.rng.normal(0, 6), 20, 127))
@@ -265,16 +277,33 @@ def _drum_pattern(style: str, bpb: int, subdiv: int, rng: np.random.Generator) -
     return hits
 
 
-def compose(seed: int, *, duration_s: float = 60.0, spec: SongSpec | None = None):
+def draw_extras(spec: SongSpec) -> SongSpec:
+    """More variation for training songs, drawn from a stream of its own (the base song is unchanged).
+
+    One song in 5 gets phrase-scale rubato (3-12 % tempo push and pull), one in 3
+    looser timing (onset jitter 6-18 ms std). (:func:`compose` with ``extras`` also
+    changes the arrangement by sections of 4-16 bars.)
+    """
+    xr = np.random.default_rng(spec.seed + 777_777)
+    rubato = float(xr.uniform(0.03, 0.12)) if xr.random() < 0.2 else 0.0
+    jitter = float(xr.uniform(0.006, 0.018)) if xr.random() < 0.33 else spec.jitter_s
+    return replace(spec, rubato=rubato, jitter_s=jitter)
+
+
+def compose(seed: int, *, duration_s: float = 60.0, spec: SongSpec | None = None, extras: bool = False):
     """Compose a song. Returns ``(pretty_midi.PrettyMIDI, SongSpec)``; deterministic in ``seed``.
 
     ``spec`` fixes tempo, metre, swing, drums, tempo changes and style (tests with
-    known answers); otherwise they are drawn from the seed too.
+    known answers); otherwise they are drawn from the seed too. ``extras`` adds
+    :func:`draw_extras` to a drawn spec (the training set of the second model; the
+    dev set of the benchmark stays without them).
     """
     import pretty_midi
 
     rng = np.random.default_rng(seed)
     drawn = _draw_spec(rng, seed)
+    if extras:
+        drawn = draw_extras(drawn)
     spec = drawn if spec is None else spec
     if not spec.programs:
         spec = replace(spec, programs=drawn.programs)
@@ -321,7 +350,21 @@ def compose(seed: int, *, duration_s: float = 60.0, spec: SongSpec | None = None
     scale = np.array([0, 2, 4, 5, 7, 9, 11] if rng.random() < 0.6 else [0, 2, 3, 5, 7, 8, 10])
     key0 = prog[0][0]
     step = 1.0 / sub
+    # extras: the arrangement changes by sections (new drum groove, bass and chord rhythm, melody density,
+    # drums in or out), drawn from a stream of its own.
+    xs = np.random.default_rng(seed + 555_555)
+    section_bars = int(xs.choice([4, 8, 8, 16]))
+    styles = ["rock", "four_floor", "boogie", "oompah", "funk", "ballad", "latin", "march", "shuffle", "tresillo"]
     for bar in range(n_bars):
+        if extras and bar > 0 and bar % section_bars == 0 and xs.random() < 0.5:
+            base_pattern = _drum_pattern(str(xs.choice(styles)), bpb, sub, xs)
+            bass_rhythm = xs.choice(["roots", "root_fifth", "walking", "eighths", "syncop", "tresillo", "dotted",
+                                     "boogie_walk"])
+            chord_rhythm = xs.choice(["whole", "beats", "offbeats", "oompah", "arp", "stride", "charleston",
+                                      "syncop"])
+            melody_density = float(xs.uniform(0.25, 0.8))
+            if xs.random() < 0.25:
+                drum_off |= set(range(bar, bar + section_bars))
         if bar in gap:
             continue
         root, q = prog[bar]
@@ -538,13 +581,13 @@ def render_synth_drums(notes, *, sample_rate_hz: int, n_samples: int, rng: np.ra
 
 
 def make_song(seed: int, *, duration_s: float, sample_rate_hz: int, spec: SongSpec | None = None,
-              synth_drums: bool = False) -> RenderedSong:
+              synth_drums: bool = False, extras: bool = False) -> RenderedSong:
     """Compose and render one song; ground truth restricted to where music plays.
 
     Beats before the first note (minus half a beat) and after the last note end
     are dropped, so a silent lead-in is not annotated.
     """
-    pm, spec = compose(seed, duration_s=duration_s, spec=spec)
+    pm, spec = compose(seed, duration_s=duration_s, spec=spec, extras=extras)
     if synth_drums and any(i.is_drum for i in pm.instruments):
         # Drums synthesised here (louder or softer than the rest), other parts through the soundfont.
         rng = np.random.default_rng(seed + 31337)

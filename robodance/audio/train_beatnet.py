@@ -115,8 +115,13 @@ def targets(times_s: np.ndarray, *, n_frames: int, frame_rate_hz: float) -> np.n
     return t
 
 
-def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0):
-    """Render, augment and featurise ``n_songs`` composed songs. Returns a list of (x, y, mask)."""
+def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, negative_every: int = NEGATIVE_EVERY,
+                 extras: bool = False):
+    """Render, augment and featurise ``n_songs`` composed songs. Returns a list of (x, y, mask).
+
+    Every ``negative_every``-th item is beatless; ``extras``: songs drawn with
+    :func:`robodance.audio.synth_midi.draw_extras` (rubato, looser timing).
+    """
     from robodance.audio.analysis import ANALYSIS_HOP_LENGTH, ANALYSIS_SAMPLE_RATE_HZ, log_mel_spectrogram
     from robodance.audio.beatnet import net_input
     from robodance.audio.synth_midi import make_beatless, make_song
@@ -125,11 +130,11 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0):
     fr = sr / ANALYSIS_HOP_LENGTH
     data = []
     for k in range(n_songs):
-        if k % NEGATIVE_EVERY == NEGATIVE_EVERY - 1:
+        if k % negative_every == negative_every - 1:
             s = make_beatless(seed0 + k, duration_s=seconds, sample_rate_hz=sr)
         else:
             s = make_song(seed0 + k, duration_s=seconds, sample_rate_hz=sr,
-                          synth_drums=(k % SYNTH_DRUMS_EVERY == 1))
+                          synth_drums=(k % SYNTH_DRUMS_EVERY == 1), extras=extras)
         rng = np.random.default_rng(seed0 + k + 7_000_000)
         y = augment(s.samples, rng=rng, sample_rate_hz=sr) if rng.random() < 0.8 else s.samples
         _, mel_db = log_mel_spectrogram(y)
@@ -150,6 +155,18 @@ def export(model, path: str | Path, *, meta: dict) -> None:
     """Write the torch model's weights and ``meta`` (JSON) to an .npz for :func:`robodance.audio.beatnet.load_npz`."""
     arrays = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in model.state_dict().items()}
     np.savez_compressed(str(path), meta=np.array(json.dumps(meta)), **arrays)
+
+
+def export_ensemble(paths: list[str | Path], out: str | Path, *, meta: dict) -> None:
+    """Pack several exported networks into one .npz (parameters ``m{i}/NAME``, ``meta["members"]`` = their metas)."""
+    arrays, members = {}, []
+    for i, p in enumerate(paths):
+        with np.load(str(p), allow_pickle=False) as z:
+            members.append(json.loads(str(z["meta"])))
+            for k in z.files:
+                if k != "meta":
+                    arrays[f"m{i}/{k}"] = z[k].astype(np.float32)
+    np.savez_compressed(str(out), meta=np.array(json.dumps({**meta, "members": members})), **arrays)
 
 
 def train(data, *, minutes: float, chunk_frames: int = 768, batch: int = 12, lr: float = 2e-3, seed: int = 0,
@@ -227,8 +244,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cache", type=Path, default=None, help="optional .npz cache of the rendered features")
+    ap.add_argument("--negative-every", type=int, default=NEGATIVE_EVERY,
+                    help="every N-th training item is a beatless sound")
+    ap.add_argument("--extras", action="store_true", help="songs with synth_midi.draw_extras (rubato, jitter)")
+    ap.add_argument("--pack", type=Path, nargs="+", default=None, metavar="NPZ",
+                    help="no training: pack these exported networks into one ensemble file --out")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if args.pack:
+        export_ensemble(args.pack, args.out, meta={"ensemble_of": [p.name for p in args.pack]})
+        log.info("wrote ensemble %s of %d networks", args.out, len(args.pack))
+        return 0
     import torch
 
     torch.set_num_threads(args.threads)
@@ -238,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
             n = int(z["n"])
             data = [(z[f"x{i}"], z[f"y{i}"], z[f"m{i}"]) for i in range(n)]
     else:
-        data = make_dataset(args.songs, seconds=args.seconds)
+        data = make_dataset(args.songs, seconds=args.seconds, negative_every=args.negative_every, extras=args.extras)
         if args.cache is not None:
             arrays = {"n": np.array(len(data))}
             for i, (x, y, m) in enumerate(data):
@@ -249,7 +275,9 @@ def main(argv: list[str] | None = None) -> int:
              sum(x.shape[1] for x, _, _ in data) / 43.066 / 60, time.time() - t0)
     model, info = train(data, minutes=args.minutes, init=args.init, lr=args.lr, seed=args.seed)
     meta = {"dilations": list(DILATIONS), "channels": CHANNELS, "train_songs": len(data),
-            "train_seconds_each": args.seconds, "train_seed0": TRAIN_SEED0, "minutes": args.minutes, **info}
+            "train_seconds_each": args.seconds, "train_seed0": TRAIN_SEED0, "minutes": args.minutes,
+            "negative_every": args.negative_every, "extras": bool(args.extras), "lr": args.lr, "seed": args.seed,
+            "init": str(args.init) if args.init else None, **info}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     export(model, args.out, meta=meta)
     log.info("wrote %s (%s)", args.out, meta)
