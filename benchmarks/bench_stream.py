@@ -2,10 +2,14 @@
 
 For each rate (default 100 and 250 Hz) it streams a dance of ``--seconds`` (default 180 s,
 the issue's 3-minute dance) through the whole live path (``run_live``: clamp, one sync
-write per tick, pipelined position reads, health polls, run log) to the in-process
-emulated bus at 1 Mbps in real time (wire timing modelled: 10 bits per byte, replies
-readable when their last byte has arrived), and, in the same run, a bare loop of the
-SDK's GroupSyncWrite on the same emulator at the same rate. It reports:
+write per tick, pipelined position reads, health polls, run log) to the emulated bus at
+1 Mbps in real time (wire timing modelled: 10 bits per byte, replies readable when their
+last byte has arrived), and, in the same run, a bare loop of the SDK's GroupSyncWrite on
+the same emulator at the same rate. The emulator runs by default as ``robodance emulate``
+in its own process on a pseudo-terminal, so both loops go through pyserial and the tty
+driver as on a real port and each loop's CPU is its own (a real bus's servos do not run
+in the host's thread); ``--emulator in-process`` puts it in the loop's thread instead
+(its CPU is then metered and subtracted). It reports:
 
 * achieved rate, tick-period jitter |period - nominal| (p50, p99, max), missed deadlines;
 * bus time per tick (wall time inside bus calls) and CPU time per tick, for both loops,
@@ -16,16 +20,20 @@ SDK's GroupSyncWrite on the same emulator at the same rate. It reports:
 Targets (issue #3): no missed deadline at 100 Hz, p99 jitter <= 1 ms, CPU per tick <= 1.2x
 the bare loop. Both loops wait the same way (clock.MonotonicClock.sleep_until) under the same scheduling
 (SCHED_FIFO where permitted, as run_live asks for; ``--no-realtime``: neither).
-Run: ``python benchmarks/bench_stream.py [--seconds 180] [--robot op3] [--no-realtime]``.
+Run: ``python benchmarks/bench_stream.py [--seconds 180] [--robot op3] [--no-realtime]
+[--emulator pty|in-process]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
 import os
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -91,11 +99,54 @@ def pct(a, q):
     return float(np.percentile(a, q)) if len(a) else float("nan")
 
 
-def ours(profile, seconds, rate, realtime):
+class PtyEmulator:
+    """``robodance emulate`` in a child process (SCHED_FIFO when ``realtime`` and permitted);
+    ``path`` is its pseudo-terminal, ``cpu_s`` its CPU time once it has stopped."""
+
+    def __init__(self, profile, realtime):
+        self.proc = subprocess.Popen([sys.executable, "-m", "robodance", "emulate", "--robot", profile.name],
+                                     stdout=subprocess.PIPE, text=True)
+        self.path = self.proc.stdout.readline().strip()
+        if not self.path.startswith("/dev/"):
+            raise SystemExit(f"robodance emulate did not print a port path (got {self.path!r})")
+        if realtime:
+            with contextlib.suppress(OSError, AttributeError):
+                os.sched_setscheduler(self.proc.pid, os.SCHED_FIFO, os.sched_param(60))   # above the loop (50): servos are their own hardware
+        self.cpu_s = float("nan")
+        self.emu_cpu_s = 0.0               # nothing of the emulator runs in the loop's thread
+
+    def close(self):
+        self.proc.send_signal(signal.SIGTERM)
+        _, _, ru = os.wait4(self.proc.pid, 0)
+        self.proc.returncode = 0
+        self.cpu_s = ru.ru_utime + ru.ru_stime
+
+
+@contextlib.contextmanager
+def emulator(profile, kind, realtime, clock):
+    """(port name, serial factory or None, object with emu_cpu_s) of a fresh emulated bus."""
+    if kind == "pty":
+        e = PtyEmulator(profile, realtime)
+        try:
+            yield e.path, None, e
+        finally:
+            e.close()
+    else:
+        ser = MeteredSerial(EmulatedBus.from_profile(profile, clock=clock))
+        yield "emulated", (lambda *a: ser), ser
+
+
+def ours(profile, seconds, rate, realtime, kind="pty"):
     clock = MonotonicClock()
-    emu = EmulatedBus.from_profile(profile, clock=clock)
-    ser = MeteredSerial(emu)
-    bus = open_profile_bus(profile, "emulated", serial_factory=lambda *a: ser, clock=clock,
+    with emulator(profile, kind, realtime, clock) as (port, factory, ser):
+        o = _ours(profile, seconds, rate, realtime, clock, port, factory, ser)
+    if kind == "pty":
+        o["emu_process_cpu_ms_per_tick"] = ser.cpu_s / max(1, o["result"].ticks) * 1e3
+    return o
+
+
+def _ours(profile, seconds, rate, realtime, clock, port, factory, ser):
+    bus = open_profile_bus(profile, port, serial_factory=factory, clock=clock,
                            stream_margin_ms=max(3.0, 400.0 / rate))
     audio = SongClock(clock)
     read_cpu = _meter_reads(bus)
@@ -171,11 +222,14 @@ def _meter_reads(bus):
     return acc
 
 
-def bare(profile, seconds, rate, realtime):
+def bare(profile, seconds, rate, realtime, kind="pty"):
     """The SDK's GroupSyncWrite alone: changeParam for every servo + txPacket, at ``rate``."""
     clock = MonotonicClock()
-    emu = EmulatedBus.from_profile(profile, clock=clock)
-    ser = MeteredSerial(emu)
+    with emulator(profile, kind, realtime, clock) as (port, factory, ser):
+        return _bare(profile, seconds, rate, realtime, clock, port, factory, ser)
+
+
+def _bare(profile, seconds, rate, realtime, clock, port_name, factory, ser):
     jm = JointMap.from_profile(profile)
     traj = dance(profile, seconds, rate)
     ticks = jm.to_ticks(traj.positions_rad[0])
@@ -189,9 +243,12 @@ def bare(profile, seconds, rate, realtime):
 
         ph = sdk.PacketHandler(int(profile.bus.protocol))
         addr, size = 42, 2
-    port = sdk.PortHandler("emulated")
-    port.setupPort = lambda cflag: _setup(port, ser)
-    port.openPort()
+    port = sdk.PortHandler(port_name)
+    port.baudrate = profile.bus.baud
+    if factory is not None:
+        port.setupPort = lambda cflag: _setup(port, factory(port_name, profile.bus.baud))
+    if not port.openPort():
+        raise SystemExit(f"the SDK cannot open {port_name}")
     sw = sdk.GroupSyncWrite(port, ph, addr, size)
     for i, t in zip(jm.servo_ids, ticks.tolist()):
         sw.addParam(i, list(int(t).to_bytes(size, "little", signed=True)))
@@ -215,6 +272,7 @@ def bare(profile, seconds, rate, realtime):
             sw.txPacket()
             cpu.append(time.thread_time() - c)
             deadline += period
+    port.closePort()
     jit = np.abs(np.diff(starts) - period)
     return {"achieved_hz": (len(starts) - 1) / (starts[-1] - starts[0]),
             "jitter_p50_ms": pct(jit, 50) * 1e3, "jitter_p99_ms": pct(jit, 99) * 1e3, "jitter_max_ms": float(jit.max()) * 1e3,
@@ -239,6 +297,9 @@ def main() -> int:
                          "the song clock jump and, by design, stops the dance; raise it to measure timing only)")
     ap.add_argument("--no-realtime", action="store_true",
                     help="run both loops without SCHED_FIFO (run_live's default is to ask for it)")
+    ap.add_argument("--emulator", choices=("pty", "in-process"), default="pty",
+                    help="pty (default): 'robodance emulate' in its own process on a pseudo-terminal, both loops "
+                         "through pyserial as on a real port; in-process: in the loop's thread (CPU metered)")
     a = ap.parse_args()
     rt = not a.no_realtime
     with realtime_priority(enabled=rt) as probe:
@@ -249,10 +310,11 @@ def main() -> int:
             profile.bus, max_clamp_change_rad=math.radians(a.clamp_bound_deg)))
     print(f"robot {profile.name}: {profile.n_joints} servos, {profile.bus.kind} protocol {profile.bus.protocol}, "
           f"emulated bus at {profile.bus.baud} baud, {a.seconds:g} s dance, "
-          f"clamp-change bound {math.degrees(profile.bus.max_clamp_change_rad):g} deg; {sched}")
+          f"clamp-change bound {math.degrees(profile.bus.max_clamp_change_rad):g} deg; {sched}; "
+          + ("emulator in its own process on a pty" if a.emulator == "pty" else "emulator in the loop's thread"))
     for rate in [float(r) for r in a.rates.split(",")]:
-        o = ours(profile, a.seconds, rate, rt)
-        b = bare(profile, a.seconds, rate, rt)
+        o = ours(profile, a.seconds, rate, rt, a.emulator)
+        b = bare(profile, a.seconds, rate, rt, a.emulator)
         res = o["result"]
         print(f"\n== {rate:g} Hz  (ours: {res.reason}, {res.dance_ticks} dance ticks"
               + (f": {res.message}" if res.reason != "completed" else "") + ")")
@@ -264,14 +326,18 @@ def main() -> int:
             print(f"{label:28}{o[k]:12.3f}{b[k]:16.3f}")
         print(f"{'bus time / tick (ms)':28}{o['bus_ms']:12.3f}{'':>16}  (p99 {o['bus_p99_ms']:.3f})")
         print(f"{'CPU / tick (ms)':28}{o['cpu_ms']:12.3f}{b['cpu_ms']:16.3f}  ratio {o['cpu_ms'] / b['cpu_ms']:.2f}x")
-        oh = o['cpu_ms'] - o['emu_cpu_ms_per_tick']
-        bh = b['cpu_ms'] - b['emu_cpu_ms_per_tick']
-        print(f"{'  without the emulator':28}{oh:12.3f}{bh:16.3f}  ratio {oh / bh:.2f}x")
+        if a.emulator == "in-process":
+            oh = o['cpu_ms'] - o['emu_cpu_ms_per_tick']
+            bh = b['cpu_ms'] - b['emu_cpu_ms_per_tick']
+            print(f"{'  without the emulator':28}{oh:12.3f}{bh:16.3f}  ratio {oh / bh:.2f}x")
         wr = o['cpu_ms'] - o['read_cpu_ms_per_tick']
         print(f"{'  write path only':28}{wr:12.3f}{b['cpu_ms']:16.3f}  ratio {wr / b['cpu_ms']:.2f}x"
               "  (clamp + convert + one sync write)")
         print(f"{'  read path (pos. + health)':28}{o['read_cpu_ms_per_tick']:12.3f}{'':>16}"
               "  (pipelined reads of every servo, incl. the emulator's replies)")
+        if a.emulator == "pty":
+            print(f"{'emulator process CPU/tick':28}{o['emu_process_cpu_ms_per_tick']:12.3f}{'':>16}"
+                  "  (its own process: not in the figures above)")
         print(f"{'song -> goal written (ms)':28}{o['audio_offset_ms']:12.3f}   (p99 {o['audio_offset_p99_ms']:.3f}; "
               "motion lags the song clock by this; silent song clock here: no sound device)")
     return 0

@@ -395,3 +395,30 @@ def test_ctrl_c_during_setup_never_switches_torque_on(tmp_path):
     assert rig.play(wave(p), stop_flag=_FlagAt(rig.clock, 0.0, 2)) == 130
     assert not any(s.torque for s in rig.emu.servos.values())
     assert _assert_log_whole(rig)["summary"]["reason"] == "interrupted"
+
+
+@pytest.mark.parametrize("robot", ["op3", "sts_kit"])
+def test_health_polls_wait_for_an_idle_bus_and_are_collected(robot, tmp_path):
+    """The stream loop's status reads go out only once the position replies are over (the bus
+    is half duplex), never block, and their replies are all taken."""
+    p = load_profile(robot)
+    rig = Rig(p, tmp_path=tmp_path)
+    sent = []
+    orig = rig.emu.host_write
+
+    def host_write(data):
+        sent.append((rig.clock.now_s(), rig.emu.bus_free_s, bytes(data)))
+        orig(data)
+
+    rig.emu.host_write = host_write
+    assert rig.play(wave(p, seconds=3.0)) == 0
+    s = rig.runlog()["summary"]
+    # 5 Hz over a ~4 s run (ramp + 3 s dance)
+    assert s["health_polls"] >= 15 and s["health_missed"] == 0
+    if robot == "op3":
+        status = [(t, free) for t, free, d in sent if len(d) == 14 and d[7] == 0x02 and d[8] == 144]
+    else:
+        status = [(t, free) for t, free, d in sent if len(d) == 8 and d[4] == 0x02 and d[5] == 62]
+    assert len(status) >= s["health_polls"]
+    streamed = status[-s["health_polls"]:]
+    assert all(t >= free for t, free in streamed)

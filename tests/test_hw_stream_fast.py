@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from robodance.hardware import tables
-from robodance.hardware.bus import crc16
+from robodance.hardware.bus import crc16, crc16_position_table, crc16_rows
 from robodance.hardware.clock import VirtualClock
 from robodance.hardware.dynamixel import DynamixelBus
 from robodance.hardware.emulator import EmulatedBus, EmulatedSerial, EmulatedServo, Fault
@@ -44,6 +44,71 @@ def test_crc16_matches_the_sdk():
     for n in (0, 1, 7, 40, 200):
         data = rng.integers(0, 256, n).tolist()
         assert crc16(data) == Protocol2PacketHandler().updateCRC(0, data, n)
+
+
+def test_crc16_by_position_table_matches_the_byte_loop():
+    rng = np.random.default_rng(2)
+    for m in (1, 2, 13, 112):
+        rows = rng.integers(0, 256, (9, m)).astype(np.uint8)
+        rows[0] = 0
+        rows[1] = 255
+        got = crc16_rows(rows, crc16_position_table(m))
+        assert got.tolist() == [crc16(r.tolist()) for r in rows]
+
+
+@pytest.mark.parametrize("proto,name,make", [CASES[0], CASES[2]], ids=[CASES[0][1], CASES[2][1]])
+def test_fast_position_request_sends_the_sdk_bytes(proto, name, make, monkeypatch):
+    bus, ser, emu, m = _bus(proto, name, make)
+    bus.set_stream_timeouts(True)
+    sent = {}
+    for path in ("fast", "sdk"):
+        if path == "sdk":
+            monkeypatch.setattr(bus, "_request_packet", lambda ids: None)
+            bus._request_cache.clear()
+        out = []
+        for idx in (None, [0, 2, 3], [5, 1]):
+            n0 = len(ser.tx_log)
+            bus.request_positions(idx)
+            out.append((ser.tx_log[n0:], bus.port.packet_timeout, bus.port.is_using))
+            emu.clock.advance(0.005)
+            r = bus.collect_positions()
+            assert r.missing == () and len(r.requested) == (len(bus.ids) if idx is None else len(idx))
+        sent[path] = out
+    assert sent["fast"] == sent["sdk"]
+
+
+@pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
+def test_vectorised_reply_check_agrees_with_the_per_packet_check(proto, name, make):
+    bus, ser, emu, m = _bus(proto, name, make)
+    size = bus._pos_reg.size
+    bus.set_stream_timeouts(True)
+    idx = None if bus.max_read_group() >= len(bus.ids) else [0]
+    bus.request_positions(idx)
+    emu.clock.advance(0.005)
+    raw = bytes(bus.port.readPort(1000))
+    bus.port.is_using = False
+    L = bus._pos_reply_len
+    rows = np.frombuffer(raw, dtype=np.uint8).reshape(-1, L).copy()
+    rng = np.random.default_rng(3)
+    variants = [rows]
+    for _ in range(30):                     # one byte flipped somewhere in one packet
+        v = rows.copy()
+        v[rng.integers(len(v)), rng.integers(L)] ^= np.uint8(1 << rng.integers(8))
+        variants.append(v)
+    for v in variants:
+        want = [bus._reply_ok(r.tobytes(), size) for r in v]
+        assert bus._replies_ok(v, size).tolist() == want
+    assert all(bus._replies_ok(rows, size))
+
+
+@pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
+def test_vectorised_position_decoding_matches_the_model(proto, name, make):
+    bus, ser, emu, m = _bus(proto, name, make)
+    size = bus._pos_reg.size
+    lo, hi = {"int32": (-(1 << 31), (1 << 31) - 1), "sm15": (-0x7FFF, 0x7FFF), "uint16": (0, 0xFFFF)}[m.position_encoding]
+    vals = [lo, hi, 0, 1, -1 if lo < 0 else 2, 2048, 4095]
+    params = np.array([m.encode_position(v) for v in vals], dtype=np.uint8).reshape(-1, size)
+    assert bus._decode_rows(params).tolist() == [float(v) for v in vals]
 
 
 @pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
@@ -138,3 +203,33 @@ def test_a_partial_reply_is_completed_by_the_sdk_parser():
     r = bus.collect_positions()
     assert r.missing == ()
     assert np.all(np.isfinite(r.servo_rad))
+
+
+@pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
+def test_split_status_read_matches_the_blocking_read_and_never_waits(proto, name, make):
+    bus, ser, emu, m = _bus(proto, name, make)
+    bus.set_stream_timeouts(True)
+    emu.servo(4).mem[m.reg("present_temperature").addr] = 47
+    want = bus.read_status(4)
+    assert want.temperature_c == 47.0
+    # a position request, then (once its replies are over) a status request: both collected
+    idx = None if bus.max_read_group() >= len(bus.ids) else [0]
+    bus.request_positions(idx)
+    emu.clock.advance(0.004)
+    bus.request_status(4)
+    emu.clock.advance(0.002)
+    r = bus.collect_positions()
+    assert r.missing == ()
+    st = bus.collect_status()
+    assert st == want
+    # nothing has arrived: None at once (one empty read: one emulated poll step, no busy wait)
+    bus.request_status(5)
+    t = emu.clock.now_s()
+    assert bus.collect_status() is None
+    assert emu.clock.now_s() - t <= ser.poll_step_s + 1e-12
+    # a corrupt reply: None
+    emu.faults.append(Fault("corrupt", servo_id=6, count=1))
+    bus.request_status(6)
+    emu.clock.advance(0.002)
+    assert bus.collect_status() is None
+    assert bus.collect_status() is None            # nothing pending

@@ -133,3 +133,25 @@ def test_out_of_range_goal_is_clamped_and_reported():
     assert r.command_rad[0] <= LIM.max_rad[0]
     assert r.max_change_rad > 8.0
     assert r.changes[0].joint == "head_pan"
+
+
+@settings(max_examples=300, deadline=None)
+@given(prev=st.lists(st.floats(-1.0, 1.0), min_size=N, max_size=N),
+       vel=st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N),
+       step=st.lists(st.floats(-0.05, 0.05), min_size=N, max_size=N), dt=dt_st)
+def test_fast_path_decides_as_the_full_path(prev, vel, step, dt):
+    """Goals near the previous command (mostly feasible): the fast path gives exactly what the
+    full path gives with the fast path switched off."""
+    import robodance.robot.safety as safety
+
+    prev = _inside(np.array(prev))
+    vel = np.array(vel)
+    goal = prev + np.array(step)
+    fast = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
+    with pytest.MonkeyPatch.context() as m:
+        never = lambda limits, dt_s: (1.0 / dt_s, -1.0, -1.0, 1.0, 0.5 * dt_s)   # noqa: E731
+        m.setattr(safety, "_tick_constants", never)
+        full = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
+    assert np.array_equal(fast.command_rad, full.command_rad)
+    assert np.allclose(fast.velocity_rad_s, full.velocity_rad_s, rtol=0, atol=1e-9)
+    assert fast.changes == full.changes and fast.max_change_rad == full.max_change_rad

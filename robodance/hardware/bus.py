@@ -62,6 +62,36 @@ def crc16(data, end: int | None = None) -> int:
     return crc
 
 
+def crc16_position_table(n_bytes: int) -> np.ndarray:
+    """(n_bytes, 256) uint16: entry [i, b] is the CRC of an ``n_bytes`` message that is all
+    zeros but byte ``b`` at position ``i``.
+
+    The Protocol 2.0 CRC starts from 0 and is linear over GF(2) (crc(x ^ y) = crc(x) ^ crc(y)
+    for messages of one length), so the CRC of any ``n_bytes`` message is the XOR of one
+    entry per byte: two numpy operations for a whole packet, or for many packets at once,
+    instead of a Python loop over every byte (the stream loop checks 20 replies per tick).
+    """
+    tab = np.array(_CRC16, dtype=np.uint32)
+    out = np.zeros((n_bytes, 256), dtype=np.uint16)
+    v = tab.copy()                           # CRC after byte b, then k zero bytes (k = 0 here)
+    for i in range(n_bytes - 1, -1, -1):
+        out[i] = v
+        v = ((v << 8) & 0xFFFF) ^ tab[v >> 8]
+    return out
+
+
+def crc16_rows(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """(k,) CRCs of the k messages in ``rows`` ((k, m) uint8) with ``table`` = crc16_position_table(m)."""
+    return np.bitwise_xor.reduce(table[_arange(rows.shape[1]), rows], axis=1)
+
+
+_ARANGE = np.arange(512)
+
+
+def _arange(n: int) -> np.ndarray:
+    return _ARANGE[:n] if n <= len(_ARANGE) else np.arange(n)
+
+
 class PortLostError(HardwareError):
     """The serial port failed or disappeared."""
 
@@ -138,6 +168,18 @@ class SdkBus:
             if m.reg("goal_position") != self._goal_reg or m.reg("present_position") != self._pos_reg:
                 raise HardwareError("servos on one bus must share the goal/present position registers")
         self.tx_bytes = 0
+        self._pos_decode = None              # (numpy dtype, sign-magnitude?) of a position (_decode_rows)
+        if models and len({(m.byteorder, m.position_encoding) for m in models}) == 1:
+            m = models[0]
+            end = "<" if m.byteorder == "little" else ">"
+            kind = {"int32": "i4", "sm15": "u2", "uint16": "u2"}[m.position_encoding]
+            if np.dtype(kind).itemsize == self._pos_reg.size:
+                self._pos_decode = (end + kind, m.position_encoding == "sm15")
+        self._id_index = np.full(256, -1, dtype=np.int64)
+        self._id_index[list(self.ids)] = np.arange(len(self.ids))
+        self._request_cache: dict[tuple[int, ...], tuple[tuple[bytes, int] | None, np.ndarray]] = {}
+        self._pending_mask = np.zeros(256, dtype=bool)    # ids of the last request
+        self._status_pending: tuple[int, int] | None = None     # (id, length) of a split status read
 
     # ---- protocol hooks ------------------------------------------------------
     def _sdk(self):
@@ -174,6 +216,16 @@ class SdkBus:
         """``pkt`` (one reply of exactly the expected length) is a clean status packet of a
         ``size``-byte read: header, length, instruction, checksum. False: let the SDK parse it."""
         return False
+
+    def _replies_ok(self, rows: np.ndarray, size: int) -> np.ndarray:
+        """(k,) bool: :meth:`_reply_ok` of each row of ``rows`` ((k, L) uint8), vectorised
+        by the protocols that stream (this default checks row by row)."""
+        return np.array([self._reply_ok(r.tobytes(), size) for r in rows], dtype=bool)
+
+    def _request_packet(self, ids: tuple[int, ...]) -> tuple[bytes, int] | None:
+        """(the position request for ``ids`` exactly as the SDK sends it, the reply length its
+        packet timeout is set for); None: let the SDK send it (no sync read, or stuffing)."""
+        return None
 
     # ---- lifecycle -----------------------------------------------------------
     def open(self) -> None:
@@ -227,6 +279,7 @@ class SdkBus:
         if self.port is not None:
             self.port.recover()
         self._pending = ()
+        self._status_pending = None
 
     def _lost(self, e: Exception) -> PortLostError:
         return PortLostError(f"the port {self.port_name} failed or disappeared ({e}); check the USB cable and the power")
@@ -357,6 +410,31 @@ class SdkBus:
         """Send a read request for the present position of servos ``indices`` (default all);
         the replies are collected by :meth:`collect_positions`."""
         ids = self.ids if indices is None else tuple(self.ids[k] for k in indices)
+        port = self.port
+        cached = self._request_cache.get(ids)
+        if cached is None:
+            mask = np.zeros(256, dtype=bool)
+            mask[list(ids)] = True
+            cached = self._request_cache[ids] = (self._request_packet(ids), mask)
+        fast, self._pending_mask = cached
+        if fast is not None and not port.is_using:
+            # fast path: what the SDK's txPacket + setPacketTimeout do, with the packet built
+            # once per id set (tests/test_hw_stream_fast.py compares it with the SDK's bytes)
+            pkt, reply_bytes = fast
+            port.is_using = True
+            try:
+                port.clearPort()
+                sent = port.writePort(pkt)
+            except PORT_ERRORS as e:
+                self.recover()
+                raise self._lost(e) from None
+            if sent != len(pkt):
+                self.recover()
+                raise PortLostError(f"the position request failed on {self.port_name} "
+                                    f"({sent} of {len(pkt)} bytes sent); check the port")
+            port.setPacketTimeout(reply_bytes)
+            self._pending = ids
+            return
         comm = self._call(self._request, ids, self._pos_reg)
         if not self._ok(comm):
             self.recover()
@@ -375,25 +453,38 @@ class SdkBus:
         timeout = self._sdk().COMM_RX_TIMEOUT
         L = self._pos_reply_len
         if want and L:
-            # fast path: take every reply that has arrived in one read and accept the ones that
-            # are exactly as expected; the first unusual byte (a stuffed, corrupt, foreign or
-            # partial packet) goes back to the port and the SDK's parser takes over from there
+            # fast path: take every reply that has arrived in one read and accept, all at once,
+            # the leading ones that are exactly as expected; the first unusual packet (stuffed,
+            # corrupt, foreign, repeated or partial) and all after it go back to the port, and
+            # the SDK's parser takes over from there
             buf = self._call(self.port.readPort, L * len(want))
-            off, nb, ok = 0, len(buf), self._reply_ok
-            while off + L <= nb:
-                pkt = buf[off:off + L]
-                sid = pkt[self._ID_IDX]
-                if sid not in want or sid in got or not ok(pkt, size):
-                    break
-                k = self.index[sid]
-                ticks[k] = self.servos[k][1].decode_position(pkt[self._PARAM_IDX:self._PARAM_IDX + size])
-                got.add(sid)
-                err = pkt[self._ERR_IDX]
-                if err and self.hardware_flags(sid, err):
-                    hw[sid] = err
-                off += L
-            if off < nb:
-                self.port.unread(buf[off:])
+            k = len(buf) // L
+            stop = 0
+            if k:
+                rows = np.frombuffer(bytes(buf[:k * L]), dtype=np.uint8).reshape(k, L)
+                sids = rows[:, self._ID_IDX]
+                ok = self._replies_ok(rows, size)
+                ok &= self._pending_mask[sids]
+                stop = int(np.argmin(ok)) if not ok.all() else k
+                if stop and len(set(sids[:stop].tolist())) != stop:    # a repeated id: one by one
+                    seen: set[int] = set()
+                    for r, sid in enumerate(sids[:stop].tolist()):
+                        if sid in seen:
+                            stop = r
+                            break
+                        seen.add(sid)
+                if stop:
+                    acc = rows[:stop]
+                    kk = self._id_index[sids[:stop]]
+                    ticks[kk] = self._decode_rows(acc[:, self._PARAM_IDX:self._PARAM_IDX + size])
+                    got.update(sids[:stop].tolist())
+                    errs = acc[:, self._ERR_IDX]
+                    if errs.any():
+                        for sid, err in zip(sids[:stop].tolist(), errs.tolist()):
+                            if err and self.hardware_flags(sid, err):
+                                hw[sid] = err
+            if stop * L < len(buf):
+                self.port.unread(buf[stop * L:])
         for _ in range(2 * len(want) + 2):
             if not want - got:
                 break
@@ -420,6 +511,16 @@ class SdkBus:
         missing = tuple(i for i in requested if i not in got)
         return PositionReadout(self.ticks_to_rad(ticks), requested, missing, hw)
 
+    def _decode_rows(self, params: np.ndarray) -> np.ndarray:
+        """(k,) float64 ticks of the position parameters ``params`` ((k, size) uint8)."""
+        if self._pos_decode is None:
+            return np.array([self.servos[0][1].decode_position(r.tobytes()) for r in params], dtype=np.float64)
+        dtype, sm15 = self._pos_decode
+        v = np.ascontiguousarray(params).view(dtype)[:, 0]
+        if sm15:
+            v = np.where(v & 0x8000, -(v & 0x7FFF).astype(np.int64), v)
+        return v.astype(np.float64)
+
     # ---- torque, status -------------------------------------------------------------------
     def set_torque(self, on: bool, ids: Iterable[int] | None = None) -> list[int]:
         """Torque on/off with acknowledged writes; returns the ids that did not answer."""
@@ -431,8 +532,57 @@ class SdkBus:
                 failed.append(i)
         return failed
 
-    def read_status(self, servo_id: int, *, retries: int | None = None) -> HardwareStatus:
+    def _status_block(self, servo_id: int) -> tuple[int, int]:
+        """(address, length) of the register block a status read takes (voltage, temperature, ...)."""
         raise NotImplementedError
+
+    def _status_from_block(self, servo_id: int, data: bytes, err: int, *, retries: int | None = None) -> HardwareStatus:
+        """The status in ``data`` (the block of :meth:`_status_block`) and the reply's error byte."""
+        raise NotImplementedError
+
+    def _read_packet(self, servo_id: int, addr: int, size: int) -> bytes:
+        """A read instruction exactly as the SDK's ``readTx`` sends it."""
+        raise NotImplementedError
+
+    def read_status(self, servo_id: int, *, retries: int | None = None) -> HardwareStatus:
+        """Blocking status read (voltage, temperature, hardware error flags). Raises ServoSilentError."""
+        addr, size = self._status_block(servo_id)
+        data, err = self.read_bytes(servo_id, addr, size, retries=retries)
+        if data is None:
+            raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
+        return self._status_from_block(servo_id, data, err, retries=retries)
+
+    # ---- split status read: the stream loop's health poll, which must never wait ---------------
+    def request_status(self, servo_id: int) -> None:
+        """Send a status read of ``servo_id`` without waiting; :meth:`collect_status` takes the
+        reply later. Send it only when the bus is idle (the position replies are over): the
+        bus is half duplex. The RX buffer is not cleared (replies may be waiting in it)."""
+        addr, size = self._status_block(servo_id)
+        if self._PARAM_IDX + size + self._TRAILER == self._pos_reply_len:
+            size += 1                        # never the length of a position reply (see collect_positions)
+        pkt = self._read_packet(servo_id, addr, size)
+        try:
+            sent = self.port.writePort(pkt)
+        except PORT_ERRORS as e:
+            self.recover()
+            raise self._lost(e) from None
+        if sent != len(pkt):
+            raise PortLostError(f"a status request failed on {self.port_name} ({sent} of {len(pkt)} bytes sent)")
+        self._status_pending = (servo_id, size)
+
+    def collect_status(self) -> HardwareStatus | None:
+        """The status reply to the last :meth:`request_status` when it has arrived clean; None when
+        it has not (late, lost or corrupt: the position replies are what detects a silent servo).
+        Never waits. Call it after :meth:`collect_positions` (the reply comes after theirs)."""
+        if self._status_pending is None:
+            return None
+        sid, size = self._status_pending
+        self._status_pending = None
+        n = self._PARAM_IDX + size + self._TRAILER
+        buf = bytes(self._call(self.port.readPort, n))
+        if len(buf) != n or buf[self._ID_IDX] != sid or not self._reply_ok(buf, size):
+            return None
+        return self._status_from_block(sid, buf[self._PARAM_IDX:self._PARAM_IDX + size], buf[self._ERR_IDX])
 
     # ---- timing estimates (bytes on the wire, 10 bits per byte) ------------------------------
     def byte_time_s(self, n_bytes: int) -> float:

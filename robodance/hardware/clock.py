@@ -17,8 +17,14 @@ class MonotonicClock:
     def now_s(self) -> float:
         return time.monotonic()
 
-    def sleep_until(self, t_s: float) -> None:
-        """Sleep until ``now_s() >= t_s``: coarse sleep, then a short spin for the last 0.6 ms."""
+    def sleep_until(self, t_s: float, *, precise: bool = True) -> None:
+        """Sleep until ``now_s() >= t_s``: coarse sleep, then (``precise``) a short spin for the
+        last 0.6 ms; ``precise=False`` only sleeps (may wake a little late, costs no CPU)."""
+        if not precise:
+            left = t_s - time.monotonic()
+            if left > 0:
+                time.sleep(left)
+            return
         while True:
             left = t_s - time.monotonic()
             if left <= 0:
@@ -46,7 +52,7 @@ class VirtualClock:
         if dt_s > 0:
             self._t += dt_s
 
-    def sleep_until(self, t_s: float) -> None:
+    def sleep_until(self, t_s: float, *, precise: bool = True) -> None:
         if t_s > self._t:
             self._t = t_s
 

@@ -13,7 +13,8 @@ from typing import Sequence
 import numpy as np
 
 from robodance.hardware import sdk_fixes, tables
-from robodance.hardware.bus import HardwareStatus, SdkBus, ServoInfo, crc16
+from robodance.hardware.bus import (HardwareStatus, SdkBus, ServoInfo, ServoSilentError, crc16, crc16_position_table,
+                                    crc16_rows)
 
 
 class DynamixelBus(SdkBus):
@@ -31,6 +32,8 @@ class DynamixelBus(SdkBus):
         self._bulk = None
         self._rr = 0
         self._sw_head = None
+        self._crc_tabs: dict[int, np.ndarray] = {}
+        self._reply_head: dict[int, tuple] = {}
 
     def _sdk(self):
         import dynamixel_sdk
@@ -93,12 +96,45 @@ class DynamixelBus(SdkBus):
             body = self._sw_head + params
             if body.find(b"\xff\xff\xfd", 4) >= 0:
                 return None
-            c = crc16(body)
+            c = self._crc(body)
             return body + bytes((c & 0xFF, c >> 8))
         if self._sw_head is None:
             self._sw_head = bytes([0xFF, 0xFF, 0xFE, len(params) + 4, 0x83, a, size])
         body = self._sw_head + params
         return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))      # sum from the ID on (minus FF FF)
+
+    def _crc(self, body: bytes) -> int:
+        """crc16(body) by the position table of its length (the goal write: one per tick)."""
+        tab = self._crc_tabs.get(len(body))
+        if tab is None:
+            tab = self._crc_tabs[len(body)] = crc16_position_table(len(body))
+        return int(crc16_rows(np.frombuffer(body, dtype=np.uint8)[None, :], tab)[0])
+
+    def _request_packet(self, ids):
+        """P2: the SDK's syncReadTx bytes (FF FF FD 00 FE LEN 82 addr size ids CRC); P1: None."""
+        if self.protocol != tables.DXL2 or not ids:
+            return None
+        a, size, n = self._pos_reg.addr, self._pos_reg.size, len(ids)
+        body = bytes([0xFF, 0xFF, 0xFD, 0x00, 0xFE, (n + 7) & 0xFF, (n + 7) >> 8, 0x82,
+                      a & 0xFF, a >> 8, size & 0xFF, size >> 8, *ids])
+        if body.find(b"\xff\xff\xfd", 4) >= 0:
+            return None                          # needs stuffing: the SDK path (with the fix) sends it
+        c = crc16(body)
+        return body + bytes((c & 0xFF, c >> 8)), (11 + size) * n
+
+    def _replies_ok(self, rows: np.ndarray, size: int) -> np.ndarray:
+        L = rows.shape[1]
+        if self.protocol == tables.DXL2:
+            head = self._reply_head.get(size)
+            if head is None:
+                head = self._reply_head[size] = (np.array([0, 1, 2, 3, 5, 6, 7]),
+                                                  np.array([0xFF, 0xFF, 0xFD, 0, (size + 4) & 0xFF, (size + 4) >> 8, 0x55],
+                                                           dtype=np.uint8), crc16_position_table(L - 2))
+            cols, want, tab = head
+            crc = rows[:, L - 2].astype(np.uint16) | (rows[:, L - 1].astype(np.uint16) << 8)
+            return (rows[:, cols] == want).all(axis=1) & (crc16_rows(rows[:, :L - 2], tab) == crc)
+        chk = (~rows[:, 2:L - 1].sum(axis=1, dtype=np.int64)) & 0xFF
+        return ((rows[:, 0] == 0xFF) & (rows[:, 1] == 0xFF) & (rows[:, 3] == size + 2) & (chk == rows[:, L - 1]))
 
     def _reply_ok(self, pkt: bytes, size: int) -> bool:
         if self.protocol == tables.DXL2:
@@ -138,28 +174,34 @@ class DynamixelBus(SdkBus):
         self._call(self.ph.write1ByteTxOnly, self.port, 0xFE, addr, 0)
 
     # ---- status
-    def read_status(self, servo_id: int, *, retries: int | None = None) -> HardwareStatus:
+    def _status_block(self, servo_id: int) -> tuple[int, int]:
+        if self.protocol == tables.DXL2:
+            return 144, 3                                    # voltage (2), temperature (1)
+        return self.model_of(servo_id).reg("present_voltage").addr, 2
+
+    def _status_from_block(self, servo_id: int, data: bytes, err: int, *, retries: int | None = None) -> HardwareStatus:
         m = self.model_of(servo_id)
         if self.protocol == tables.DXL2:
-            data, err = self.read_bytes(servo_id, 144, 3, retries=retries)   # voltage (2), temperature (1)
-            hw = b"\x00"
-            if data is not None and err & tables.DXL2_ALERT:               # Hardware Error Status only on alert
+            bits = 0
+            if err & tables.DXL2_ALERT:                      # Hardware Error Status only on alert
                 hw, _ = self.read_bytes(servo_id, m.reg("hardware_error_status").addr, 1, retries=retries)
-            if data is None or hw is None:
-                from robodance.hardware.bus import ServoSilentError
-
-                raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
-            bits = hw[0]
+                if hw is None:
+                    raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
+                bits = hw[0]
             return HardwareStatus(servo_id, bits, tables.error_names(bits, tables.DXL2_HW_ERROR_BITS),
                                   (data[0] | data[1] << 8) * m.voltage_unit_v, float(data[2]))
-        data, err = self.read_bytes(servo_id, m.reg("present_voltage").addr, 2, retries=retries)
-        if data is None:
-            from robodance.hardware.bus import ServoSilentError
-
-            raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
         bits = err & tables.DXL1_HARDWARE_MASK
         return HardwareStatus(servo_id, bits, tables.error_names(bits, tables.DXL1_ERROR_BITS),
                               data[0] * m.voltage_unit_v, float(data[1]))
+
+    def _read_packet(self, servo_id: int, addr: int, size: int) -> bytes:
+        """The SDK's readTx bytes: P2 FF FF FD 00 ID 07 00 02 addr size CRC; P1 FF FF ID 04 02 addr size checksum."""
+        if self.protocol == tables.DXL2:
+            body = bytes([0xFF, 0xFF, 0xFD, 0x00, servo_id, 7, 0, 0x02, addr & 0xFF, addr >> 8, size & 0xFF, size >> 8])
+            c = crc16(body)
+            return body + bytes((c & 0xFF, c >> 8))
+        body = bytes([0xFF, 0xFF, servo_id, 4, 0x02, addr, size])
+        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))
 
     def reboot(self, servo_id: int) -> bool:
         if self.protocol != tables.DXL2:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from robodance.hardware import tables
-from robodance.hardware.bus import HardwareStatus, SdkBus, ServoInfo, ServoSilentError
+from robodance.hardware.bus import HardwareStatus, SdkBus, ServoInfo
 
 
 class FeetechBus(SdkBus):
@@ -68,6 +68,20 @@ class FeetechBus(SdkBus):
         body = self._sw_head + params
         return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))
 
+    def _request_packet(self, ids):
+        """STS: the SDK's syncReadTx bytes (FF FF FE LEN 82 addr size ids checksum); SCS and a
+        single servo (the SDK's readTx): None."""
+        if self.protocol != tables.STS or len(ids) < 2:
+            return None
+        a, size, n = self._pos_reg.addr, self._pos_reg.size, len(ids)
+        body = bytes([0xFF, 0xFF, 0xFE, n + 4, 0x82, a, size, *ids])
+        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,)), (6 + size) * n
+
+    def _replies_ok(self, rows: np.ndarray, size: int) -> np.ndarray:
+        L = rows.shape[1]
+        chk = (~rows[:, 2:L - 1].sum(axis=1, dtype=np.int64)) & 0xFF
+        return (rows[:, 0] == 0xFF) & (rows[:, 1] == 0xFF) & (rows[:, 3] == size + 2) & (chk == rows[:, L - 1])
+
     def _reply_ok(self, pkt: bytes, size: int) -> bool:
         return (pkt[0] == 0xFF and pkt[1] == 0xFF and pkt[3] == size + 2
                 and (~sum(pkt[2:-1])) & 0xFF == pkt[-1])
@@ -93,18 +107,23 @@ class FeetechBus(SdkBus):
         if m.has("lock"):
             self.write(servo_id, "lock", 0 if unlock else 1)
 
-    def read_status(self, servo_id: int, *, retries: int | None = None) -> HardwareStatus:
+    def _status_block(self, servo_id: int) -> tuple[int, int]:
+        # one block: voltage (62), temperature (63) and, on STS, Status (65)
         m = self.model_of(servo_id)
-        # one block read: voltage (62), temperature (63) and, on STS, Status (65)
-        n = 4 if m.has("status") else 2
-        data, err = self.read_bytes(servo_id, m.reg("present_voltage").addr, n, retries=retries)
-        if data is None:
-            raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
+        return m.reg("present_voltage").addr, (4 if m.has("status") else 2)
+
+    def _status_from_block(self, servo_id: int, data: bytes, err: int, *, retries: int | None = None) -> HardwareStatus:
+        m = self.model_of(servo_id)
         bits = err & tables.FEETECH_HARDWARE_MASK
-        if n == 4:
+        if m.has("status") and len(data) >= 4:
             bits |= data[3] & tables.FEETECH_HARDWARE_MASK
         return HardwareStatus(servo_id, bits, tables.error_names(bits, tables.FEETECH_ERROR_BITS),
                               data[0] * m.voltage_unit_v, float(data[1]))
+
+    def _read_packet(self, servo_id: int, addr: int, size: int) -> bytes:
+        """The SDK's readTx bytes: FF FF ID 04 02 addr size checksum."""
+        body = bytes([0xFF, 0xFF, servo_id, 4, 0x02, addr, size])
+        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))
 
     def write_bytes_per_tick(self) -> int:
         return 8 + len(self.ids) * (1 + self._goal_reg.size)

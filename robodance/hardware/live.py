@@ -58,6 +58,8 @@ PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
 # does not follow (jammed, overloaded, browned out, or its bus watchdog tripped).
 TRACKING_ERROR_RAD = math.radians(20.0)
 TRACKING_TICKS = 3
+# Slack around a status read on the wire (the USB adapter's frame scheduling, servo jitter).
+STATUS_MARGIN_S = 0.0005
 
 
 # ---------------------------------------------------------------------------
@@ -327,6 +329,9 @@ class LiveResult:
     t0_clock_s: float = 0.0                  # clock time of run time 0 (the times above are relative to it)
     warnings: tuple[str, ...] = ()
     period_jitter_s: dict = field(default_factory=dict)
+    health_polls: int = 0                    # status reads sent while streaming (voltage, temperature, errors)
+    health_missed: int = 0                   # of those, replies that were late, lost or corrupt
+    realtime: str = ""                       # the streaming loop's scheduling (SCHED_FIFO, or why not)
 
 
 class _Stop(Exception):
@@ -391,6 +396,16 @@ class LiveRun:
         self.pending = False
         self.health_every = max(1, int(round(self.rate_hz / health_hz)))
         self._health_rr = 0
+        self.health_due = False
+        self.status_pending = False
+        self.status_missed = 0
+        self.status_sent = 0
+        # wire time from the start of the goal write to the end of the position replies, and of
+        # one status read (request + reply of the largest status block)
+        self._replies_s = bus.byte_time_s(bus.write_bytes_per_tick() + bus.request_overhead_bytes()
+                                          + self.group * (bus.read_bytes_per_servo() + bus.request_bytes_per_servo())
+                                          ) + self.group * getattr(bus, "reply_delay_s", 0.0)
+        self._status_s = bus.byte_time_s(2 * (bus.read_bytes_per_servo() + 4)) + getattr(bus, "reply_delay_s", 0.0)
         self.dance_ticks = 0
         self.detect_t = None
         self.stop_t = None
@@ -478,19 +493,38 @@ class LiveRun:
                         "let it cool down / check the supply and the load, then power-cycle or reboot it",
                         EXIT_HARDWARE)
 
-    def _health(self) -> None:
-        if self.tick_index % self.health_every:
+    def _health_request(self, t_write_s: float) -> None:
+        """On a health tick, once the position replies are over on the wire (the bus is half
+        duplex), send one servo's status read without waiting; the next tick collects it. The
+        loop sleeps (no spin) until then: it would sleep to the next deadline anyway."""
+        if not self.health_due:
             return
         ids = [i for i in self.bus.ids if i not in self.silent]
         if not ids:
             return
+        t_send = t_write_s + self._replies_s + STATUS_MARGIN_S
+        if t_send + self._status_s + STATUS_MARGIN_S > self.next_deadline:
+            return                               # no room this tick: try the next one
         sid = ids[self._health_rr % len(ids)]
         self._health_rr += 1
-        try:
-            st = self.bus.read_status(sid, retries=0)
-        except ServoSilentError:
-            return                               # a persistent silence is caught by the position replies
+        self.clock.sleep_until(t_send, precise=False)
+        self.bus.request_status(sid)
+        self.health_due = False
+        self.status_pending = True
+        self.status_sent += 1
+
+    def _health_collect(self) -> None:
+        """Take the status reply of the last health request (never waits; a late or lost one is
+        only counted: the position replies detect a silent servo)."""
+        if not self.status_pending:
+            return
+        self.status_pending = False
+        st = self.bus.collect_status()
+        if st is None:
+            self.status_missed += 1
+            return
         if st.error_bits:
+            sid = st.servo_id
             self.detect_t = self.now()
             raise _Stop("hardware_error", f"servo {sid} ({self.names[sid]}) reports {', '.join(st.errors)} "
                         f"({st.voltage_v:.1f} V, {st.temperature_c:.0f} C); check the supply and the load, "
@@ -528,7 +562,9 @@ class LiveRun:
                         EXIT_SIGINT if sig == 2 else EXIT_SIGTERM)
         if read:
             self._check_readout()
-            self._health()
+            self._health_collect()
+            if self.tick_index % self.health_every == 0:
+                self.health_due = True
         bus_s = time.perf_counter() - b0
         if goal_fn is not None:
             song_s, goal_rad = goal_fn()
@@ -543,10 +579,13 @@ class LiveRun:
                         f"{math.degrees(self.profile.bus.max_clamp_change_rad):.1f} deg; the trajectory is not within "
                         "the robot's limits (run 'robodance check' on the song)", EXIT_SAFETY)
         b1 = time.perf_counter()
+        t_write = self.clock.now_s()
         self.bus.write_goals_rad(self.jmap.joint_to_servo_rad(sc.command_rad))
         if read:
             self._request()
         bus_s += time.perf_counter() - b1
+        if read:
+            self._health_request(t_write)
         self.prev, self.prev_v = sc.command_rad, sc.velocity_rad_s
         if phase == PHASE_STOP and self.stop_t is None:
             self.stop_t = self.now()
@@ -750,12 +789,17 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
             + (f" (reading {run.group} of {run.n} servos per tick)" if run.group < run.n else "")
             + "; Ctrl-C stops the dance safely")
         reason, message, code = "completed", "dance completed", EXIT_OK
+        sched = ""
         want_rt = realtime and not getattr(clock, "virtual", False) and (os.cpu_count() or 1) >= 2
         rt = realtime_priority(enabled=want_rt)
         try:
             with rt, _collector_paused():                 # the streaming loop only, not the setup
+                sched = "SCHED_FIFO" if rt.active else (rt.reason if want_rt else "normal (not asked for)")
                 if want_rt:
-                    log.info("real-time scheduling: %s", "SCHED_FIFO" if rt.active else rt.reason)
+                    log.info("real-time scheduling: %s", sched)
+                    if not rt.active:
+                        say(f"note: streaming without real-time priority ({rt.reason}); on a busy machine ticks "
+                            "may jitter. Run as a user with an rtprio limit (see the README) for steadier timing")
                 run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
                 run.dance(trajectory)
         except _Stop as s:
@@ -798,7 +842,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
         result = LiveResult(exit_code=code, reason=reason, message=message, ticks=run.tick_index,
                             dance_ticks=run.dance_ticks, missed_deadlines=run.missed, stop_t_s=run.stop_t,
                             detect_t_s=run.detect_t, torque=torque, t0_clock_s=run.t_run0,
-                            warnings=tuple(warnings), period_jitter_s=jit)
+                            warnings=tuple(warnings), period_jitter_s=jit, health_polls=run.status_sent,
+                            health_missed=run.status_missed, realtime=sched)
         return result
     finally:
         try:
@@ -811,7 +856,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                                       "dance_ticks": result.dance_ticks, "missed_deadlines": result.missed_deadlines,
                                       "stop_t_s": result.stop_t_s, "detect_t_s": result.detect_t_s,
                                       "torque": result.torque, "period_jitter_s": result.period_jitter_s,
-                                      "t0_clock_s": result.t0_clock_s}
+                                      "t0_clock_s": result.t0_clock_s, "health_polls": result.health_polls,
+                                      "health_missed": result.health_missed, "realtime": result.realtime}
                 else:
                     runlog.summary = {"exit_code": EXIT_HARDWARE, "reason": "setup_failed",
                                       "message": "the run ended before or while starting (see the error)"}

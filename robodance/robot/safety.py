@@ -89,6 +89,22 @@ def _edge_brake(at: np.ndarray, v: np.ndarray, limits: JointLimits, amax: np.nda
     return _brake_speed(to_edge, amax, dt_s)
 
 
+_TICK_CONSTANTS: dict = {}
+
+
+def _tick_constants(limits: JointLimits, dt_s: float) -> tuple:
+    """(1/dt, vmax + tol, amax dt + tol, 1/(2 amax), dt/2) for the fast path, cached per limits and dt."""
+    key = (limits, dt_s)
+    c = _TICK_CONSTANTS.get(key)
+    if c is None:
+        if len(_TICK_CONSTANTS) > 64:
+            _TICK_CONSTANTS.clear()
+        a = limits.max_acceleration_rad_s2
+        c = _TICK_CONSTANTS[key] = (1.0 / dt_s, limits.max_velocity_rad_s + 1e-9, a * dt_s + 1e-9,
+                                    0.5 / a, 0.5 * dt_s)
+    return c
+
+
 def safe_command(
     goal_rad: np.ndarray,
     *,
@@ -119,19 +135,22 @@ def safe_command(
     n = len(limits.joint_names)
     if goal.shape != (n,) or prev.shape != (n,) or prev_v.shape != (n,):
         raise ValueError(f"expected ({n},) arrays, got goal {goal.shape}, previous {prev.shape}, velocity {prev_v.shape}")
-    if not (np.all(np.isfinite(prev)) and np.all(np.isfinite(prev_v))):
+    if not np.isfinite(prev.sum() + prev_v.sum()):          # any NaN or inf makes the sum non-finite
         raise ValueError("previous command or velocity is not finite")
 
-    # fast path (the common streaming case): every goal finite, in range and reachable
-    # within the speed and acceleration limits passes unchanged
-    v_fast = (goal - prev) / dt_s
-    amax = limits.max_acceleration_rad_s2
-    if (np.all(np.isfinite(goal)) and np.all(goal >= limits.min_rad) and np.all(goal <= limits.max_rad)
-            and np.all(np.abs(v_fast) <= limits.max_velocity_rad_s + 1e-9)
-            and np.all(np.abs(v_fast - prev_v) <= amax * dt_s + 1e-9)
-            and np.all(np.abs(v_fast) <= _edge_brake(goal, v_fast, limits, amax, dt_s) + 1e-9)):
+    # fast path (the common streaming case, once per control tick): every goal in range and
+    # reachable within the speed and acceleration limits, with room to brake before the edge
+    # it is heading to (v**2/(2 amax) + |v| dt/2 <= distance: the braking bound of
+    # _brake_speed without the square root), passes unchanged. Any NaN fails a comparison.
+    # The full path below would pass the same goals; this is only fewer numpy calls.
+    inv_dt, vmax_tol, adt_tol, inv_2a, half_dt = _tick_constants(limits, dt_s)
+    v_fast = (goal - prev) * inv_dt
+    av = np.abs(v_fast)
+    room = np.where(v_fast >= 0, limits.max_rad - goal, goal - limits.min_rad)
+    if ((av <= vmax_tol) & (np.abs(v_fast - prev_v) <= adt_tol) & (av * (av * inv_2a + half_dt) <= room)).all():
         return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
                            max_change_rad=0.0)
+    amax = limits.max_acceleration_rad_s2
 
     changes: list[CommandChange] = []
     bad = ~np.isfinite(goal)
