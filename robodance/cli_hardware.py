@@ -8,6 +8,7 @@ Heavy imports (SDKs, numpy-heavy modules) happen inside the handlers so
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
 import threading
@@ -166,6 +167,16 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
             Path(args.log).parent.mkdir(parents=True, exist_ok=True)
         rate = getattr(args, "rate_hz", None) or profile.bus.rate_hz
         lt = latency_timer_ms(args.port)
+        if lt is not None and lt > 0.5 * 1000.0 / rate:
+            # the position replies of one tick must be back before the next one (the stream loop
+            # pipelines them by one period); a slower adapter makes every read late
+            from robodance.errors import HardwareError
+
+            raise HardwareError(f"the USB latency timer of {args.port} is {lt} ms, too long for streaming at "
+                                f"{rate:g} Hz (replies must arrive within half of the {1000.0 / rate:g} ms period); "
+                                f"set it to 1 ms (echo 1 | sudo tee /sys/bus/usb-serial/devices/"
+                                f"{os.path.basename(os.path.realpath(args.port))}/latency_timer, or a udev rule "
+                                f"ATTR{{latency_timer}}=\"1\"), or stream at --rate-hz {int(500.0 / lt)} or less")
         if lt is not None and lt > 2:
             _warn(f"the USB latency timer of {args.port} is {lt} ms: reads are slow; set it to 1 ms "
                   "(udev rule ATTR{latency_timer}=\"1\")")

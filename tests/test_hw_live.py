@@ -172,6 +172,36 @@ def test_a_single_dropped_reply_is_tolerated_and_logged(tmp_path):
     assert [f["kind"] for f in d["faults"]] == ["missed_reply"] and d["faults"][0]["servo_id"] == 3
 
 
+def test_several_missing_replies_are_retried_in_one_transaction(tmp_path):
+    """Five replies lost in one tick (a late or garbled batch): one retry request for the five,
+    the dance goes on, one fault line names them."""
+    p = load_profile("op3")
+    rig = Rig(p, faults="drop:after_writes=200,count=5", tmp_path=tmp_path)
+    reads = []
+    orig = rig.emu.host_write
+
+    def host_write(data):
+        if len(data) > 7 and data[4] == 0xFE and data[7] == 0x82:          # a sync read
+            reads.append((rig.emu.sync_writes, data[5] - 7))               # (tick, servos asked)
+        orig(data)
+
+    rig.emu.host_write = host_write
+    assert rig.play(wave(p, seconds=4.0)) == 0
+    d = _assert_log_whole(rig)
+    assert [f["kind"] for f in d["faults"]] == ["missed_reply"]
+    assert d["faults"][0]["message"].count("(") == 6          # five servos named, and "(recovered ...)"
+    retry = [n for n in (reads[i][1] for i in range(1, len(reads)) if reads[i][0] == reads[i - 1][0])]
+    assert retry == [5]
+
+
+def test_a_whole_batch_missing_twice_stops_with_a_bus_message(tmp_path, capsys):
+    rig, code = _run_with_fault("latency:ms=40,after=2", tmp_path)
+    assert code == 3
+    d = _assert_log_whole(rig)
+    assert d["summary"]["reason"] == "servo_silent"
+    assert "no servo answered" in d["summary"]["message"]
+
+
 class _FlagAt:
     def __init__(self, clock, t_s, signum):
         self.clock, self.t_s, self.signum = clock, t_s, signum
@@ -422,3 +452,15 @@ def test_health_polls_wait_for_an_idle_bus_and_are_collected(robot, tmp_path):
     assert len(status) >= s["health_polls"]
     streamed = status[-s["health_polls"]:]
     assert all(t >= free for t, free in streamed)
+
+
+def test_an_adapter_slower_than_the_period_is_refused_before_anything_moves(tmp_path, capsys, monkeypatch):
+    import robodance.hardware.live as live
+
+    monkeypatch.setattr(live, "latency_timer_ms", lambda port: 16)
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    assert rig.play(wave(p)) == 3
+    err = capsys.readouterr().err
+    assert "latency timer" in err and "16 ms" in err and "--rate-hz 31" in err
+    assert rig.emu.sync_writes == 0 and not any(rig.emu.servo(j.servo_id).torque for j in p.joints)

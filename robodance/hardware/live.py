@@ -461,25 +461,35 @@ class LiveRun:
                             f"{math.degrees(self.present[k]):.1f} deg, commanded {math.degrees(self.prev[k]):.1f} deg, "
                             f"for {TRACKING_TICKS} ticks; it is jammed, overloaded, short of power, or its bus "
                             "watchdog tripped (the host stalled)", EXIT_HARDWARE)
-        for sid in r.missing:
-            if sid in self.silent:
-                continue
-            pos = self.bus._pos_reg
-            data, err = self.bus.read_bytes(sid, pos.addr, pos.size, retries=0)
-            k = self.bus.index[sid]
-            if data is None:
-                self.silent.add(sid)
-                self.detect_t = self.now()
-                raise _Stop("servo_silent",
-                            f"servo {sid} ({self.names[sid]}) stopped answering on {self.bus.port_name} "
-                            f"(no reply twice in a row at tick {self.tick_index}); check its cable and power",
-                            EXIT_HARDWARE)
-            self._fault("missed_reply", f"servo {sid} ({self.names[sid]}) missed one reply (recovered on retry)", sid)
-            m = self.bus.model_of(sid)
-            servo_rad = (m.decode_position(data) - m.center_tick) / m.ticks_per_rad
-            self.present[k] = (servo_rad - self.jmap.offset_rad[k]) * self.jmap.sign[k]
-            if self.bus.hardware_flags(sid, err):
-                r.hardware_errors[sid] = err
+        missing = [sid for sid in r.missing if sid not in self.silent]
+        if missing:
+            # one retry for all the missing replies together: a single request and one wait bounded
+            # by its packet timeout (a late batch from a slow adapter must not cost one timeout per
+            # servo); a servo silent twice in a row stops the dance
+            idx = [self.bus.index[sid] for sid in missing]
+            for part in [idx[i:i + self.group] for i in range(0, len(idx), max(1, self.group))]:
+                self.bus.request_positions(part)
+                got = self.bus.collect_positions()
+                fin = np.isfinite(got.servo_rad)
+                self.present = np.where(fin, self.jmap.servo_rad_to_joint(got.servo_rad), self.present)
+                r.hardware_errors.update(got.hardware_errors)
+                if got.missing and len(got.missing) == len(r.requested) > 1:
+                    self.detect_t = self.now()
+                    raise _Stop("servo_silent",
+                                f"no servo answered on {self.bus.port_name} twice in a row (tick {self.tick_index}): "
+                                "the bus lost power or its adapter delivers replies later than the control period "
+                                "(USB latency timer: see 'robodance check --port')", EXIT_HARDWARE)
+                if got.missing:
+                    sid = got.missing[0]
+                    self.silent.add(sid)
+                    self.detect_t = self.now()
+                    raise _Stop("servo_silent",
+                                f"servo {sid} ({self.names[sid]}) stopped answering on {self.bus.port_name} "
+                                f"(no reply twice in a row at tick {self.tick_index}); check its cable and power",
+                                EXIT_HARDWARE)
+            names = ", ".join(f"{sid} ({self.names[sid]})" for sid in missing)
+            self._fault("missed_reply", f"servo{'s' if len(missing) > 1 else ''} {names} missed one reply "
+                        "(recovered on retry)", missing[0] if len(missing) == 1 else None)
         for sid, err in r.hardware_errors.items():
             self.detect_t = self.now()
             try:
