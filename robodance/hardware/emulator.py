@@ -34,7 +34,7 @@ from typing import Iterable
 from robodance.errors import InputError
 from robodance.hardware import tables
 from robodance.hardware.clock import MonotonicClock, VirtualClock
-from robodance.hardware.tables import DXL1, DXL2, SCS, STS, ServoModel
+from robodance.hardware.tables import DXL1, DXL2, STS, ServoModel
 
 log = logging.getLogger(__name__)
 

@@ -255,7 +255,7 @@ def build_xml(spec: HumanoidSpec, profile: RobotProfile) -> str:
     w('<geom name="floor" type="plane" size="0 0 0.05" material="grid" friction="1 0.005 0.0001"/>')
     w('<camera name="overview" pos="1.4 -1.4 0.8" xyaxes="'
       + _look_xyaxes((1.4, -1.4, 0.8), (0.0, 0.0, 0.25)) + '"/>')
-    w.open(f'<body name="body_link" childclass="robot" pos="0 0 0.4">')
+    w.open('<body name="body_link" childclass="robot" pos="0 0 0.4">')
     w('<freejoint name="root"/>')
     w('<site name="imu" pos="0 0 0.05" size="0.005"/>')
     cam_pos = (0.85, -0.65, 0.12)
@@ -363,7 +363,7 @@ def build_xml(spec: HumanoidSpec, profile: RobotProfile) -> str:
 
     stand = " ".join(_f(q) for q in profile.stand_pose_rad)
     w.open("<keyframe>")
-    w(f'<!-- the profile stand pose; the base height is set by robodance.sim at load -->')
+    w('<!-- the profile stand pose; the base height is set by robodance.sim at load -->')
     w(f'<key name="stand" qpos="0 0 {_f(stand_height(spec, profile))} 1 0 0 0 {stand}" ctrl="{stand}"/>')
     w.close("</keyframe>")
     w.close("</mujoco>")
