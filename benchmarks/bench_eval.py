@@ -34,6 +34,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sim", action="store_true", help="robot side from the simulation")
     ap.add_argument("--robot", default="op3")
     ap.add_argument("--out", type=Path, default=Path("/tmp/robodance-bench-eval"))
+    ap.add_argument("--ssim-hz", type=float, default=10.0,
+                    help="SSIM frames per second (default 10, the metric's default; fewer is faster, same mean)")
     ap.add_argument("--controls", nargs="+", default=None,
                     help="controls to run (default: all of robodance.eval.run.CONTROLS)")
     args = ap.parse_args(argv)
@@ -47,7 +49,7 @@ def main(argv=None) -> int:
     from robodance.eval.report import build_report, markdown_table, plot_metrics_per_song, write_report
     from robodance.eval.run import CONTROLS, control_options, evaluate_pairs, generate_variants, load_reference
 
-    cfg = EvalConfig()
+    cfg = EvalConfig(ssim_sample_hz=args.ssim_hz)
     default = ChoreographyOptions()
     default_seam = default.seam + (" (all seams)" if default.srm_all_seams else "")
     controls = list(args.controls or CONTROLS)
@@ -69,7 +71,7 @@ def main(argv=None) -> int:
     t_eval = time.perf_counter() - t1
     notes = [f"{len(songs)} OpenMSX songs x {args.seeds} seeds, robot {args.robot}, "
              f"robot side from {'the simulation' if args.sim else 'the commanded trajectory (base fixed)'}; "
-             f"pipeline = default options (seam {default_seam!r})."]
+             f"pipeline = default options (seam {default_seam!r}); SSIM sampled at {args.ssim_hz:g} Hz."]
     for c in controls:
         if c == "half_beat":
             evals += evaluate_pairs(pairs, variant="half_beat", config=cfg, shift_fraction=0.5)

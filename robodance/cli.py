@@ -67,7 +67,7 @@ def _add_dance_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", default="op3", help="built-in robot name (see 'robodance robots') or a profile .toml")
     p.add_argument("--seed", type=int, default=0, help="choreography seed: same seed, same dance (default 0)")
     p.add_argument("--method", default=None, help="choreography method: rule (default), graph (seed 002 motion graph) or random (ablation control)")
-    p.add_argument("--seam", default=None, help="seam treatment between segments: blend (default) or none (ablation)")
+    p.add_argument("--seam", default=None, help="seam treatment between segments: blend (default), srm (seed 000 abnormal-frame optimisation with the spatial refinement model) or none (ablation)")
     p.add_argument("--no-beat-align", action="store_true", help="ablation: do not align the dance to the beats")
     p.add_argument("--rate-hz", type=float, default=None, help="control/stream rate (default: the profile's, 100 Hz)")
     _add_tracker_option(p)

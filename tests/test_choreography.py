@@ -289,6 +289,55 @@ def test_blend_removes_seam_jumps():
     assert j_blend <= 1.1 * inside, (j_blend, inside)
 
 
+def test_srm_seam_repairs_abnormal_frames():
+    """seam="srm" (seed 000 AFOA): seams whose pose jump is abnormal by eq. 3 are regenerated
+    by the SRM, everything else is left as the plain concatenation."""
+    from robodance.choreography import srm
+
+    lib = make_library(start_offset_m=0.06)
+    song = steady_song(30.0)
+    none = run(song, lib, seed=4, seam="none")
+    fixed = run(song, lib, seed=4, seam="srm")
+    assert [s.move_name for s in fixed.segments] == [s.move_name for s in none.segments]
+    pn, pf = none.poses.positions_m, fixed.poses.positions_m
+    fps = none.poses.fps
+    ab = srm.abnormal_frames(pn, fps=fps)
+    assert ab.size >= 5                      # the 6 cm offsets make the seams abnormal
+    assert srm.abnormal_frames(pf[1:-1], fps=fps).size == 0
+    assert max_jump_m(pf) < 0.5 * max_jump_m(pn)
+    # frames far from every abnormal frame and from the ends are the untreated ones
+    far = np.ones(pn.shape[0], bool)
+    m = int(round(srm.HALF_WINDOW_S * fps))
+    for n in ab:
+        far[max(0, n - 3 * m):n + 3 * m] = False
+    far[: int(0.3 * fps)] = far[-int(0.3 * fps):] = False
+    assert far.sum() > 0.3 * far.size
+    assert np.array_equal(pf[far], pn[far])
+    # the regenerated frames are AFOA's on the plain concatenation, on the keyframes' bone lengths
+    res = srm.afoa(pn, fps=fps)
+    assert res.regions and np.array_equal(res.abnormal, ab)
+    for k1, k2 in res.regions:
+        if k1 < 0.3 * fps or k2 > pn.shape[0] - 0.3 * fps:
+            continue
+        np.testing.assert_allclose(pf[k1 + 1:k2], res.positions_m[k1 + 1:k2], atol=1e-6)
+        ref = 0.5 * (bone_lengths(pn[k1:k1 + 1]) + bone_lengths(pn[k2:k2 + 1]))
+        # (exact at 50 fps; resampling the model's frames to 30 fps shortens bones by < 1 mm)
+        assert np.abs(bone_lengths(pf[k1 + 1:k2]) - ref).max() < 1e-3
+
+
+def test_srm_all_seams_treats_every_seam():
+    lib = make_library()
+    song = steady_song(20.0)
+    paper = run(song, lib, seed=1, seam="srm")
+    every = run(song, lib, seed=1, seam="srm", srm_all_seams=True)
+    none = run(song, lib, seed=1, seam="none")
+    # the library's seams are continuous, so AFOA (detection) leaves the middle untouched ...
+    mid = slice(int(0.3 * FPS), -int(0.3 * FPS))
+    assert np.array_equal(paper.poses.positions_m[mid], none.poses.positions_m[mid])
+    # ... while srm_all_seams regenerates a window around every seam
+    assert not np.array_equal(every.poses.positions_m[mid], none.poses.positions_m[mid])
+
+
 def test_energy_follows_the_music():
     """Quiet first half, loud second half: calmer moves first, vigorous moves later."""
     lib = [make_move(f"calm{i}", seed=i, energy=1) for i in range(3)] + \
@@ -484,7 +533,7 @@ _LIB = make_library()
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(duration_s=st.floats(0.05, 12.0), bpm=st.floats(40.0, 220.0), jitter=st.floats(0.0, 0.3),
        first_s=st.floats(0.0, 2.0), fps=st.sampled_from([24.0, 30.0, 50.0, 60.0]), seed=st.integers(0, 2**31),
-       bpb=st.sampled_from([2, 3, 4, 5, 6]), align=st.booleans(), seam=st.sampled_from(["blend", "none"]))
+       bpb=st.sampled_from([2, 3, 4, 5, 6]), align=st.booleans(), seam=st.sampled_from(["blend", "none", "srm"]))
 def test_invariants_on_random_beat_grids(duration_s, bpm, jitter, first_s, fps, seed, bpb, align, seam):
     rng = np.random.default_rng(seed)
     period = 60.0 / bpm
@@ -505,7 +554,7 @@ def test_invariants_on_random_beat_grids(duration_s, bpm, jitter, first_s, fps, 
             if s.kind == "move":
                 assert s.start_s == ch.beats_s[s.start_beat] and s.end_s == ch.beats_s[s.end_beat]
                 assert 1 / 1.5 - 1e-9 <= s.time_warp <= 1.5 + 1e-9
-    if seam == "blend" or ch.segments[0].kind in ("intro", "hold"):
+    if seam in ("blend", "srm") or ch.segments[0].kind in ("intro", "hold"):
         assert np.allclose(pos[0], NEUTRAL, atol=2e-2 if seam == "none" else 1e-5)
 
 
