@@ -121,7 +121,7 @@ def keyframe_regions(abnormal: np.ndarray, *, n_frames: int, m: int, min_spacing
     between them (the next region's history) merge. k1 >= 0 and k2 <= n_frames - 1; a
     region that would need a keyframe outside the sequence is clipped to it.
     """
-    ab = set(int(n) for n in abnormal)
+    ab = {int(n) for n in abnormal}
     regions: list[list[int]] = []
     for n in sorted(ab):
         k1, k2 = n - m, n + m

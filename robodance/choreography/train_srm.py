@@ -12,6 +12,9 @@ every fifth library move, DeepMimic dance_b/walk/punch/spinkick and the last qua
 CMU 55_01 and of 01_03. Windows with a frame jump faster than 200 m/s (dP * fps, eq. 3:
 a capture glitch in 01_03) are dropped, as seed 000 §4.1 deletes abnormal frames.
 
+Model: :class:`robodance.choreography.srm.SRM` (its docstring); this module mirrors its
+numpy forward pass in torch (:func:`rollout`, checked equal by tests/test_srm.py).
+
 Training samples: a random window of HISTORY+1 frames, a gap of 5..24 frames and the two
 frames k2, k2+1; in half of them the target side is moved by a random pose offset and the
 ground truth absorbs that offset with a smoothstep over the gap (a synthetic seam jump, so
@@ -165,7 +168,6 @@ def sample_batch(seqs: list[np.ndarray], rng: np.random.Generator, *, batch: int
             ramp = ramp * ramp * (3 - 2 * ramp)
             w[k1 + 1:k1 + 1 + n_gap] += ramp[:, None, None] * off
             w[k1 + 1 + n_gap:] += off
-            # keep the target on a valid skeleton: its bones are those of the offset pose
         hist.append(w[:k1 + 1])
         gt.append(w[k1 + 1:k1 + 1 + n_gap])
         tgt.append(w[k1 + 1 + n_gap:])
@@ -272,16 +274,13 @@ def rollout(net, hist, target, vf):
 
 
 def _facing(p):
-    """(B, T, 2) unit facing in the ground plane (torch), from the hips."""
-    left = p[..., S.L_HIP, :2] - p[..., S.R_HIP, :2]
-    fwd = torch_stack_fwd(left)
-    return fwd / fwd.norm(dim=-1, keepdim=True).clamp(min=1e-6)
-
-
-def torch_stack_fwd(left):
+    """(..., 2) unit facing in the ground plane (torch) of poses (..., J, 3), from the hips
+    (forward = left x up, as :func:`robodance.choreography.srm.facing_frame`)."""
     import torch
 
-    return torch.stack([left[..., 1], -left[..., 0]], -1)
+    left = p[..., S.L_HIP, :2] - p[..., S.R_HIP, :2]
+    fwd = torch.stack([left[..., 1], -left[..., 0]], -1)
+    return fwd / fwd.norm(dim=-1, keepdim=True).clamp(min=1e-6)
 
 
 def seed000_loss(pred, gt, hist, target, vf):
