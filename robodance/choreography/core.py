@@ -24,6 +24,7 @@ from robodance.choreography.energy import EnergyCurve, energy_scale, frame_energ
 from robodance.choreography.grid import beat_grid
 from robodance.choreography.rule import Plan, RuleWeights, plan_aligned, plan_unaligned
 from robodance.choreography.seams import Piece, assemble, idle_sway
+from robodance.choreography.srm import DEFAULT_THRESHOLD_M_S, HALF_WINDOW_S
 from robodance.choreography.warp import monotone_cubic, move_time_knots, sample_move
 from robodance.errors import InputError, MotionError
 from robodance.motion.skeleton import N_JOINTS
@@ -77,8 +78,8 @@ class ChoreographyOptions:
     variety_window: int = 3
     idle_sway_rad: float = 0.05
     no_beat: str = "tempo"
-    srm_threshold_m_s: float = 45.0
-    srm_half_window_s: float = 0.125
+    srm_threshold_m_s: float = DEFAULT_THRESHOLD_M_S
+    srm_half_window_s: float = HALF_WINDOW_S
     srm_all_seams: bool = False
 
     def __post_init__(self) -> None:

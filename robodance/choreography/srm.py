@@ -28,11 +28,14 @@ root height), the velocity (with the velocity factor f of the next frame: the "v
 controller" input) and the target (offset of the current pose to keyframe k2, the velocity
 at k2 and the time to arrival: the "target controller"), an LSTM that first embeds the
 history frames and then predicts one frame per step, a root decoder (root displacement) and
-a state decoder (root-relative pose displacement). Differences from the paper: one LSTM
+a state decoder (root-relative pose correction). Differences from the paper: one LSTM
 serves both as history embedding and predictor, and the controllers are MLP encoders, not
-transformers (the gaps are 5-25 frames); the predicted pose is put back on the keyframes'
-bone lengths (bone directions from the prediction, lengths from the keyframes), so the
-model cannot stretch limbs. Losses (eqs. 4-8) and training: :mod:`.train_srm`.
+transformers (the gaps are 5-25 frames); the decoders correct a cubic Hermite curve between
+the keyframes (positions and velocities at k1 and k2, :func:`hermite_prior`), the correction
+windowed by sin(pi s) so it vanishes at both keyframes (a from-scratch decoder trained as
+briefly lost to linear interpolation, see models/srm.md); the predicted pose is put back on
+the keyframes' bone lengths (bone directions from the prediction, lengths from the
+keyframes), so the model cannot stretch limbs. Losses (eqs. 4-8) and training: :mod:`.train_srm`.
 
 Everything runs in a local frame: origin under the pelvis at k1, +X the facing at k1
 (from the hips), Z up, so the model does not depend on where the dancer stands or faces.
