@@ -65,14 +65,12 @@ def test_rendered_midi_swing_boogie(tracker):
     assert _f_measure(s.beats_s, a.beats_s) >= 0.9
 
 
-# Known failures, kept visible (strict xfail: they flag when fixed): the DSP bass-harmony downbeats miss
-# this 3/4 song's bars; the learned downbeat activation puts this 4/4 song's "one" on beat 3.
+# Known failure, kept visible (strict xfail: it flags when fixed): the DSP bass-harmony downbeats miss
+# this 3/4 song's bars. (The first network put this 4/4 song's "one" on beat 3; the second gets it.)
 _METRE_CASES = [pytest.param((3, 4), 3, "dsp", marks=pytest.mark.xfail(strict=True, reason="DSP 3/4 bars")),
                 ((4, 4), 4, "dsp")]
 if HAVE_MODEL:
-    _METRE_CASES += [((3, 4), 3, "learned"),
-                     pytest.param((4, 4), 4, "learned",
-                                  marks=pytest.mark.xfail(strict=True, reason="learned downbeat half-bar phase"))]
+    _METRE_CASES += [((3, 4), 3, "learned"), ((4, 4), 4, "learned")]
 
 
 @pytest.mark.parametrize("metre,bpb,tracker", _METRE_CASES)
@@ -221,3 +219,55 @@ def test_extras_add_rubato_without_changing_the_song_drawn_without_them():
     ratio = np.diff(extra.beats_s) / np.median(np.diff(extra.beats_s))
     assert ratio.max() - ratio.min() > 0.05                              # the tempo pushes and pulls
     assert extra.spec.tempo_bpm == plain.spec.tempo_bpm and extra.spec.style == plain.spec.style
+
+
+def test_activation_confidence_is_the_median_beat_peak():
+    act = np.zeros(300)
+    frames = np.arange(10, 300, 20)
+    act[frames] = np.linspace(0.1, 0.9, frames.size)
+    act[frames[3] + 1] = 0.95                                  # within +-1 frame counts
+    got = bt.activation_confidence(frames, act)
+    v = act[frames].copy()
+    v[3] = 0.95
+    assert got == pytest.approx(float(np.median(v)))
+    assert bt.activation_confidence(np.zeros(0, dtype=np.int64), act) == 0.0
+
+
+def test_unbelieved_learned_grid_falls_back_to_dsp_in_auto_and_is_dropped_in_learned(monkeypatch):
+    from robodance.audio import analysis
+
+    # A click track the DSP tracker finds, and a fake network that marks its beats with p = 0.3 (every
+    # fourth 0.6, so that the grid is tracked at all): the median beat is not believed.
+    y = np.zeros(20 * SR, dtype=np.float32)
+    for t in np.arange(0.5, 19.5, 0.5):
+        k = int(t * SR)
+        y[k:k + 200] = np.hanning(400)[200:] * 0.8
+    fr = SR / analysis.ANALYSIS_HOP_LENGTH
+
+    def weak(mel_db, model=None):
+        a = np.zeros((2, mel_db.shape[1]), dtype=np.float32)
+        idx = np.round(np.arange(0.5, 19.5, 0.5) * fr).astype(int)
+        a[0, idx] = 0.3
+        a[0, idx[::4]] = 0.6
+        return a
+
+    monkeypatch.setattr(beatnet, "beat_activations", weak)
+    monkeypatch.setattr(analysis, "AUTO_TRACKER", "learned")
+    dsp = analyze(y, sample_rate_hz=SR, tracker="dsp")
+    assert dsp.beats_s.size >= 30
+    auto = analyze(y, sample_rate_hz=SR, tracker="auto")
+    np.testing.assert_array_equal(auto.beats_s, dsp.beats_s)
+    assert analyze(y, sample_rate_hz=SR, tracker="learned").beats_s.size == 0
+
+
+@pytest.mark.parametrize("tracker", TRACKERS)
+def test_no_beats_in_the_ring_out_after_the_last_hit(tracker):
+    # 14 s of music, then a final chord that rings for 4 s without any onset.
+    s = _song(seed=61, bpm=126.0, style="rock", seconds=14.0)
+    t = np.arange(4 * SR) / SR
+    ring = sum(np.sin(2 * np.pi * f * t) for f in (220.0, 277.2, 329.6)) * np.exp(-t / 1.2) * 0.25
+    y = np.concatenate([s.samples, ring.astype(np.float32)])
+    a = analyze(y, sample_rate_hz=SR, tracker=tracker)
+    last = s.beats_s[s.beats_s < 14.0].max()
+    assert a.beats_s.size >= 20
+    assert a.beats_s.max() <= last + 0.25, f"beats after the music at {a.beats_s[a.beats_s > last + 0.25]}"

@@ -83,9 +83,9 @@ def log_mel_spectrogram(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 #: Beat trackers :func:`analyze` can use.
 TRACKERS = ("auto", "learned", "dsp")
-#: What "auto" means. The learned tracker (models/beatnet.npz) is far ahead on the composed dev set
-#: but not yet ahead of the DSP tracker on the held-out OpenMSX set (see models/beatnet.md), so the
-#: DSP tracker stays the default until a model beats it there.
+#: What "auto" means ("learned" or "dsp"). With "learned", "auto" falls back to the DSP tracker when the
+#: weights are missing or the network does not believe its own grid (beats.ACT_MIN_MEDIAN_BEAT).
+#: See models/beatnet.md for the figures behind the choice.
 AUTO_TRACKER = "dsp"
 
 
@@ -103,7 +103,9 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     (:mod:`robodance.audio.beatnet`, weights in models/beatnet.npz; AudioError if
     they are missing), "dsp" uses the signal-processing onset envelope with phase
     correction and bass-harmony downbeats, "auto" (default) AUTO_TRACKER, falling
-    back to the DSP tracker when AUTO_TRACKER is "learned" and the weights are missing.
+    back to the DSP tracker when AUTO_TRACKER is "learned" and the weights are missing
+    or the network's grid is not believed (median beat activation below
+    ``beats.ACT_MIN_MEDIAN_BEAT``; the explicit "learned" tracker then gives no beats).
     """
     if tracker not in TRACKERS:
         raise AudioError(f"unknown beat tracker {tracker!r}; expected one of {', '.join(TRACKERS)}")
@@ -154,7 +156,20 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
             raise AudioError(f"the learned beat tracker needs {beatnet.MODEL_FILE} in the models folder, which "
                              "is missing; reinstall robodance or use tracker='dsp'")
     if act is not None:
-        result, refined = bt.track_beats_activation(act[0], rms, frame_rate_hz=frame_rate_hz)
+        result, refined = bt.track_beats_activation(act[0], rms, frame_rate_hz=frame_rate_hz, onset=onset_all)
+        confidence = bt.activation_confidence(result.beat_frames, act[0])
+        if result.beat_frames.size and confidence < bt.ACT_MIN_MEDIAN_BEAT:
+            # The network does not believe its own grid (a sound without a steady beat, or music it
+            # cannot read): the default tracker asks the DSP tracker, the explicit learned one gives none.
+            log.info("learned beats not believed (median activation %.2f < %.2f): %s", confidence,
+                     bt.ACT_MIN_MEDIAN_BEAT, "using the DSP tracker" if tracker == "auto-learned" else "no beats")
+            if tracker == "auto-learned":
+                act = None
+            else:
+                result = bt.BeatResult(beat_frames=np.zeros(0, dtype=np.int64), tempo=result.tempo,
+                                       phase_correction="none")
+                refined = np.zeros(0)
+    if act is not None:
         beat_frames = result.beat_frames
         if beat_frames.size:
             db_idx, beats_per_bar = bt.downbeats_from_activation(beat_frames, act[1])

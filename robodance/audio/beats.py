@@ -147,7 +147,8 @@ def _windows(n: int, *, frame_rate_hz: float) -> tuple[int, list[int]]:
     return w, starts
 
 
-def tempo_prior(tempi_bpm: np.ndarray, *, preferred: bool = True) -> np.ndarray:
+def tempo_prior(tempi_bpm: np.ndarray, *, preferred: bool = True,
+                flat_bpm: tuple[float, float] | None = None) -> np.ndarray:
     """Dance tempo prior on a tempo grid ((K,) bpm -> (K,) weights in 0..1).
 
     The dance range PRIOR_FLAT_BPM with log-Gaussian tails (PRIOR_TAIL_OCTAVES),
@@ -156,10 +157,11 @@ def tempo_prior(tempi_bpm: np.ndarray, *, preferred: bool = True) -> np.ndarray:
     near 120 bpm, D. Moelants, "Preferred tempo reconsidered", ICMPC 2002; the
     same default as librosa's tempo estimator), which only decides between
     metrical levels the tempograms find about equally strong. Zero outside
-    MIN_TEMPO_BPM..MAX_TEMPO_BPM.
+    MIN_TEMPO_BPM..MAX_TEMPO_BPM. ``flat_bpm`` replaces PRIOR_FLAT_BPM (the learned path's prior).
     """
+    flat = PRIOR_FLAT_BPM if flat_bpm is None else flat_bpm
     lg = np.log2(tempi_bpm)
-    lo, hi = np.log2(PRIOR_FLAT_BPM[0]), np.log2(PRIOR_FLAT_BPM[1])
+    lo, hi = np.log2(flat[0]), np.log2(flat[1])
     d = np.where(lg < lo, lo - lg, np.where(lg > hi, lg - hi, 0.0))
     p = np.exp(-0.5 * (d / PRIOR_TAIL_OCTAVES) ** 2)
     if preferred:
@@ -240,18 +242,20 @@ def local_period_frames(
     return np.interp(np.arange(n_frames), tg.centres_frames, periods)
 
 
-def estimate_tempo(onset: np.ndarray, *, frame_rate_hz: float) -> TempoEstimate:
+def estimate_tempo(onset: np.ndarray, *, frame_rate_hz: float, preferred: bool = True,
+                   flat_bpm: tuple[float, float] | None = None) -> TempoEstimate:
     """Global tempo from the Fourier x autocorrelation tempogram product and the dance prior.
 
     onset: (F,) float onset envelope at ``frame_rate_hz``. The tempograms are
     kept in the result (``tempograms``) for :func:`local_period_frames`.
+    ``preferred``, ``flat_bpm``: the prior's options (:func:`tempo_prior`).
     """
     tg = tempograms(onset, frame_rate_hz=frame_rate_hz)
     tempi, fourier, acf = tg.tempi_bpm, tg.fourier.mean(axis=1), tg.acf.mean(axis=1)
     f_max, a_max = float(fourier.max()), float(acf.max())
     if f_max <= 0 or a_max <= 0:
         return TempoEstimate(tempo_bpm=120.0, confidence=0.0, significance=0.0, tempograms=tg)
-    score = (fourier / f_max) * (acf / a_max) * tempo_prior(tempi)
+    score = (fourier / f_max) * (acf / a_max) * tempo_prior(tempi, preferred=preferred, flat_bpm=flat_bpm)
     k = int(np.argmax(score))
     # Parabolic refinement on the log-tempo grid.
     tempo = float(tempi[k])
@@ -501,6 +505,21 @@ ACT_MIN_GAP_BEATS = 4
 ACT_END_RATIO = 0.3
 #: A song needs this many frames per minute with beat activation > 0.5 to be tracked at all.
 ACT_MIN_PEAKS_PER_MIN = 8.0
+#: The network must believe the typical tracked beat: the median beat-activation peak over the tracked
+#: beats must be at least this. Below it the learned tracker reports no beats and the default tracker
+#: asks the DSP tracker instead (whose own periodicity gate then decides). Chosen on the composed sets
+#: (dev 80 songs, dev-x 40, beatless 30): 0.35-0.45 keep every dev song and leave no beatless sound with
+#: beats (0.3: 7 % of them still > 10 beats/min; 0.5 drops rubato dev-x songs); the middle kept.
+ACT_MIN_MEDIAN_BEAT = 0.4
+#: Tempo prior of the learned path: flat over the range of notated beat tempi the network was trained
+#: on (synth_midi: 60-210 bpm), same tails, no preference for 120 bpm (the network marks the notated
+#: beat, not a tapping level). Chosen on the composed dev sets over the DSP prior (70-170 flat with the
+#: 120-bpm preference): mean (F + AMLt)/2 over dev + dev-x 0.936 vs 0.931.
+ACT_PRIOR_FLAT_BPM = (60.0, 210.0)
+#: End beats of the learned path need a DSP onset of at least this x the RMS onset at the beats (composed
+#: dev + dev-x: mean (F + AMLt)/2 0.9360 without, 0.9355 at 0.2, 0.9348 at 0.3; the composed songs have no
+#: endings, so the dev sets cannot show the gain: the smallest tested value is used).
+ACT_END_ONSET_RATIO = 0.2
 #: DP tightness on the activation (unit std), tuned on the composed dev set.
 ACT_DP_TIGHTNESS = 100.0
 #: "dp" (Ellis DP along the tempogram's local tempo) or "dbn" (beat DBN, :func:`dbn_beats`); tied on the
@@ -574,10 +593,15 @@ def track_beats_activation(
     frame_rate_hz: float,
     tightness: float = ACT_DP_TIGHTNESS,
     decoder: str | None = None,
+    onset: np.ndarray | None = None,
 ) -> tuple[BeatResult, np.ndarray]:
     """Tempo and beats from a learned beat activation (module docstring steps 2-3 and 6 on the activation).
 
     beat_act: (F,) float in 0..1 (:mod:`robodance.audio.beatnet`); rms: (F,) RMS.
+    onset: optional (F,) DSP onset envelope; leading and trailing beats without an
+    onset (below ACT_END_ONSET_RATIO x the RMS onset at the beats) are then dropped:
+    the network was trained on songs cut while the music plays, so at a real ending
+    (a ringing last chord, silence) it keeps predicting the beat.
     Tempo by the same Fourier x autocorrelation tempogram and prior as the DSP path
     (the activation has peaks at the beat level only, so octave errors are rarer),
     beats by the Ellis DP along the local tempo curve, then runs of unheard beats
@@ -588,7 +612,7 @@ def track_beats_activation(
     a = np.asarray(beat_act, dtype=np.float64)
     decoder = ACT_DECODER if decoder is None else decoder
     empty = np.zeros(0, dtype=np.int64)
-    tempo = estimate_tempo(a, frame_rate_hz=frame_rate_hz)
+    tempo = estimate_tempo(a, frame_rate_hz=frame_rate_hz, preferred=False, flat_bpm=ACT_PRIOR_FLAT_BPM)
     minutes = a.size / frame_rate_hz / 60.0
     n_peaks = int(np.count_nonzero((a[1:-1] > 0.5) & (a[1:-1] >= a[:-2]) & (a[1:-1] >= a[2:])))
     if n_peaks < ACT_MIN_PEAKS_PER_MIN * max(minutes, 1.0 / 12.0) or n_peaks < 3:
@@ -606,8 +630,22 @@ def track_beats_activation(
         frames = dp_beats(unit_std(a), period_frames=period, tightness=tightness)
     frames = drop_unheard_runs(frames, a)
     frames = trim_weak_ends(frames, a, ratio=ACT_END_RATIO, run=2)
+    if onset is not None:
+        frames = trim_weak_ends(frames, np.asarray(onset, dtype=np.float64), ratio=ACT_END_ONSET_RATIO)
     frames = drop_quiet_beats(frames, rms)
     return BeatResult(beat_frames=frames, tempo=tempo, phase_correction="none"), refine_peaks(frames, a)
+
+
+def activation_confidence(beat_frames: np.ndarray, beat_act: np.ndarray) -> float:
+    """Median beat-activation peak (within +-1 frame) over ``beat_frames`` ((B,) int); 0 without beats.
+
+    Compared with ACT_MIN_MEDIAN_BEAT: on sounds without a beat (free-time notes) the network's
+    tracked grid sits on weak peaks (composed beatless set: medians 0.2-0.45), on music on strong
+    ones (composed dev set: median 0.9).
+    """
+    if beat_frames.size == 0:
+        return 0.0
+    return float(np.median(_peak_near(np.asarray(beat_act, dtype=np.float64), beat_frames, before=1, after=1)))
 
 
 def downbeats_from_activation(
