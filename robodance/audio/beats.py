@@ -508,9 +508,10 @@ ACT_MIN_PEAKS_PER_MIN = 8.0
 #: The network must believe the typical tracked beat: the median beat-activation peak over the tracked
 #: beats must be at least this. Below it the learned tracker reports no beats and the default tracker
 #: asks the DSP tracker instead (whose own periodicity gate then decides). Chosen on the composed sets
-#: (dev 80 songs, dev-x 40, beatless 30): 0.35-0.45 keep every dev song and leave no beatless sound with
-#: beats (0.3: 7 % of them still > 10 beats/min; 0.5 drops rubato dev-x songs); the middle kept.
-ACT_MIN_MEDIAN_BEAT = 0.4
+#: (dev 80 songs, dev-x 40, beatless 30) together with the shipped checkpoint: with it 0.3-0.35 keep the
+#: full dev score and leave no beatless sound with beats (0.4-0.45 drop rubato dev-x songs); with the
+#: previous checkpoint 0.35-0.45 did. 0.35 works for both.
+ACT_MIN_MEDIAN_BEAT = 0.35
 #: Tempo prior of the learned path: flat over the range of notated beat tempi the network was trained
 #: on (synth_midi: 60-210 bpm), same tails, no preference for 120 bpm (the network marks the notated
 #: beat, not a tapping level). Chosen on the composed dev sets over the DSP prior (70-170 flat with the
