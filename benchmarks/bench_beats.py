@@ -16,7 +16,7 @@ Sets scored separately, every tracker in the same run:
   OpenMSX renders in ../shared/data/music/openmsx (first 120 s of each song).
 
 Per song and on average, for each tracker (default: ``robodance`` = the default
-analysis, i.e. the learned tracker when models/beatnet.npz is installed,
+analysis (analysis.AUTO_TRACKER: the DSP tracker unless set to "learned"), ``rd-learned`` = the learned tracker,
 ``rd-dsp`` = robodance's signal-processing tracker, ``librosa`` = librosa's
 default beat_track): mir_eval F-measure (+-70 ms) and AMLt, whether the tempo
 is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat F-measure
