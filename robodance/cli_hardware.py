@@ -83,13 +83,8 @@ def cmd_emulate(args) -> int:
         stop.set()
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    from robodance.hardware.clock import realtime_priority
-
     try:
-        # real servos answer on their own CPUs: serve at real-time priority where permitted (the
-        # stream loop asks for 50), so a busy host does not make the emulated replies late
-        with realtime_priority(60):
-            serve_pty(bus, on_ready=lambda path: print(path, flush=True), stop=stop.is_set)
+        serve_pty(bus, on_ready=lambda path: print(path, flush=True), stop=stop.is_set)
     finally:
         for s, h in old.items():
             signal.signal(s, h)
