@@ -5,11 +5,13 @@ the issue's 3-minute dance) through the whole live path (``run_live``: clamp, on
 write per tick, pipelined position reads, health polls, run log) to the emulated bus at
 1 Mbps in real time (wire timing modelled: 10 bits per byte, replies readable when their
 last byte has arrived), and, in the same run, a bare loop of the SDK's GroupSyncWrite on
-the same emulator at the same rate. The emulator runs by default as ``robodance emulate``
-in its own process on a pseudo-terminal, so both loops go through pyserial and the tty
-driver as on a real port and each loop's CPU is its own (a real bus's servos do not run
-in the host's thread); ``--emulator in-process`` puts it in the loop's thread instead
-(its CPU is then metered and subtracted). It reports:
+the same emulator at the same rate. The emulator runs by default in the loop's own thread
+(an in-process serial port: its CPU is metered and shown subtracted; its replies arrive
+exactly on wire time). ``--emulator pty`` runs it as ``robodance emulate`` in its own
+process on a pseudo-terminal instead, so both loops go through pyserial and the tty driver
+as on a real port and each loop's CPU is its own; but pty data is moved by a kernel worker
+at normal priority, so on a loaded machine replies can come several ms late and the dance
+then stops as for a silent servo (by design). It reports:
 
 * achieved rate, tick-period jitter |period - nominal| (p50, p99, max), missed deadlines;
 * bus time per tick (wall time inside bus calls) and CPU time per tick, for both loops,
@@ -21,7 +23,7 @@ Targets (issue #3): no missed deadline at 100 Hz, p99 jitter <= 1 ms, CPU per ti
 the bare loop. Both loops wait the same way (clock.MonotonicClock.sleep_until) under the same scheduling
 (SCHED_FIFO where permitted, as run_live asks for; ``--no-realtime``: neither).
 Run: ``python benchmarks/bench_stream.py [--seconds 180] [--robot op3] [--no-realtime]
-[--emulator pty|in-process]``.
+[--emulator in-process|pty]``.
 """
 
 from __future__ import annotations
@@ -100,7 +102,7 @@ def pct(a, q):
 
 
 class PtyEmulator:
-    """``robodance emulate`` in a child process (SCHED_FIFO when ``realtime`` and permitted);
+    """``robodance emulate`` in a child process (normal scheduling);
     ``path`` is its pseudo-terminal, ``cpu_s`` its CPU time once it has stopped."""
 
     def __init__(self, profile, realtime):
@@ -109,9 +111,8 @@ class PtyEmulator:
         self.path = self.proc.stdout.readline().strip()
         if not self.path.startswith("/dev/"):
             raise SystemExit(f"robodance emulate did not print a port path (got {self.path!r})")
-        if realtime:
-            with contextlib.suppress(OSError, AttributeError):
-                os.sched_setscheduler(self.proc.pid, os.SCHED_FIFO, os.sched_param(60))   # above the loop (50): servos are their own hardware
+        # the emulator stays at normal priority: a real-time task that polls would starve the
+        # per-CPU kernel worker that moves pty data, and make every reply late
         self.cpu_s = float("nan")
         self.emu_cpu_s = 0.0               # nothing of the emulator runs in the loop's thread
 
@@ -136,7 +137,7 @@ def emulator(profile, kind, realtime, clock):
         yield "emulated", (lambda *a: ser), ser
 
 
-def ours(profile, seconds, rate, realtime, kind="pty"):
+def ours(profile, seconds, rate, realtime, kind="in-process"):
     clock = MonotonicClock()
     with emulator(profile, kind, realtime, clock) as (port, factory, ser):
         o = _ours(profile, seconds, rate, realtime, clock, port, factory, ser)
@@ -222,7 +223,7 @@ def _meter_reads(bus):
     return acc
 
 
-def bare(profile, seconds, rate, realtime, kind="pty"):
+def bare(profile, seconds, rate, realtime, kind="in-process"):
     """The SDK's GroupSyncWrite alone: changeParam for every servo + txPacket, at ``rate``."""
     clock = MonotonicClock()
     with emulator(profile, kind, realtime, clock) as (port, factory, ser):
@@ -297,9 +298,9 @@ def main() -> int:
                          "the song clock jump and, by design, stops the dance; raise it to measure timing only)")
     ap.add_argument("--no-realtime", action="store_true",
                     help="run both loops without SCHED_FIFO (run_live's default is to ask for it)")
-    ap.add_argument("--emulator", choices=("pty", "in-process"), default="pty",
-                    help="pty (default): 'robodance emulate' in its own process on a pseudo-terminal, both loops "
-                         "through pyserial as on a real port; in-process: in the loop's thread (CPU metered)")
+    ap.add_argument("--emulator", choices=("in-process", "pty"), default="in-process",
+                    help="in-process (default): in the loop's thread, CPU metered; pty: 'robodance emulate' in its "
+                         "own process on a pseudo-terminal, both loops through pyserial as on a real port")
     a = ap.parse_args()
     rt = not a.no_realtime
     with realtime_priority(enabled=rt) as probe:
