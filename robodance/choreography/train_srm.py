@@ -318,7 +318,8 @@ def export(net, path: Path, meta: dict) -> Path:
 
 
 def train(*, out: Path, minutes: float, seed: int = 0, batch: int = 128, lr: float = 1e-3,
-          enc: int = 128, hidden: int = 192, threads: int = 1) -> dict:
+          enc: int = 128, hidden: int = 192, threads: int = 1, jump_prob: float = 0.5,
+          init: Path | None = None) -> dict:
     import torch
 
     torch.set_num_threads(threads)
@@ -330,6 +331,9 @@ def train(*, out: Path, minutes: float, seed: int = 0, batch: int = 128, lr: flo
     log.info("training on %d clips (%d augmented sequences, %d frames)", len(train_c), len(seqs),
              sum(s.shape[0] for s in seqs))
     net = build_net(enc=enc, hidden=hidden)
+    if init is not None:  # continue from exported weights
+        with np.load(str(init), allow_pickle=False) as z:
+            net.load_state_dict({k: torch.as_tensor(z[k]) for k in z.files if k != "meta"})
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     budget = minutes * 60.0
     t0 = time.perf_counter()
@@ -341,7 +345,7 @@ def train(*, out: Path, minutes: float, seed: int = 0, batch: int = 128, lr: flo
         for g in opt.param_groups:
             g["lr"] = lr * 0.5 * (1 + math.cos(math.pi * min(1.0, el / budget)))
         n_gap = int(rng.integers(5, 25))
-        b = sample_batch(seqs, rng, batch=batch, n_gap=n_gap)
+        b = sample_batch(seqs, rng, batch=batch, n_gap=n_gap, jump_prob=jump_prob)
         tb = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in b.items()}
         pred = rollout(net, tb["hist"], tb["target"], tb["vf"])
         loss, parts = seed000_loss(pred, tb["gt"], tb["hist"], tb["target"], tb["vf"])
@@ -350,7 +354,8 @@ def train(*, out: Path, minutes: float, seed: int = 0, batch: int = 128, lr: flo
         torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
         opt.step()
         step += 1
-        ema = float(loss) if ema is None else 0.98 * ema + 0.02 * float(loss)
+        cur = float(loss.detach())
+        ema = cur if ema is None else 0.98 * ema + 0.02 * cur
         if step % 200 == 0:
             log.info("step %d  %.0f s  loss %.5f  %s", step, el, ema, {k: round(v, 5) for k, v in parts.items()})
     meta = {
@@ -358,7 +363,8 @@ def train(*, out: Path, minutes: float, seed: int = 0, batch: int = 128, lr: flo
         "prior": "hermite",
         "model_fps": S.MODEL_FPS, "history": S.HISTORY, "max_gap": S.MAX_GAP, "enc": enc, "hidden": hidden,
         "joint_names": list(JOINT_NAMES), "steps": step, "batch": batch, "lr": lr, "seed": seed,
-        "minutes": minutes, "loss_weights": LOSS_WEIGHTS, "final_loss_ema": ema,
+        "minutes": minutes, "loss_weights": LOSS_WEIGHTS, "jump_prob": jump_prob,
+        "init": None if init is None else str(init), "final_loss_ema": ema,
         "train_clips": [c.name for c in train_c], "held_out_clips": [c.name for c in test_c],
         "licences": sorted({c.licence for c in clips}),
     }
@@ -375,10 +381,12 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--hidden", type=int, default=192)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--jump-prob", type=float, default=0.5, help="share of samples with a synthetic seam jump")
+    ap.add_argument("--init", type=Path, default=None, help="continue from these exported weights")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     meta = train(out=args.out, minutes=args.minutes, seed=args.seed, batch=args.batch, lr=args.lr,
-                 hidden=args.hidden, threads=args.threads)
+                 hidden=args.hidden, threads=args.threads, jump_prob=args.jump_prob, init=args.init)
     print(json.dumps({k: meta[k] for k in ("steps", "final_loss_ema")}))
     return 0
 
