@@ -12,6 +12,11 @@ from pathlib import Path
 
 EXIT_OK = 0
 
+# the names of robodance.eval.run.CONTROLS (kept here so 'robodance --help' imports no metrics code;
+# tests/test_cli.py checks they agree), and 'random', the old name of random_aligned
+CONTROL_NAMES = ("half_beat", "random_aligned", "random_unaligned", "seam_none", "seam_blend", "seam_srm",
+                 "seam_srm_all", "random")
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -32,15 +37,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--robot", default="op3", help="robot profile (default op3)")
     p.add_argument("--no-sim", action="store_true",
                    help="robot side from the commanded trajectory (base fixed) instead of the MuJoCo simulation")
-    p.add_argument("--controls", nargs="+", default=[], choices=["half_beat", "random"],
-                   help="also score the controls: dances against beats shifted by half a beat; random segments")
+    p.add_argument("--controls", nargs="+", default=[], choices=list(CONTROL_NAMES), metavar="CONTROL",
+                   help="also score controls and ablations: half_beat (beats shifted by half a beat), "
+                        "random_unaligned (random segments, not aligned to the music), random_aligned (random "
+                        "retrieval, beat-warped; 'random' is the same), seam_none|seam_blend|seam_srm|seam_srm_all")
     p.add_argument("--modern", action="store_true",
                    help="physically correct features (legacy=False) instead of the public code's quirks")
     p.add_argument("--clip-s", type=float, default=20.0, help="feature clip per dance, seconds (protocol: 20)")
     p.add_argument("--hit-tolerance-s", type=float, default=0.1, help="Beat Hit Rate tolerance, seconds (0.1)")
     # ablation switches of the choreography stages (seed papers' Table 1/2)
     p.add_argument("--method", default=None, help="choreography method: rule, graph or random (ablation)")
-    p.add_argument("--seam", default=None, help="seam treatment between segments (ablation)")
+    p.add_argument("--seam", default=None, help="seam treatment between segments: blend (default), none or srm (ablation)")
     p.add_argument("--no-beat-align", action="store_true", help="ablation: no temporal alignment to the beats")
     p.set_defaults(func=handler)
     return p

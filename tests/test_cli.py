@@ -130,3 +130,10 @@ def test_analyze_with_the_learned_tracker(short_song):
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert abs(out["tempo_bpm"] - 120.0) < 3.0 and len(out["beats_s"]) >= 20
+
+
+def test_eval_control_choices_match_the_metrics_code():
+    from robodance.cli_eval import CONTROL_NAMES
+    from robodance.eval.run import CONTROL_ALIASES, CONTROLS
+
+    assert set(CONTROL_NAMES) == set(CONTROLS) | set(CONTROL_ALIASES)
