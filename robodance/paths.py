@@ -32,3 +32,12 @@ def asset_dir(name: str) -> Path:
 def package_data(*parts: str) -> Path:
     """Path of a data file inside the package itself (``robodance/data/...``)."""
     return _PKG.joinpath("data", *parts)
+
+
+def model_file(name: str) -> Path | None:
+    """Path of the shipped weights ``models/name``, or None when the models/ folder or the file is absent."""
+    try:
+        p = asset_dir("models") / name
+    except FileNotFoundError:
+        return None
+    return p if p.is_file() else None

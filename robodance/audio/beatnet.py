@@ -91,14 +91,10 @@ def _conv(x: np.ndarray, w: np.ndarray, b: np.ndarray, dilation: int) -> np.ndar
 
 
 def model_path() -> Path | None:
-    """Path of the shipped weights, or None if the models/ folder or the file is absent."""
-    try:
-        from robodance.paths import asset_dir
+    """Path of the shipped weights, or None when the models/ folder or the file is absent."""
+    from robodance.paths import model_file
 
-        p = asset_dir("models") / MODEL_FILE
-    except FileNotFoundError:
-        return None
-    return p if p.is_file() else None
+    return model_file(MODEL_FILE)
 
 
 @dataclass(frozen=True, eq=False)

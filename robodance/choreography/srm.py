@@ -316,13 +316,9 @@ class SRM:
 
 def model_path() -> Path | None:
     """Path of the shipped weights, or None when the models/ folder or the file is absent."""
-    try:
-        from robodance.paths import asset_dir
+    from robodance.paths import model_file
 
-        p = asset_dir("models") / MODEL_FILE
-    except FileNotFoundError:
-        return None
-    return p if p.is_file() else None
+    return model_file(MODEL_FILE)
 
 
 def load_npz(path: str | Path) -> SRM:

@@ -291,6 +291,21 @@ class SdkBus:
             self.recover()
             raise self._lost(e) from None
 
+    def _send(self, pkt: bytes, what: str, *, clear: bool = True) -> None:
+        """Write ``pkt`` as the SDK's txPacket does (clearing the port first unless ``clear`` is
+        False); a failed or short write is a lost port."""
+        port = self.port
+        try:
+            if clear:
+                port.clearPort()
+            sent = port.writePort(pkt)
+        except PORT_ERRORS as e:
+            self.recover()
+            raise self._lost(e) from None
+        if sent != len(pkt):
+            self.recover()
+            raise PortLostError(f"{what} failed on {self.port_name} ({sent} of {len(pkt)} bytes sent); check the port")
+
     # ---- conversions -----------------------------------------------------------
     def rad_to_ticks(self, servo_rad: np.ndarray) -> np.ndarray:
         t = np.rint(self._center + np.asarray(servo_rad, dtype=np.float64) * self._tpr).astype(np.int64)
@@ -386,16 +401,7 @@ class SdkBus:
         if pkt is not None:
             # fast path: the packet the SDK would send, built once per tick without per-servo
             # Python work (tests/test_hw_stream_fast.py compares it with the SDK's bytes)
-            port = self.port
-            try:
-                port.clearPort()
-                sent = port.writePort(pkt)
-            except PORT_ERRORS as e:
-                self.recover()
-                raise self._lost(e) from None
-            if sent != len(pkt):
-                raise PortLostError(f"the goal sync write failed on {self.port_name} "
-                                    f"({sent} of {len(pkt)} bytes sent); check the port")
+            self._send(pkt, "the goal sync write")
             return
         sw = self._sync_write
         enc = self._encode_goal
@@ -422,16 +428,7 @@ class SdkBus:
             # once per id set (tests/test_hw_stream_fast.py compares it with the SDK's bytes)
             pkt, reply_bytes = fast
             port.is_using = True
-            try:
-                port.clearPort()
-                sent = port.writePort(pkt)
-            except PORT_ERRORS as e:
-                self.recover()
-                raise self._lost(e) from None
-            if sent != len(pkt):
-                self.recover()
-                raise PortLostError(f"the position request failed on {self.port_name} "
-                                    f"({sent} of {len(pkt)} bytes sent); check the port")
+            self._send(pkt, "the position request")
             port.setPacketTimeout(reply_bytes)
             self._pending = ids
             return
@@ -560,14 +557,7 @@ class SdkBus:
         addr, size = self._status_block(servo_id)
         if self._PARAM_IDX + size + self._TRAILER == self._pos_reply_len:
             size += 1                        # never the length of a position reply (see collect_positions)
-        pkt = self._read_packet(servo_id, addr, size)
-        try:
-            sent = self.port.writePort(pkt)
-        except PORT_ERRORS as e:
-            self.recover()
-            raise self._lost(e) from None
-        if sent != len(pkt):
-            raise PortLostError(f"a status request failed on {self.port_name} ({sent} of {len(pkt)} bytes sent)")
+        self._send(self._read_packet(servo_id, addr, size), "a status request", clear=False)
         self._status_pending = (servo_id, size)
 
     def collect_status(self) -> HardwareStatus | None:
