@@ -427,10 +427,11 @@ def test_ctrl_c_during_setup_never_switches_torque_on(tmp_path):
     assert _assert_log_whole(rig)["summary"]["reason"] == "interrupted"
 
 
-@pytest.mark.parametrize("robot", ["op3", "sts_kit"])
-def test_health_polls_wait_for_an_idle_bus_and_are_collected(robot, tmp_path):
+@pytest.mark.parametrize("robot,rate", [("op3", 100.0), ("sts_kit", 100.0), ("op3", 250.0)])
+def test_health_polls_wait_for_an_idle_bus_and_are_collected(robot, rate, tmp_path):
     """The stream loop's status reads go out only once the position replies are over (the bus
-    is half duplex), never block, and their replies are all taken."""
+    is half duplex), never block, and their replies are all taken; at 250 Hz, where the
+    position reads fill the period, a health tick reads fewer positions to make room."""
     p = load_profile(robot)
     rig = Rig(p, tmp_path=tmp_path)
     sent = []
@@ -441,7 +442,7 @@ def test_health_polls_wait_for_an_idle_bus_and_are_collected(robot, tmp_path):
         orig(data)
 
     rig.emu.host_write = host_write
-    assert rig.play(wave(p, seconds=3.0)) == 0
+    assert rig.play(wave(p, seconds=3.0), rate_hz=rate) == 0
     s = rig.runlog()["summary"]
     # 5 Hz over a ~4 s run (ramp + 3 s dance)
     assert s["health_polls"] >= 15 and s["health_missed"] == 0

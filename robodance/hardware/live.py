@@ -400,12 +400,12 @@ class LiveRun:
         self.status_pending = False
         self.status_missed = 0
         self.status_sent = 0
-        # wire time from the start of the goal write to the end of the position replies, and of
+        # wire times: the goal write and the request's fixed part, one more servo's position read,
         # one status read (request + reply of the largest status block)
-        self._replies_s = bus.byte_time_s(bus.write_bytes_per_tick() + bus.request_overhead_bytes()
-                                          + self.group * (bus.read_bytes_per_servo() + bus.request_bytes_per_servo())
-                                          ) + self.group * getattr(bus, "reply_delay_s", 0.0)
-        self._status_s = bus.byte_time_s(2 * (bus.read_bytes_per_servo() + 4)) + getattr(bus, "reply_delay_s", 0.0)
+        rd = getattr(bus, "reply_delay_s", 0.0)
+        self._write_s = bus.byte_time_s(bus.write_bytes_per_tick() + bus.request_overhead_bytes())
+        self._per_servo_s = bus.byte_time_s(bus.read_bytes_per_servo() + bus.request_bytes_per_servo()) + rd
+        self._status_s = bus.byte_time_s(2 * (bus.read_bytes_per_servo() + 4)) + rd
         self.dance_ticks = 0
         self.detect_t = None
         self.stop_t = None
@@ -503,18 +503,21 @@ class LiveRun:
                         "let it cool down / check the supply and the load, then power-cycle or reboot it",
                         EXIT_HARDWARE)
 
-    def _health_request(self, t_write_s: float) -> None:
+    def _health_group(self, t_write_s: float) -> int:
+        """How many position reads leave room for a status read before the next tick (at most
+        the usual group; 0: none fits, so no status read this tick). At high rates a health
+        tick reads fewer positions; the round robin reads the others on the next ticks."""
+        room = (self.next_deadline - t_write_s - self._write_s - self._status_s - 2 * STATUS_MARGIN_S)
+        return max(0, min(self.group, int(room // self._per_servo_s)))
+
+    def _health_request(self, t_write_s: float, group: int) -> None:
         """On a health tick, once the position replies are over on the wire (the bus is half
         duplex), send one servo's status read without waiting; the next tick collects it. The
         loop sleeps (no spin) until then: it would sleep to the next deadline anyway."""
-        if not self.health_due:
-            return
         ids = [i for i in self.bus.ids if i not in self.silent]
         if not ids:
             return
-        t_send = t_write_s + self._replies_s + STATUS_MARGIN_S
-        if t_send + self._status_s + STATUS_MARGIN_S > self.next_deadline:
-            return                               # no room this tick: try the next one
+        t_send = t_write_s + self._write_s + group * self._per_servo_s + STATUS_MARGIN_S
         sid = ids[self._health_rr % len(ids)]
         self._health_rr += 1
         self.clock.sleep_until(t_send, precise=False)
@@ -540,13 +543,14 @@ class LiveRun:
                         f"({st.voltage_v:.1f} V, {st.temperature_c:.0f} C); check the supply and the load, "
                         "then power-cycle or reboot it", EXIT_HARDWARE)
 
-    def _request(self) -> None:
+    def _request(self, group: int | None = None) -> None:
         n = self.n
-        if self.group >= n:
+        group = self.group if group is None else group
+        if group >= n:
             idx = None
         else:
-            idx = [(self._rr + k) % n for k in range(self.group)]
-            self._rr = (self._rr + self.group) % n
+            idx = [(self._rr + k) % n for k in range(group)]
+            self._rr = (self._rr + group) % n
         if idx is not None:
             idx = [k for k in idx if self.bus.ids[k] not in self.silent] or None
             if idx is None:
@@ -591,11 +595,12 @@ class LiveRun:
         b1 = time.perf_counter()
         t_write = self.clock.now_s()
         self.bus.write_goals_rad(self.jmap.joint_to_servo_rad(sc.command_rad))
+        health = self._health_group(t_write) if (read and self.health_due) else 0
         if read:
-            self._request()
+            self._request(health or None)
         bus_s += time.perf_counter() - b1
-        if read:
-            self._health_request(t_write)
+        if health:
+            self._health_request(t_write, health)
         self.prev, self.prev_v = sc.command_rad, sc.velocity_rad_s
         if phase == PHASE_STOP and self.stop_t is None:
             self.stop_t = self.now()
