@@ -115,14 +115,14 @@ def test_beats_kept_where_feasible(seed, tempo, scale):
     rng = np.random.default_rng(seed)
     rate = 100.0
     n = OP3.n_joints
-    tr = make_traj(OP3, fps=50.0, duration_s=3.0, amp=scale * rng.uniform(0, 1, n), freq_hz=rng.uniform(0.1, 3, n),
-                   phase=rng.uniform(0, 6.3, n))
+    amp, freq = scale * rng.uniform(0, 1, n), rng.uniform(0.1, 3, n)
+    tr = make_traj(OP3, fps=50.0, duration_s=3.0, amp=amp, freq_hz=freq, phase=rng.uniform(0, 6.3, n))
     # beats on the control grid so a sample sits on every beat
     period = round(60.0 / tempo * rate) / rate
     beats = np.round((0.37 + np.arange(10) * period) * rate) / rate
     beats = beats[beats < 2.9]
     out, rep = enforce_limits(tr, OP3, beats_s=beats, rate_hz=rate)
-    lo, hi, _, _ = _arrays(OP3)
+    lo, hi, vmax, amax = _arrays(OP3)
     kept = 0
     for b in beats:
         want = np.clip(value_at(tr.positions_rad, 0.0, 50.0, b), lo, hi)
@@ -133,7 +133,8 @@ def test_beats_kept_where_feasible(seed, tempo, scale):
             if not shrunk:
                 assert got[j] == pytest.approx(want[j], abs=1e-9), (name, b)
                 kept += 1
-    if scale < 0.05:
+    w = 2 * np.pi * freq
+    if np.all(amp * w <= 0.5 * vmax) and np.all(amp * w * w <= 0.5 * amax):
         assert kept == len(beats) * n                # slow input: every beat kept on every joint
 
 
