@@ -105,7 +105,7 @@ class PtyEmulator:
     """``robodance emulate`` in a child process (normal scheduling);
     ``path`` is its pseudo-terminal, ``cpu_s`` its CPU time once it has stopped."""
 
-    def __init__(self, profile, realtime):
+    def __init__(self, profile):
         self.proc = subprocess.Popen([sys.executable, "-m", "robodance", "emulate", "--robot", profile.name],
                                      stdout=subprocess.PIPE, text=True)
         self.path = self.proc.stdout.readline().strip()
@@ -124,10 +124,10 @@ class PtyEmulator:
 
 
 @contextlib.contextmanager
-def emulator(profile, kind, realtime, clock):
+def emulator(profile, kind, clock):
     """(port name, serial factory or None, object with emu_cpu_s) of a fresh emulated bus."""
     if kind == "pty":
-        e = PtyEmulator(profile, realtime)
+        e = PtyEmulator(profile)
         try:
             yield e.path, None, e
         finally:
@@ -139,7 +139,7 @@ def emulator(profile, kind, realtime, clock):
 
 def ours(profile, seconds, rate, realtime, kind="in-process"):
     clock = MonotonicClock()
-    with emulator(profile, kind, realtime, clock) as (port, factory, ser):
+    with emulator(profile, kind, clock) as (port, factory, ser):
         o = _ours(profile, seconds, rate, realtime, clock, port, factory, ser)
     if kind == "pty":
         o["emu_process_cpu_ms_per_tick"] = ser.cpu_s / max(1, o["result"].ticks) * 1e3
@@ -218,7 +218,8 @@ def _meter_reads(bus):
                 depth[0] -= 1
         return inner
 
-    for name in ("collect_positions", "request_positions", "read_status", "read_bytes"):
+    for name in ("collect_positions", "request_positions", "request_status", "collect_status", "read_status",
+                 "read_bytes"):
         setattr(bus, name, wrap(getattr(bus, name)))
     return acc
 
@@ -226,7 +227,7 @@ def _meter_reads(bus):
 def bare(profile, seconds, rate, realtime, kind="in-process"):
     """The SDK's GroupSyncWrite alone: changeParam for every servo + txPacket, at ``rate``."""
     clock = MonotonicClock()
-    with emulator(profile, kind, realtime, clock) as (port, factory, ser):
+    with emulator(profile, kind, clock) as (port, factory, ser):
         return _bare(profile, seconds, rate, realtime, clock, port, factory, ser)
 
 

@@ -92,6 +92,31 @@ def _arange(n: int) -> np.ndarray:
     return _ARANGE[:n] if n <= len(_ARANGE) else np.arange(n)
 
 
+# Dynamixel Protocol 1.0 and Feetech share one packet format: FF FF ID LEN INST/ERR params
+# checksum, the checksum being ~(sum of the bytes from ID on) & 0xFF.
+
+def with_checksum(body: bytes) -> bytes:
+    """``body`` (FF FF ID ...) with its checksum appended."""
+    return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))
+
+
+def checksum_read_packet(servo_id: int, addr: int, size: int) -> bytes:
+    """A read instruction as the SDKs' readTx sends it: FF FF ID 04 02 addr size checksum."""
+    return with_checksum(bytes([0xFF, 0xFF, servo_id, 4, 0x02, addr, size]))
+
+
+def checksum_reply_ok(pkt: bytes, size: int) -> bool:
+    """``pkt`` is a clean status packet of a ``size``-byte read: header, length, checksum."""
+    return pkt[0] == 0xFF and pkt[1] == 0xFF and pkt[3] == size + 2 and (~sum(pkt[2:-1])) & 0xFF == pkt[-1]
+
+
+def checksum_replies_ok(rows: np.ndarray, size: int) -> np.ndarray:
+    """(k,) bool: :func:`checksum_reply_ok` of each row of ``rows`` ((k, L) uint8), vectorised."""
+    L = rows.shape[1]
+    chk = (~rows[:, 2:L - 1].sum(axis=1, dtype=np.int64)) & 0xFF
+    return (rows[:, 0] == 0xFF) & (rows[:, 1] == 0xFF) & (rows[:, 3] == size + 2) & (chk == rows[:, L - 1])
+
+
 class PortLostError(HardwareError):
     """The serial port failed or disappeared."""
 

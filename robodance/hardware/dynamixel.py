@@ -13,8 +13,9 @@ from typing import Sequence
 import numpy as np
 
 from robodance.hardware import sdk_fixes, tables
-from robodance.hardware.bus import (HardwareStatus, SdkBus, ServoInfo, ServoSilentError, crc16, crc16_position_table,
-                                    crc16_rows)
+from robodance.hardware.bus import (HardwareStatus, SdkBus, ServoInfo, ServoSilentError, checksum_read_packet,
+                                    checksum_replies_ok, checksum_reply_ok, crc16, crc16_position_table, crc16_rows,
+                                    with_checksum)
 
 
 class DynamixelBus(SdkBus):
@@ -101,7 +102,7 @@ class DynamixelBus(SdkBus):
         if self._sw_head is None:
             self._sw_head = bytes([0xFF, 0xFF, 0xFE, len(params) + 4, 0x83, a, size])
         body = self._sw_head + params
-        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))      # sum from the ID on (minus FF FF)
+        return with_checksum(body)
 
     def _crc(self, body: bytes) -> int:
         """crc16(body) by the position table of its length (the goal write: one per tick)."""
@@ -133,15 +134,13 @@ class DynamixelBus(SdkBus):
             cols, want, tab = head
             crc = rows[:, L - 2].astype(np.uint16) | (rows[:, L - 1].astype(np.uint16) << 8)
             return (rows[:, cols] == want).all(axis=1) & (crc16_rows(rows[:, :L - 2], tab) == crc)
-        chk = (~rows[:, 2:L - 1].sum(axis=1, dtype=np.int64)) & 0xFF
-        return ((rows[:, 0] == 0xFF) & (rows[:, 1] == 0xFF) & (rows[:, 3] == size + 2) & (chk == rows[:, L - 1]))
+        return checksum_replies_ok(rows, size)
 
     def _reply_ok(self, pkt: bytes, size: int) -> bool:
         if self.protocol == tables.DXL2:
             return (pkt[0] == 0xFF and pkt[1] == 0xFF and pkt[2] == 0xFD and pkt[3] == 0 and pkt[5] == size + 4
                     and pkt[6] == 0 and pkt[7] == 0x55 and crc16(pkt, -2) == (pkt[-2] | pkt[-1] << 8))
-        return (pkt[0] == 0xFF and pkt[1] == 0xFF and pkt[3] == size + 2
-                and (~sum(pkt[2:-1])) & 0xFF == pkt[-1])
+        return checksum_reply_ok(pkt, size)
 
     def hardware_flags(self, servo_id: int, err: int) -> int:
         if self.protocol == tables.DXL2:
@@ -200,8 +199,7 @@ class DynamixelBus(SdkBus):
             body = bytes([0xFF, 0xFF, 0xFD, 0x00, servo_id, 7, 0, 0x02, addr & 0xFF, addr >> 8, size & 0xFF, size >> 8])
             c = crc16(body)
             return body + bytes((c & 0xFF, c >> 8))
-        body = bytes([0xFF, 0xFF, servo_id, 4, 0x02, addr, size])
-        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))
+        return checksum_read_packet(servo_id, addr, size)
 
     def reboot(self, servo_id: int) -> bool:
         if self.protocol != tables.DXL2:

@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from robodance.hardware import tables
-from robodance.hardware.bus import HardwareStatus, SdkBus, ServoInfo
+from robodance.hardware.bus import (HardwareStatus, SdkBus, ServoInfo, checksum_read_packet, checksum_replies_ok,
+                                    checksum_reply_ok, with_checksum)
 
 
 class FeetechBus(SdkBus):
@@ -65,8 +66,7 @@ class FeetechBus(SdkBus):
         if self._sw_head is None:
             self._sw_head = bytes([0xFF, 0xFF, 0xFE, len(params) + 4, 0x83, self._goal_reg.addr,
                                    self._goal_reg.size])
-        body = self._sw_head + params
-        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))
+        return with_checksum(self._sw_head + params)
 
     def _request_packet(self, ids):
         """STS: the SDK's syncReadTx bytes (FF FF FE LEN 82 addr size ids checksum); SCS and a
@@ -74,17 +74,13 @@ class FeetechBus(SdkBus):
         if self.protocol != tables.STS or len(ids) < 2:
             return None
         a, size, n = self._pos_reg.addr, self._pos_reg.size, len(ids)
-        body = bytes([0xFF, 0xFF, 0xFE, n + 4, 0x82, a, size, *ids])
-        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,)), (6 + size) * n
+        return with_checksum(bytes([0xFF, 0xFF, 0xFE, n + 4, 0x82, a, size, *ids])), (6 + size) * n
 
     def _replies_ok(self, rows: np.ndarray, size: int) -> np.ndarray:
-        L = rows.shape[1]
-        chk = (~rows[:, 2:L - 1].sum(axis=1, dtype=np.int64)) & 0xFF
-        return (rows[:, 0] == 0xFF) & (rows[:, 1] == 0xFF) & (rows[:, 3] == size + 2) & (chk == rows[:, L - 1])
+        return checksum_replies_ok(rows, size)
 
     def _reply_ok(self, pkt: bytes, size: int) -> bool:
-        return (pkt[0] == 0xFF and pkt[1] == 0xFF and pkt[3] == size + 2
-                and (~sum(pkt[2:-1])) & 0xFF == pkt[-1])
+        return checksum_reply_ok(pkt, size)
 
     def hardware_flags(self, servo_id: int, err: int) -> int:
         return err & tables.FEETECH_HARDWARE_MASK
@@ -122,8 +118,7 @@ class FeetechBus(SdkBus):
 
     def _read_packet(self, servo_id: int, addr: int, size: int) -> bytes:
         """The SDK's readTx bytes: FF FF ID 04 02 addr size checksum."""
-        body = bytes([0xFF, 0xFF, servo_id, 4, 0x02, addr, size])
-        return body + bytes(((~sum(body, -0x1FE)) & 0xFF,))
+        return checksum_read_packet(servo_id, addr, size)
 
     def write_bytes_per_tick(self) -> int:
         return 8 + len(self.ids) * (1 + self._goal_reg.size)

@@ -359,13 +359,19 @@ def _min_jerk(s: float) -> float:
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
-def read_group_size(bus: SdkBus, rate_hz: float, *, bus_share: float = 0.7) -> int:
-    """How many position replies fit in one period beside the goal write (servo-buses.md §6)."""
-    period = 1.0 / rate_hz
-    budget = bus_share * period - bus.byte_time_s(bus.write_bytes_per_tick() + bus.request_overhead_bytes())
-    per = bus.byte_time_s(bus.read_bytes_per_servo() + bus.request_bytes_per_servo())
+def wire_times(bus: SdkBus) -> tuple[float, float]:
+    """(goal write + the position request's fixed part, one more servo's position read: request
+    byte, reply and its Return Delay Time) on the wire, seconds (servo-buses.md §6)."""
     rd = getattr(bus, "reply_delay_s", 0.0)          # the servos' Return Delay Time (set by configure)
-    g = int(budget // (per + rd)) if budget > 0 else 1
+    return (bus.byte_time_s(bus.write_bytes_per_tick() + bus.request_overhead_bytes()),
+            bus.byte_time_s(bus.read_bytes_per_servo() + bus.request_bytes_per_servo()) + rd)
+
+
+def read_group_size(bus: SdkBus, rate_hz: float, *, bus_share: float = 0.7) -> int:
+    """How many position replies fit in one period beside the goal write."""
+    write_s, per_servo_s = wire_times(bus)
+    budget = bus_share / rate_hz - write_s
+    g = int(budget // per_servo_s) if budget > 0 else 1
     return max(1, min(g, bus.max_read_group()))
 
 
@@ -402,10 +408,8 @@ class LiveRun:
         self.status_sent = 0
         # wire times: the goal write and the request's fixed part, one more servo's position read,
         # one status read (request + reply of the largest status block)
-        rd = getattr(bus, "reply_delay_s", 0.0)
-        self._write_s = bus.byte_time_s(bus.write_bytes_per_tick() + bus.request_overhead_bytes())
-        self._per_servo_s = bus.byte_time_s(bus.read_bytes_per_servo() + bus.request_bytes_per_servo()) + rd
-        self._status_s = bus.byte_time_s(2 * (bus.read_bytes_per_servo() + 4)) + rd
+        self._write_s, self._per_servo_s = wire_times(bus)
+        self._status_s = bus.byte_time_s(2 * (bus.read_bytes_per_servo() + 4)) + getattr(bus, "reply_delay_s", 0.0)
         self.dance_ticks = 0
         self.detect_t = None
         self.stop_t = None

@@ -150,7 +150,6 @@ def safe_command(
     if ((av <= vmax_tol) & (np.abs(v_fast - prev_v) <= adt_tol) & (av * (av * inv_2a + half_dt) <= room)).all():
         return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
                            max_change_rad=0.0)
-    amax = limits.max_acceleration_rad_s2
 
     changes: list[CommandChange] = []
     bad = ~np.isfinite(goal)
