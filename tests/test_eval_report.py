@@ -172,3 +172,43 @@ def test_cli_eval_errors(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     assert main(["eval", "--dance", str(tmp_path / "empty")]) != 0
     assert "poses.npz" in capsys.readouterr().err
+
+
+def test_spread_and_separation_against_the_pipeline():
+    cfg = E.EvalConfig(clip_s=4.0)
+    ref = _reference()
+    ds, hb = [], []
+    for seed, a in enumerate((1.0, 0.8, 0.9)):
+        for k in range(3):
+            d = E.evaluate_dance(human_m=_dance(amp=a + 0.05 * k), human_fps=50.0, beats_s=BEATS, song=f"s{k}",
+                                 seed=seed, config=cfg)
+            ds.append(d)
+            hb.append(E.evaluate_dance(human_m=_dance(amp=a + 0.05 * k), human_fps=50.0, beats_s=BEATS + PERIOD / 2,
+                                       song=f"s{k}", seed=seed, variant="half_beat", config=cfg))
+    rep = R.build_report(ds + hb, reference=ref, config=cfg)
+    sp = rep.spread["pipeline"]["human"]
+    assert rep.spread_method["pipeline"]["human"]["bas_bailando"] == "seeds"
+    assert rep.spread_method["pipeline"]["human"]["multimodality"] == "songs-bootstrap"
+    assert sp["fid_k"] > 0 and math.isfinite(sp["multimodality"])
+    sep = rep.separation["half_beat"]["human"]
+    # the beats moved by half a beat: the beat metrics separate, the motion-only ones cannot
+    assert sep["bas_bailando"]["separated"] is True and sep["beat_hit_rate"]["separated"] is True
+    assert sep["fid_k"]["separated"] is False and sep["fid_k"]["delta"] == pytest.approx(0.0)
+    assert sep["div_g"]["separated"] is False
+    md = R.to_markdown(rep)
+    assert "## Separation from the pipeline" in md and "✓" in md
+    assert "half_beat / human: BAS (Bailando)" in md
+    js = rep.to_json()
+    json.dumps(js)
+    assert js["separation"]["half_beat"]["human"]["bas_fact"]["separated"] is True
+
+
+def test_one_seed_spread_is_a_bootstrap_over_songs():
+    cfg = E.EvalConfig(clip_s=4.0)
+    ds = [E.evaluate_dance(human_m=_dance(amp=0.6 + 0.1 * k), human_fps=50.0, beats_s=BEATS, song=f"s{k}",
+                           config=cfg) for k in range(4)]
+    sp, meth = E.set_spread(ds, side="human", reference=_reference(), config=cfg)
+    assert set(meth.values()) == {"songs-bootstrap"} and sp["div_k"] > 0
+    # one song, one seed: nothing to estimate a spread from
+    sp1, _ = E.set_spread(ds[:1], side="human", reference=None, config=cfg)
+    assert all(not math.isfinite(v) for v in sp1.values())

@@ -240,6 +240,104 @@ def set_metrics(evals: Sequence[DanceEval], *, side: str, reference: ReferenceFe
     return out
 
 
+#: set metrics whose spread and separation the report states (the table's columns)
+SPREAD_KEYS = ("bas_bailando", "bas_fact", "beat_hit_rate", "fid_k", "fid_g", "div_k", "div_g",
+               "diversity_seed000", "multimodality", "ssim_front", "ssim_side", "pfc", "foot_skating")
+#: bootstrap resamples over songs (fixed generator) for metrics a single seed cannot give
+BOOTSTRAP_RESAMPLES = 30
+
+
+def _bootstrap_songs(evals: Sequence[DanceEval], *, side: str, reference: ReferenceFeatures | None,
+                     config: EvalConfig, keys: Sequence[str], n_boot: int = BOOTSTRAP_RESAMPLES,
+                     seed: int = 0) -> dict[str, float]:
+    """Std of each set metric over ``n_boot`` resamples of the songs with replacement (all
+    dances of a drawn song come along; a song drawn twice counts as two songs)."""
+    from dataclasses import replace as _replace
+
+    by_song: dict[str, list[DanceEval]] = defaultdict(list)
+    for e in evals:
+        if getattr(e, side) is not None:
+            by_song[e.song].append(e)
+    songs = sorted(by_song)
+    if len(songs) < 2:
+        return {k: float("nan") for k in keys}
+    rng = np.random.default_rng(seed)
+    vals: dict[str, list[float]] = {k: [] for k in keys}
+    for _ in range(n_boot):
+        pick = rng.integers(0, len(songs), size=len(songs))
+        sub = [_replace(e, song=f"{e.song}#{i}") for i, k in enumerate(pick) for e in by_song[songs[k]]]
+        m = set_metrics(sub, side=side, reference=reference, config=config)
+        for k in keys:
+            vals[k].append(m.get(k, float("nan")))
+    out = {}
+    for k in keys:
+        a = np.asarray(vals[k], dtype=np.float64)
+        a = a[np.isfinite(a)]
+        out[k] = float(a.std(ddof=1)) if a.size >= 2 else float("nan")
+    return out
+
+
+def set_spread(evals: Sequence[DanceEval], *, side: str, reference: ReferenceFeatures | None,
+               config: EvalConfig = EvalConfig()) -> tuple[dict[str, float], dict[str, str]]:
+    """Seed-to-seed spread of every set metric of one side.
+
+    With dances of >= 2 seeds: the standard deviation (ddof 1) over seeds of the metric
+    computed on that seed's dances alone. Each such set is 1/n_seeds of the full set, so
+    this overstates the uncertainty of the full-set value (conservative on purpose; for
+    FID it also includes the small-sample bias of a smaller set). Metrics one seed cannot
+    give (Multimodality needs >= 2 dances per song), and every metric when there is only
+    one seed, use the std over :data:`BOOTSTRAP_RESAMPLES` bootstrap resamples of the
+    songs instead. Returns (metric -> spread, metric -> "seeds" | "songs-bootstrap");
+    NaN where neither is possible (one seed and one song).
+    """
+    ms = [e for e in evals if getattr(e, side) is not None]
+    seeds = sorted({e.seed for e in ms})
+    spread: dict[str, float] = {}
+    method: dict[str, str] = {}
+    if len(seeds) >= 2:
+        per = [set_metrics([e for e in ms if e.seed == s], side=side, reference=reference, config=config)
+               for s in seeds]
+        for k in SPREAD_KEYS:
+            a = np.asarray([m.get(k, float("nan")) for m in per], dtype=np.float64)
+            a = a[np.isfinite(a)]
+            if a.size >= 2:
+                spread[k], method[k] = float(a.std(ddof=1)), "seeds"
+    rest = [k for k in SPREAD_KEYS if k not in spread]
+    if side != "robot":
+        rest = [k for k in rest if not k.startswith("ssim")]
+    if rest:
+        boot = _bootstrap_songs(ms, side=side, reference=reference, config=config, keys=rest)
+        for k in rest:
+            spread[k], method[k] = boot[k], "songs-bootstrap"
+    return spread, method
+
+
+def separation(pipeline: dict[str, float], control: dict[str, float], spread_pipeline: dict[str, float],
+               spread_control: dict[str, float], *, factor: float = 2.0) -> dict[str, dict]:
+    """Which set metrics tell a control from the pipeline.
+
+    For each metric: delta = control - pipeline (full-set values), spread = the larger of
+    the two rows' seed-to-seed spreads (:func:`set_spread`), ratio = |delta| / spread and
+    separated = |delta| > factor * spread. A zero spread with a nonzero delta counts as
+    separated (ratio inf); NaN values give separated None (not decidable).
+    """
+    out = {}
+    for k in SPREAD_KEYS:
+        a, b = pipeline.get(k, float("nan")), control.get(k, float("nan"))
+        sp = [x for x in (spread_pipeline.get(k, float("nan")), spread_control.get(k, float("nan")))
+              if math.isfinite(x)]
+        s = max(sp) if sp else float("nan")
+        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(s)):
+            if k in pipeline or k in control:
+                out[k] = {"delta": b - a if math.isfinite(a) and math.isfinite(b) else float("nan"),
+                          "spread": s, "ratio": float("nan"), "separated": None}
+            continue
+        d = b - a
+        ratio = abs(d) / s if s > 0 else (float("inf") if d != 0 else 0.0)
+        out[k] = {"delta": d, "spread": s, "ratio": ratio, "separated": bool(abs(d) > factor * s)}
+    return out
+
+
 def reference_row(reference: ReferenceFeatures, config: EvalConfig = EvalConfig()) -> dict[str, float]:
     """The GT row (dance-metrics.md §1 step 6): Div_k/Div_g of the reference itself."""
     ref_all = np.concatenate([reference.kinetic, reference.geometric], axis=1).astype(np.float64)

@@ -16,13 +16,13 @@ import json
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from robodance.eval.evaluate import (DanceEval, EvalConfig, ReferenceFeatures, config_dict, reference_row,
-                                     set_metrics)
+                                     separation, set_metrics, set_spread)
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +43,9 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("pfc", "PFC ↓", "{:.3f}"),
     ("foot_skating", "Foot skating ↓", "{:.3f}"),
 )
+
+#: a control is "separated" from the pipeline on a metric when |Δ| > this x the spread
+SEPARATION_FACTOR = 2.0
 
 CAVEATS = (
     "Features go through robodance's 19-joint skeleton mapped onto SMPL-24 "
@@ -70,6 +73,13 @@ class EvalReport:
     reference_names: tuple[str, ...]
     dances: tuple[DanceEval, ...]
     notes: tuple[str, ...] = ()
+    #: variant -> side -> metric -> seed-to-seed spread (evaluate.set_spread)
+    spread: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    #: variant -> side -> metric -> "seeds" | "songs-bootstrap"
+    spread_method: dict[str, dict[str, dict[str, str]]] = field(default_factory=dict)
+    #: control -> side -> metric -> {delta, spread, ratio, separated} against the pipeline row
+    separation: dict[str, dict[str, dict[str, dict]]] = field(default_factory=dict)
+    separation_factor: float = SEPARATION_FACTOR
 
     def to_json(self) -> dict:
         def num(v):
@@ -92,6 +102,11 @@ class EvalReport:
                  "ssim": clean(d.ssim)}
                 for d in self.dances
             ],
+            "spread": {var: {side: clean(m) for side, m in sides.items()} for var, sides in self.spread.items()},
+            "spread_method": self.spread_method,
+            "separation_factor": self.separation_factor,
+            "separation": {var: {side: {k: clean(v) for k, v in ms.items()} for side, ms in sides.items()}
+                           for var, sides in self.separation.items()},
             "caveats": list(CAVEATS),
             "notes": list(self.notes),
         }
@@ -101,16 +116,28 @@ def build_report(dances: Sequence[DanceEval], *, reference: ReferenceFeatures | 
                  config: EvalConfig = EvalConfig(), notes: Sequence[str] = ()) -> EvalReport:
     """Aggregate per-variant, per-side metrics over ``dances``."""
     rows: dict[str, dict[str, dict[str, float]]] = {}
+    spread: dict[str, dict[str, dict[str, float]]] = {}
+    method: dict[str, dict[str, dict[str, str]]] = {}
     for var in dict.fromkeys(d.variant for d in dances):
         sub = [d for d in dances if d.variant == var]
-        rows[var] = {"human": set_metrics(sub, side="human", reference=reference, config=config)}
-        if any(d.robot is not None for d in sub):
-            rows[var]["robot"] = set_metrics(sub, side="robot", reference=reference, config=config)
+        sides = ["human"] + (["robot"] if any(d.robot is not None for d in sub) else [])
+        rows[var], spread[var], method[var] = {}, {}, {}
+        for side in sides:
+            rows[var][side] = set_metrics(sub, side=side, reference=reference, config=config)
+            spread[var][side], method[var][side] = set_spread(sub, side=side, reference=reference, config=config)
+    sep: dict[str, dict[str, dict[str, dict]]] = {}
+    if "pipeline" in rows:
+        for var, sides in rows.items():
+            if var == "pipeline":
+                continue
+            sep[var] = {side: separation(rows["pipeline"][side], m, spread["pipeline"][side], spread[var][side],
+                                         factor=SEPARATION_FACTOR)
+                        for side, m in sides.items() if side in rows["pipeline"]}
     return EvalReport(
         config=config, rows=rows,
         reference=reference_row(reference, config) if reference is not None else None,
         reference_names=reference.names if reference is not None else (),
-        dances=tuple(dances), notes=tuple(notes),
+        dances=tuple(dances), notes=tuple(notes), spread=spread, spread_method=method, separation=sep,
     )
 
 
@@ -131,9 +158,54 @@ def markdown_table(report: EvalReport) -> str:
                      + " | ".join(_fmt(r.get(k), f) for k, _, f in COLUMNS) + " |")
     for var, sides in report.rows.items():
         for side, m in sides.items():
-            lines.append(f"| {var} | {side} | {int(m.get('n_dances', 0))} | "
-                         + " | ".join(_fmt(m.get(k), f) for k, _, f in COLUMNS) + " |")
+            sep = report.separation.get(var, {}).get(side, {})
+            cells = [_fmt(m.get(k), f) + (" ✓" if sep.get(k, {}).get("separated") else "") for k, _, f in COLUMNS]
+            lines.append(f"| {var} | {side} | {int(m.get('n_dances', 0))} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def spread_table(report: EvalReport) -> str:
+    """Seed-to-seed spread of each row (the ± of the main table) and how it was estimated."""
+    cols = [c for c in COLUMNS if c[0] != "beat_coverage"]
+    head = "| variant | side | spread of | " + " | ".join(c[1] for c in cols) + " |"
+    lines = [head, "|---|---|---|" + "---|" * len(cols)]
+    for var, sides in report.spread.items():
+        for side, sp in sides.items():
+            meth = sorted(set(report.spread_method.get(var, {}).get(side, {}).values()))
+            lines.append(f"| {var} | {side} | {'/'.join(meth) or '–'} | "
+                         + " | ".join(_fmt(sp.get(k), f) for k, _, f in cols) + " |")
+    return "\n".join(lines)
+
+
+def separation_table(report: EvalReport) -> str:
+    """|Δ| / spread of every control against the pipeline, ✓ where above the factor."""
+    cols = [c for c in COLUMNS if c[0] != "beat_coverage"]
+    head = "| control | side | " + " | ".join(c[1].rstrip(" ↑↓→") for c in cols) + " |"
+    lines = [head, "|---|---|" + "---|" * len(cols)]
+    for var, sides in report.separation.items():
+        for side, sep in sides.items():
+            cells = []
+            for k, _, _ in cols:
+                v = sep.get(k)
+                if v is None or v.get("separated") is None:
+                    cells.append("–")
+                else:
+                    r = v["ratio"]
+                    txt = "inf" if r == float("inf") else f"{r:.1f}"
+                    cells.append(f"{txt}{' ✓' if v['separated'] else ''}")
+            lines.append(f"| {var} | {side} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def separated_summary(report: EvalReport) -> list[str]:
+    """One line per (control, side): the metrics that separate it from the pipeline."""
+    names = {k: h.rstrip(" ↑↓→") for k, h, _ in COLUMNS}
+    out = []
+    for var, sides in report.separation.items():
+        for side, sep in sides.items():
+            yes = [names.get(k, k) for k, v in sep.items() if v.get("separated")]
+            out.append(f"{var} / {side}: " + (", ".join(yes) if yes else "nothing separated"))
+    return out
 
 
 def to_markdown(report: EvalReport, *, figures: Sequence[str] = ()) -> str:
@@ -143,6 +215,16 @@ def to_markdown(report: EvalReport, *, figures: Sequence[str] = ()) -> str:
                f"feature clip {c.clip_s} s, Beat Hit Rate tolerance ±{c.hit_tolerance_s} s, "
                f"BAS σ = 0.05 s, SSIM {c.ssim_size_px} px at {c.ssim_sample_hz} Hz.")
     out += ["", markdown_table(report), ""]
+    if report.separation:
+        out.append(f"✓: the control differs from the pipeline row (same side) by more than "
+                   f"{report.separation_factor:g} x the larger of the two rows' spreads (below).")
+        out += ["", "## Separation from the pipeline", "",
+                f"|Δ| / spread per metric (✓ above {report.separation_factor:g}). Spread: the standard "
+                "deviation over seeds of the metric computed on one seed's dances alone (a set 1/n_seeds the "
+                "size: conservative); Multimodality, and every metric of a one-seed run, use a bootstrap over "
+                "songs instead.", "", separation_table(report), ""]
+        out += [f"- {s}" for s in separated_summary(report)]
+        out += ["", "### Seed-to-seed spread", "", spread_table(report), ""]
     out.append("## Caveats")
     out += [f"- {s}" for s in CAVEATS]
     if report.notes:
