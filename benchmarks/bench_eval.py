@@ -36,6 +36,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("/tmp/robodance-bench-eval"))
     ap.add_argument("--ssim-hz", type=float, default=10.0,
                     help="SSIM frames per second (default 10, the metric's default; fewer is faster, same mean)")
+    ap.add_argument("--fid-public", action="store_true",
+                    help="FID as the public code (np.cov, half-window reference hop, no mirroring)")
     ap.add_argument("--controls", nargs="+", default=None,
                     help="controls to run (default: all of robodance.eval.run.CONTROLS)")
     args = ap.parse_args(argv)
@@ -49,7 +51,7 @@ def main(argv=None) -> int:
     from robodance.eval.report import build_report, markdown_table, plot_metrics_per_song, write_report
     from robodance.eval.run import CONTROLS, control_options, evaluate_pairs, generate_variants, load_reference
 
-    cfg = EvalConfig(ssim_sample_hz=args.ssim_hz)
+    cfg = EvalConfig(ssim_sample_hz=args.ssim_hz, fid_public=args.fid_public)
     default = ChoreographyOptions()
     default_seam = default.seam + (" (all seams)" if default.srm_all_seams else "")
     controls = list(args.controls or CONTROLS)

@@ -43,6 +43,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "retrieval, beat-warped; 'random' is the same), seam_none|seam_blend|seam_srm|seam_srm_all")
     p.add_argument("--modern", action="store_true",
                    help="physically correct features (legacy=False) instead of the public code's quirks")
+    p.add_argument("--fid-public", action="store_true",
+                   help="FID as the public code computes it (np.cov with the eps fallback, reference windows "
+                        "with a half-window hop, not mirrored) instead of Ledoit-Wolf covariances over a 1 s-hop, "
+                        "mirrored reference")
     p.add_argument("--clip-s", type=float, default=20.0, help="feature clip per dance, seconds (protocol: 20)")
     p.add_argument("--hit-tolerance-s", type=float, default=0.1, help="Beat Hit Rate tolerance, seconds (0.1)")
     # ablation switches of the choreography stages (seed papers' Table 1/2)
@@ -75,7 +79,8 @@ def handler(args) -> int:
     for s in args.songs:
         if not Path(s).is_file():
             raise InputError(f"song file {s!r} does not exist")
-    config = EvalConfig(legacy=not args.modern, clip_s=args.clip_s, hit_tolerance_s=args.hit_tolerance_s)
+    config = EvalConfig(legacy=not args.modern, clip_s=args.clip_s, hit_tolerance_s=args.hit_tolerance_s,
+                        fid_public=args.fid_public)
 
     def progress(stage: str) -> None:
         if not args.json:

@@ -417,3 +417,39 @@ def test_render_skeleton_draws_bones():
     assert img.shape == (64, 64) and set(np.unique(img)) <= {0.0, 1.0}
     # the spine column (u = 0 -> x = 31.5) is drawn between pelvis and head, nothing in the corners
     assert img[20:40, 30:34].max() == 1.0 and img[:5, :5].max() == 0.0
+
+
+def test_ledoit_wolf_shrinkage():
+    rng = np.random.default_rng(1)
+    # a well-sampled anisotropic set needs (almost) no shrinkage; a rank-deficient one does
+    assert D.ledoit_wolf_alpha(rng.standard_normal((5000, 3)) * (1.0, 2.0, 3.0)) < 0.01
+    few = rng.standard_normal((6, 40))
+    a = D.ledoit_wolf_alpha(few)
+    assert 0.5 < a <= 1.0
+    c = D.shrunk_cov(few)
+    assert np.linalg.matrix_rank(np.cov(few, rowvar=False)) == 5
+    assert np.linalg.eigvalsh(c).min() > 0                      # full rank after shrinkage
+    assert np.trace(c) == pytest.approx(np.trace(np.cov(few, rowvar=False)))
+    # hand-computed on 2 samples in 2-D: x = ±(1, 0): S = diag(1, 0), mu = 0.5, d2 = 0.5,
+    # sum ||x||^4 = 2, N ||S||^2 = 2 -> b2 = 0 -> alpha 0
+    assert D.ledoit_wolf_alpha(np.array([[1.0, 0.0], [-1.0, 0.0]])) == 0.0
+    # identical sets: FID 0 either way; shrinkage keeps a mean shift exact
+    g = rng.standard_normal((30, 8))
+    assert D.frechet_distance(g, g, shrinkage=True) == pytest.approx(0.0, abs=1e-8)
+    assert D.frechet_distance(g + 1.0, g, shrinkage=True) == pytest.approx(8.0, abs=1e-6)
+
+
+def test_mirror_canonical():
+    from robodance.eval.reference import mirror_canonical
+
+    m = mirror_canonical(REST[None])[0]
+    # a symmetric standing pose is its own mirror
+    np.testing.assert_allclose(m, REST, atol=1e-12)
+    p = still(3)
+    p[:, J["l_wrist"]] += (0.1, 0.2, 0.3)                     # raise the left hand outwards
+    q = mirror_canonical(p)
+    np.testing.assert_allclose(q[:, J["r_wrist"]], np.tile(REST[J["r_wrist"]] + (0.1, -0.2, 0.3), (3, 1)))
+    np.testing.assert_allclose(q[:, J["l_wrist"]], np.tile(REST[J["l_wrist"]], (3, 1)))
+    np.testing.assert_allclose(mirror_canonical(q), p)
+    with pytest.raises(InputError):
+        mirror_canonical(np.zeros((3, 5, 3)))

@@ -55,10 +55,31 @@ def test_evaluate_dance_human_and_robot():
     assert rrow["ssim_front"] > 0.99
 
 
+def _reference_motions():
+    rng = np.random.default_rng(0)
+    motions = []
+    for k in range(6):
+        m = still(400)
+        t = np.arange(400) / 50.0
+        for j in range(m.shape[1]):
+            m[:, j, :] += 0.05 * rng.standard_normal(3) * np.sin(2 * np.pi * (0.5 + k * 0.3) * t)[:, None]
+        motions.append((f"ref{k}", m, 50.0))
+    return motions
+
+
 def test_reference_windows():
-    ref = _reference()
-    # 8 s clips, 4 s windows, 2 s hop: starts 0, 2, 4 -> 3 windows each
+    # public-code setting: 8 s clips, 4 s windows, half-window (2 s) hop: starts 0, 2, 4 -> 3 windows each
+    ref = E.reference_features(_reference_motions(), config=E.EvalConfig(clip_s=4.0, fid_public=True))
     assert ref.n == 18 and ref.kinetic.shape == (18, 72) and ref.geometric.shape == (18, 32)
+    # default: 1 s hop (starts 0..4 -> 5 windows) and every window mirrored -> 10 per clip
+    ref = _reference()
+    assert ref.n == 60 and sum(n.endswith("~mirror") for n in ref.names) == 30
+    # split halves: start 0 lies in the first 4 s, start 4 in the last 4 s, the rest straddle the middle
+    assert list(ref.half[:10]) == [0, 0, -1, -1, -1, -1, -1, -1, 1, 1]
+    floor = E.reference_floor(ref, E.EvalConfig(clip_s=4.0))
+    assert floor["n_half0"] == floor["n_half1"] == 12 and floor["fid_k"] > 0 and math.isfinite(floor["fid_g"])
+    row = E.reference_row(ref, E.EvalConfig(clip_s=4.0))
+    assert row["fid_k"] == floor["fid_k"]
     with pytest.raises(InputError):
         E.reference_features([("tiny", still(2), 50.0)])
 

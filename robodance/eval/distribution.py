@@ -10,6 +10,15 @@ Definitions: ``reference/dance-metrics.md`` §4 (Bailando ``utils/metrics_new.py
   (seed 000 eq. 12, seed 002 eq. 19);
 * Div = 2/(N(N-1)) Σ_{i<j} ‖f_i - f_j‖ over z-scored features.
 
+Shrinkage (robodance's default, ``EvalConfig.fid_public=False``): with a reference of
+a few dozen strongly overlapping windows against 72 (32) dimensions, ``np.cov`` is
+rank-deficient and the Fréchet term is dominated by noise. Both covariances are then
+replaced by the Ledoit-Wolf estimate (O. Ledoit and M. Wolf, "A well-conditioned
+estimator for large-dimensional covariance matrices", J. Multivariate Anal. 88, 2004;
+the same estimator as scikit-learn's ``sklearn.covariance.ledoit_wolf``, re-implemented
+here): Σ* = (1-α) Σ + α (tr Σ / D) I with the data-driven α of the paper. No public dance
+metric code does this; ``fid_public=True`` keeps the public computation.
+
 Seed 000's "Diversity" (§4.2 (3)) is the mean feature distance between 40 randomly
 sampled generated dances; its "Multimodality" is the mean distance between dances
 generated for the *same* music (Dancing2Music protocol). Both are implemented over
@@ -64,19 +73,54 @@ def _sqrtm(m: np.ndarray) -> np.ndarray:
     return np.asarray(r[0] if isinstance(r, tuple) else r)
 
 
-def frechet_distance(generated: np.ndarray, reference: np.ndarray, *, eps: float = 1e-5) -> float:
+def ledoit_wolf_alpha(x: np.ndarray) -> float:
+    """Ledoit-Wolf (2004) shrinkage intensity α in [0, 1] of a (N, D) sample.
+
+    With X the centred rows, S = XᵀX/N, μ = tr S / D: α = min(b², d²) / d² where
+    d² = ‖S - μI‖²_F and b² = (1/N²) Σ_k ‖x_k x_kᵀ - S‖²_F = (Σ_k ‖x_k‖⁴ - N ‖S‖²_F) / N²
+    (the paper's Lemma 3.2/3.3 estimators). 0 for a sample whose S is already μI.
+    """
+    a = _mat(x, "features")
+    n, dim = a.shape
+    if n < 2:
+        return 0.0
+    xc = a - a.mean(axis=0)
+    s = xc.T @ xc / n
+    mu = np.trace(s) / dim
+    d2 = float(((s - mu * np.eye(dim)) ** 2).sum())
+    if d2 <= 0:
+        return 0.0
+    b2 = float(((xc ** 2).sum(axis=1) ** 2).sum() - n * (s ** 2).sum()) / n ** 2
+    return float(min(max(b2, 0.0), d2) / d2)
+
+
+def shrunk_cov(x: np.ndarray) -> np.ndarray:
+    """Ledoit-Wolf shrunk covariance of a (N, D) sample: (1-α) C + α (tr C / D) I,
+    C = np.cov(rowvar=False) (N-1), α = :func:`ledoit_wolf_alpha`. (D, D) float64."""
+    a = _mat(x, "features")
+    c = np.atleast_2d(np.cov(a, rowvar=False))
+    alpha = ledoit_wolf_alpha(a)
+    return (1.0 - alpha) * c + alpha * (np.trace(c) / c.shape[0]) * np.eye(c.shape[0])
+
+
+def frechet_distance(generated: np.ndarray, reference: np.ndarray, *, eps: float = 1e-5,
+                     shrinkage: bool = False) -> float:
     """FID between two (N, D) feature sets (already normalised as wanted).
 
     Each set needs N >= 2 rows for a covariance. ``eps``: the εI fallback (1e-5 as
-    Bailando, 1e-6 as FACT).
+    Bailando, 1e-6 as FACT). ``shrinkage``: both covariances by :func:`shrunk_cov`
+    (Ledoit-Wolf) instead of ``np.cov`` (the public code).
     """
     g = _mat(generated, "generated features")
     r = _mat(reference, "reference features")
     if g.shape[0] < 2 or r.shape[0] < 2:
         raise InputError(f"FID needs at least 2 samples per set, got {g.shape[0]} generated and {r.shape[0]} reference")
     mu_g, mu_r = g.mean(axis=0), r.mean(axis=0)
-    s_g = np.atleast_2d(np.cov(g, rowvar=False))
-    s_r = np.atleast_2d(np.cov(r, rowvar=False))
+    if shrinkage:
+        s_g, s_r = shrunk_cov(g), shrunk_cov(r)
+    else:
+        s_g = np.atleast_2d(np.cov(g, rowvar=False))
+        s_r = np.atleast_2d(np.cov(r, rowvar=False))
     diff = mu_g - mu_r
     covmean = _sqrtm(s_g.dot(s_r))
     if not np.isfinite(covmean).all():
@@ -87,10 +131,11 @@ def frechet_distance(generated: np.ndarray, reference: np.ndarray, *, eps: float
     return float(diff.dot(diff) + np.trace(s_g) + np.trace(s_r) - 2.0 * np.trace(covmean))
 
 
-def fid(generated: np.ndarray, reference: np.ndarray, *, eps: float = 1e-5) -> float:
-    """FID_k / FID_g of the protocol: z-score both with the reference stats, then Fréchet."""
+def fid(generated: np.ndarray, reference: np.ndarray, *, eps: float = 1e-5, shrinkage: bool = False) -> float:
+    """FID_k / FID_g of the protocol: z-score both with the reference stats, then Fréchet
+    (``shrinkage``: Ledoit-Wolf covariances, robodance's default; False: the public code)."""
     r, g = normalize(reference, generated)
-    return frechet_distance(g, r, eps=eps)
+    return frechet_distance(g, r, eps=eps, shrinkage=shrinkage)
 
 
 def average_pairwise_distance(features: np.ndarray) -> float:

@@ -46,6 +46,11 @@ class EvalConfig:
     ssim_size_px: int = 64
     diversity_samples: int = 40    # seed 000 Diversity: dances sampled
     fid_eps: float = 1e-5          # Bailando's εI fallback
+    # FID as the public code computes it (np.cov + εI fallback, reference windows with a
+    # half-window hop, no mirroring); False: Ledoit-Wolf covariances, reference_hop_s, mirroring
+    fid_public: bool = False
+    reference_hop_s: float = 1.0   # hop between reference windows (fid_public: half a window)
+    reference_mirror: bool = True  # reference windows also mirrored left-right (not with fid_public)
     scale_robot_to_m: float = HUMAN_HEIGHT_M   # robot keypoints scaled to this standing height
 
 
@@ -142,12 +147,17 @@ def evaluate_dance(*, human_m: np.ndarray, human_fps: float, beats_s: np.ndarray
 
 @dataclass(frozen=True, eq=False)
 class ReferenceFeatures:
-    """Features of the real reference motions. kinetic: (N, 72); geometric: (N, 32)."""
+    """Features of the real reference motions. kinetic: (N, 72); geometric: (N, 32).
+
+    half: (N,) int, 0 or 1: the split-half the window belongs to for the floor
+    (:func:`reference_floor`), -1 for windows that straddle the middle of their clip.
+    """
 
     kinetic: np.ndarray
     geometric: np.ndarray
     names: tuple[str, ...]
     config: EvalConfig
+    half: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -155,12 +165,29 @@ class ReferenceFeatures:
 
 
 def reference_features(motions: Sequence[tuple[str, np.ndarray, float]], *, config: EvalConfig = EvalConfig(),
-                       window_s: float | None = None, hop_s: float | None = None) -> ReferenceFeatures:
+                       window_s: float | None = None, hop_s: float | None = None,
+                       mirror: bool | None = None) -> ReferenceFeatures:
     """Features of reference motions, each cut into windows of ``window_s`` (default
-    config.clip_s) with hop ``hop_s`` (default half a window); a motion shorter than a
-    window is used whole. motions: (name, (T, 19, 3) canonical metres, fps)."""
+    config.clip_s) with hop ``hop_s`` (default config.reference_hop_s; half a window with
+    config.fid_public); a motion shorter than a window is used whole. ``mirror`` (default
+    config.reference_mirror, off with fid_public): every window also mirrored left-right
+    (:func:`robodance.eval.reference.mirror_canonical`, named ``...~mirror``).
+    motions: (name, (T, 19, 3) canonical metres, fps).
+
+    Split halves for :func:`reference_floor`: a window lying wholly in the first half of
+    its clip is half 0, wholly in the second half is half 1, else -1 (left out); clips
+    that give one window only go to the halves alternately; a mirrored window goes with
+    its source.
+    """
+    from robodance.eval.reference import mirror_canonical
+
     w = window_s if window_s is not None else config.clip_s
-    kin, geo, names = [], [], []
+    if hop_s is None:
+        hop_s = (w / 2 if w is not None else None) if config.fid_public else config.reference_hop_s
+    if mirror is None:
+        mirror = config.reference_mirror and not config.fid_public
+    kin, geo, names, half = [], [], [], []
+    single = 0
     for name, pos, fps in motions:
         pos = np.asarray(pos, dtype=np.float64)
         n = pos.shape[0]
@@ -168,19 +195,26 @@ def reference_features(motions: Sequence[tuple[str, np.ndarray, float]], *, conf
             starts = [0]
         else:
             wf = int(round(w * fps))
-            hf = max(1, int(round((hop_s if hop_s is not None else w / 2) * fps)))
+            hf = max(1, int(round(hop_s * fps)))
             starts = list(range(0, n - wf + 1, hf))
         for s in starts:
             seg = pos[s:] if w is None else pos[s: s + int(round(w * fps))]
             if seg.shape[0] < 4:
                 continue
-            f = motion_features(seg, fps=fps, legacy=config.legacy, clip_s=None)
-            kin.append(f.kinetic)
-            geo.append(f.geometric)
-            names.append(f"{name}@{s / fps:.1f}s")
+            if len(starts) == 1:
+                h = single % 2
+                single += 1
+            else:
+                h = 0 if s + seg.shape[0] <= n / 2 else (1 if s >= n / 2 else -1)
+            for tag, m in (("", seg),) + ((("~mirror", mirror_canonical(seg)),) if mirror else ()):
+                f = motion_features(m, fps=fps, legacy=config.legacy, clip_s=None)
+                kin.append(f.kinetic)
+                geo.append(f.geometric)
+                names.append(f"{name}@{s / fps:.1f}s{tag}")
+                half.append(h)
     if not kin:
         raise InputError("no usable reference motion (each needs at least 4 frames)")
-    return ReferenceFeatures(np.stack(kin), np.stack(geo), tuple(names), config)
+    return ReferenceFeatures(np.stack(kin), np.stack(geo), tuple(names), config, np.asarray(half, dtype=np.int64))
 
 
 # ------------------------------------------------------------------ set metrics
@@ -220,8 +254,9 @@ def set_metrics(evals: Sequence[DanceEval], *, side: str, reference: ReferenceFe
     kin = np.stack([m.features.kinetic for m in ms]).astype(np.float64)
     geo = np.stack([m.features.geometric for m in ms]).astype(np.float64)
     if reference is not None:
-        out["fid_k"] = _safe(D.fid, kin, reference.kinetic, eps=config.fid_eps)
-        out["fid_g"] = _safe(D.fid, geo, reference.geometric, eps=config.fid_eps)
+        shrink = not config.fid_public
+        out["fid_k"] = _safe(D.fid, kin, reference.kinetic, eps=config.fid_eps, shrinkage=shrink)
+        out["fid_g"] = _safe(D.fid, geo, reference.geometric, eps=config.fid_eps, shrinkage=shrink)
         out["div_k"] = _safe(D.diversity, kin, reference.kinetic)
         out["div_g"] = _safe(D.diversity, geo, reference.geometric)
         ref_all = np.concatenate([reference.kinetic, reference.geometric], axis=1).astype(np.float64)
@@ -338,11 +373,40 @@ def separation(pipeline: dict[str, float], control: dict[str, float], spread_pip
     return out
 
 
+def reference_floor(reference: ReferenceFeatures, config: EvalConfig = EvalConfig()) -> dict[str, float]:
+    """The FID floor: FID_k/FID_g of the reference's half 0 against its half 1.
+
+    Both halves are z-scored with the whole reference's statistics (as generated sets
+    are) and compared with the report's FID computation (shrinkage unless
+    config.fid_public). Halves (ReferenceFeatures.half) share no frame of a clip, so this
+    is what two real samples of this reference disagree by; a generated set near it is
+    as close to the reference as the reference is to itself. Each half has about half the
+    windows, and FID grows as sets shrink, so the floor is on the high side. NaN when a
+    half has fewer than 2 windows.
+    """
+    nan = {"fid_k": float("nan"), "fid_g": float("nan"), "n_half0": 0.0, "n_half1": 0.0}
+    if reference.half is None:
+        return nan
+    a, b = reference.half == 0, reference.half == 1
+    out = {"n_half0": float(a.sum()), "n_half1": float(b.sum())}
+    if a.sum() < 2 or b.sum() < 2:
+        return {**nan, **out}
+    shrink = not config.fid_public
+    for key, feats in (("fid_k", reference.kinetic), ("fid_g", reference.geometric)):
+        r, = D.normalize(feats)
+        out[key] = _safe(D.frechet_distance, r[a], r[b], eps=config.fid_eps, shrinkage=shrink)
+    return out
+
+
 def reference_row(reference: ReferenceFeatures, config: EvalConfig = EvalConfig()) -> dict[str, float]:
-    """The GT row (dance-metrics.md §1 step 6): Div_k/Div_g of the reference itself."""
+    """The GT row (dance-metrics.md §1 step 6): Div_k/Div_g of the reference itself, and
+    its split-half FID as the floor (:func:`reference_floor`: fid_k, fid_g)."""
     ref_all = np.concatenate([reference.kinetic, reference.geometric], axis=1).astype(np.float64)
+    floor = reference_floor(reference, config)
     return {
         "n_dances": float(reference.n),
+        "fid_k": floor["fid_k"], "fid_g": floor["fid_g"],
+        "floor_n_half0": floor["n_half0"], "floor_n_half1": floor["n_half1"],
         "div_k": _safe(D.diversity, reference.kinetic, reference.kinetic),
         "div_g": _safe(D.diversity, reference.geometric, reference.geometric),
         "diversity_seed000": _safe(D.diversity_seed000, ref_all, reference=ref_all,

@@ -8,9 +8,19 @@ the real mocap dances beside the repository (see ``shared/data/README.md``):
 * ``deepmimic/humanoid3d_dance_a.txt``, ``humanoid3d_dance_b.txt`` (1.6 s, 2.5 s loops),
 * ``bandai-1/data/dataset-1_dance-short_normal_001.bvh`` (63 s; CC BY-NC, evaluation only).
 
-Long clips are cut into overlapping windows (:func:`robodance.eval.evaluate.reference_features`),
-so the set has a few dozen rows at most: far fewer than the 72 feature dimensions, a
-rank-deficient covariance, noisy FID. Compare FID only within one report.
+About 82 s of real dance in all, most of it one 63 s clip. Long clips are cut into
+windows of the generated dances' clip length (20 s) with a hop of
+``EvalConfig.reference_hop_s`` (1 s; the public-code setting ``fid_public=True`` keeps
+the old half-window hop), and every window is also used mirrored left-right
+(:func:`mirror_canonical`, ``EvalConfig.reference_mirror``). Mirroring is the standard
+augmentation of motion-capture sets (Holden, Komura and Saito, "Phase-functioned neural
+networks for character control", SIGGRAPH 2017, double their data by mirroring; a dance
+danced with the other hand leading is still the same kind of dance), and robodance's
+own move library is left-right symmetric in the same way. Overlapping windows are
+strongly correlated, so the set's effective size stays a handful of clips: FID then
+uses a shrunk (Ledoit-Wolf) covariance (:mod:`robodance.eval.distribution`), and the
+report states the reference's own split-half FID as the floor
+(:func:`robodance.eval.evaluate.reference_floor`). Compare FID only within one report.
 """
 
 from __future__ import annotations
@@ -31,6 +41,31 @@ DEFAULT_REFERENCE = (
     "bandai-1/data/dataset-1_dance-short_normal_001.bvh",
 )
 MOTION_SUFFIXES = (".npz", ".bvh", ".txt", ".json")
+
+
+_MIRROR_PAIRS = (("l_shoulder", "r_shoulder"), ("l_elbow", "r_elbow"), ("l_wrist", "r_wrist"),
+                 ("l_hip", "r_hip"), ("l_knee", "r_knee"), ("l_ankle", "r_ankle"), ("l_toe", "r_toe"))
+
+
+def mirror_canonical(positions_m: np.ndarray, *, plane_y_m: float | None = None) -> np.ndarray:
+    """Left-right mirror of a canonical motion: y -> 2·y0 - y and every l_/r_ joint swapped.
+
+    positions_m: (T, 19, 3) canonical metres (Z up, facing +X, left +Y). plane_y_m: the
+    mirror plane's y (default: the first-frame pelvis y, so the motion stays in place).
+    Returns a new (T, 19, 3) float64 array; mirroring twice gives the input back.
+    """
+    from robodance.motion.skeleton import JOINT_INDEX, N_JOINTS
+
+    p = np.asarray(positions_m, dtype=np.float64)
+    if p.ndim != 3 or p.shape[1:] != (N_JOINTS, 3):
+        raise InputError(f"mirror needs canonical poses (T, {N_JOINTS}, 3), got {p.shape}")
+    y0 = float(p[0, JOINT_INDEX["pelvis"], 1]) if plane_y_m is None else float(plane_y_m)
+    perm = list(range(N_JOINTS))
+    for a, b in _MIRROR_PAIRS:
+        perm[JOINT_INDEX[a]], perm[JOINT_INDEX[b]] = JOINT_INDEX[b], JOINT_INDEX[a]
+    out = p[:, perm].copy()
+    out[..., 1] = 2.0 * y0 - out[..., 1]
+    return out
 
 
 def shared_data_dir() -> Path:

@@ -52,8 +52,11 @@ CAVEATS = (
     "(robodance.eval.smpl: belly/spine/collars interpolated, hands extrapolated): absolute "
     "FID_k/FID_g/Div numbers are NOT comparable to published AIST++ numbers; compare rows of "
     "this report only.",
-    "Reference set: the real clips listed below, windowed; far fewer samples than feature "
-    "dimensions, so covariances are rank-deficient and FID is noisy.",
+    ("Reference set: the real clips listed below (about 82 s of dance, 63 s of it one Bandai clip), cut "
+     "into overlapping windows and (unless fid_public) mirrored left-right; the windows are strongly "
+     "correlated, so FID uses Ledoit-Wolf shrunk covariances (unless fid_public) and the reference row's "
+     "FID columns give the reference's own split-half FID (first half of each clip against the second): "
+     "the floor a generated set cannot be expected to beat."),
     "Robot rows: forward kinematics of the robot's motion, keypoints scaled uniformly to the "
     "human standing height for FID/Div/PFC/skating; BAS and Beat Hit Rate are scale-free; "
     "SSIM compares each skeleton normalised by its own height.",
@@ -154,7 +157,7 @@ def markdown_table(report: EvalReport) -> str:
     lines = [head, sep]
     if report.reference:
         r = report.reference
-        lines.append("| reference (real clips) | human | " + f"{int(r['n_dances'])} | "
+        lines.append("| reference (real clips; FID = split-half floor) | human | " + f"{int(r['n_dances'])} | "
                      + " | ".join(_fmt(r.get(k), f) for k, _, f in COLUMNS) + " |")
     for var, sides in report.rows.items():
         for side, m in sides.items():
@@ -211,7 +214,10 @@ def separated_summary(report: EvalReport) -> list[str]:
 def to_markdown(report: EvalReport, *, figures: Sequence[str] = ()) -> str:
     c = report.config
     out = ["# robodance evaluation", ""]
-    out.append(f"Settings: legacy={c.legacy} (public-code quirks {'on' if c.legacy else 'off'}), "
+    fid_txt = ("FID as the public code (np.cov, half-window reference hop, no mirroring)" if c.fid_public else
+               f"FID with Ledoit-Wolf covariances, reference hop {c.reference_hop_s:g} s"
+               + (", mirrored reference" if c.reference_mirror else ""))
+    out.append(f"Settings: legacy={c.legacy} (public-code quirks {'on' if c.legacy else 'off'}), {fid_txt}, "
                f"feature clip {c.clip_s} s, Beat Hit Rate tolerance ±{c.hit_tolerance_s} s, "
                f"BAS σ = 0.05 s, SSIM {c.ssim_size_px} px at {c.ssim_sample_hz} Hz.")
     out += ["", markdown_table(report), ""]
