@@ -12,6 +12,11 @@ Sets scored separately, every tracker in the same run:
 * **devx** (tuning set too): composed songs with the training extras of
   :func:`robodance.audio.synth_midi.draw_extras` (rubato, looser timing,
   arrangement sections), one in 3 with synthetic drums (seeds 2000..).
+* **devs** (tuning set too): styled composed pieces
+  (:func:`robodance.audio.synth_midi.compose_styled`: march, waltz, ragtime, swing,
+  blues, boogie, 5/4 and 6/4 with phrase structure, melodies, pickups, tempo steps
+  between sections, drumless pieces, endings with a ritardando and a held final
+  chord), the styles in turn, seeds 3000.. (training uses seeds 200000..).
 * **openmsx** (held-out test set, never used for tuning or training): the
   OpenMSX renders in ../shared/data/music/openmsx (first 120 s of each song).
 
@@ -22,7 +27,7 @@ default beat_track): mir_eval F-measure (+-70 ms) and AMLt, whether the tempo
 is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat F-measure
 (robodance only), and analysis time per minute of audio.
 
-    python benchmarks/bench_beats.py [--sets dev,devx,openmsx] [--limit N] [--seconds 120] [--dev-n 40] [--quiet]
+    python benchmarks/bench_beats.py [--sets dev,devx,devs,openmsx] [--limit N] [--seconds 120] [--dev-n 40] [--quiet]
 
 Both trackers get the same 22.05 kHz mono samples. robodance's time is the full
 ``analyze`` (all features); librosa's is ``beat_track(y=...)`` alone (its onset
@@ -44,6 +49,7 @@ RECORDINGS = Path(__file__).resolve().parents[2] / "shared" / "data" / "music" /
 SR = 22050
 DEV_SEED0 = 1000
 DEVX_SEED0 = 2000
+DEVS_SEED0 = 3000
 BEATLESS_SEED0 = 5000
 
 
@@ -112,6 +118,20 @@ def devx_songs(n: int, seconds: float):
         s = make_song(seed, duration_s=seconds, sample_rate_hz=SR, extras=True, synth_drums=(seed % 3 == 0))
         sp = s.spec
         name = f"synthx_{seed}_{sp.numerator}-{sp.denominator}_{sp.style}{'_rubato' if sp.rubato else ''}"
+        yield name, s.samples, s.beats_s, s.downbeats_s
+
+
+def devs_songs(n: int, seconds: float):
+    """Yield (name, samples, beats, downbeats) of ``n`` styled composed pieces (synth_midi.compose_styled),
+    the styles of synth_midi.STYLES in turn, seeds DEVS_SEED0..; one in 4 with synthetic drums."""
+    from robodance.audio.synth_midi import STYLES, make_song
+
+    for k in range(n):
+        seed = DEVS_SEED0 + k
+        s = make_song(seed, duration_s=seconds, sample_rate_hz=SR, style=STYLES[k % len(STYLES)],
+                      synth_drums=(k % 4 == 3))
+        sp = s.spec
+        name = f"styled_{seed}_{sp.numerator}-{sp.denominator}_{sp.style}{'_end' if sp.end_s else ''}"
         yield name, s.samples, s.beats_s, s.downbeats_s
 
 
@@ -260,12 +280,13 @@ def plot_recordings(out: Path, *, seconds: float, trackers: list[str]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sets", default="dev,devx,openmsx", help="comma-separated: dev, devx, openmsx")
+    ap.add_argument("--sets", default="dev,devx,devs,openmsx", help="comma-separated: dev, devx, devs, openmsx")
     ap.add_argument("--limit", type=int, default=0, help="only the first N OpenMSX songs (quick run)")
     ap.add_argument("--seconds", type=float, default=120.0, help="analyse the first S seconds of each OpenMSX song")
     ap.add_argument("--dev-n", type=int, default=40, help="number of composed dev songs")
     ap.add_argument("--dev-seconds", type=float, default=60.0, help="length of each composed dev song")
     ap.add_argument("--devx-n", type=int, default=20, help="number of composed dev songs with the training extras")
+    ap.add_argument("--devs-n", type=int, default=40, help="number of styled composed dev pieces")
     ap.add_argument("--beatless-n", type=int, default=12, help="number of beatless dev sounds")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
     ap.add_argument("--trackers", default="robodance,rd-dsp,librosa",
@@ -284,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     analyze(warm, sample_rate_hz=SR)
     sets = [s.strip() for s in args.sets.split(",") if s.strip()]
     trackers = _trackers([t.strip() for t in args.trackers.split(",") if t.strip()])
-    if "dev" in sets or "devx" in sets:
+    if "dev" in sets or "devx" in sets or "devs" in sets:
         try:
             import pretty_midi  # noqa: F401
             import tinysoundfont  # noqa: F401
@@ -299,6 +320,10 @@ def main(argv: list[str] | None = None) -> int:
             if "devx" in sets:
                 run_set("dev-x (composed MIDI with rubato, loose timing, sections, synthetic drums; tuning set)",
                         devx_songs(args.devx_n, args.dev_seconds), trackers=trackers, quiet=args.quiet)
+            if "devs" in sets:
+                run_set("dev-s (styled composed pieces: march, waltz, ragtime, swing, blues, boogie, 5/4, 6/4; "
+                        "tuning set)", devs_songs(args.devs_n, args.dev_seconds), trackers=trackers,
+                        quiet=args.quiet)
     if "openmsx" in sets:
         if not DATA.is_dir():
             print(f"skipped openmsx: beat benchmark data folder {DATA} is absent")

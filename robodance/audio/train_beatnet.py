@@ -27,6 +27,8 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 TRAIN_SEED0 = 100_000
+#: Styled training pieces (synth_midi.compose_styled) use seeds STYLED_SEED0 + k (dev-s uses 3000..).
+STYLED_SEED0 = 200_000
 CHANNELS = 40
 DILATIONS = (1, 2, 4, 8, 16, 32, 64)
 #: Every NEGATIVE_EVERY-th training item is a sound without a beat (synth_midi.make_beatless).
@@ -116,13 +118,20 @@ def targets(times_s: np.ndarray, *, n_frames: int, frame_rate_hz: float) -> np.n
 
 
 def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, negative_every: int = NEGATIVE_EVERY,
-                 extras: bool = False):
+                 extras: bool = False, styled_every: int = 0):
     """Render, augment and featurise ``n_songs`` composed songs. Returns a list of (x, y, mask).
 
     Every ``negative_every``-th item is beatless; ``extras``: songs drawn with
-    :func:`robodance.audio.synth_midi.draw_extras` (rubato, looser timing).
+    :func:`robodance.audio.synth_midi.draw_extras` (rubato, looser timing);
+    ``styled_every`` > 0: every such item (k % styled_every == 0) that is not beatless is a
+    styled piece (:func:`robodance.audio.synth_midi.compose_styled`, seed STYLED_SEED0 + k,
+    one in 4 of them with synthetic drums).
     """
-    from robodance.audio.analysis import ANALYSIS_HOP_LENGTH, ANALYSIS_SAMPLE_RATE_HZ, log_mel_spectrogram
+    from robodance.audio.analysis import (
+        ANALYSIS_HOP_LENGTH,
+        ANALYSIS_SAMPLE_RATE_HZ,
+        log_mel_spectrogram,
+    )
     from robodance.audio.beatnet import net_input
     from robodance.audio.synth_midi import make_beatless, make_song
 
@@ -132,6 +141,9 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
     for k in range(n_songs):
         if k % negative_every == negative_every - 1:
             s = make_beatless(seed0 + k, duration_s=seconds, sample_rate_hz=sr)
+        elif styled_every and k % styled_every == 0:
+            s = make_song(STYLED_SEED0 + k, duration_s=seconds, sample_rate_hz=sr, styled=True,
+                          synth_drums=(k % (4 * styled_every) == 0))
         else:
             s = make_song(seed0 + k, duration_s=seconds, sample_rate_hz=sr,
                           synth_drums=(k % SYNTH_DRUMS_EVERY == 1), extras=extras)
@@ -247,6 +259,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--negative-every", type=int, default=NEGATIVE_EVERY,
                     help="every N-th training item is a beatless sound")
     ap.add_argument("--extras", action="store_true", help="songs with synth_midi.draw_extras (rubato, jitter)")
+    ap.add_argument("--styled-every", type=int, default=0,
+                    help="every N-th item (if not beatless) is a styled piece (synth_midi.compose_styled)")
     ap.add_argument("--pack", type=Path, nargs="+", default=None, metavar="NPZ",
                     help="no training: pack these exported networks into one ensemble file --out")
     args = ap.parse_args(argv)
@@ -264,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
             n = int(z["n"])
             data = [(z[f"x{i}"], z[f"y{i}"], z[f"m{i}"]) for i in range(n)]
     else:
-        data = make_dataset(args.songs, seconds=args.seconds, negative_every=args.negative_every, extras=args.extras)
+        data = make_dataset(args.songs, seconds=args.seconds, negative_every=args.negative_every, extras=args.extras,
+                            styled_every=args.styled_every)
         if args.cache is not None:
             arrays = {"n": np.array(len(data))}
             for i, (x, y, m) in enumerate(data):
@@ -276,7 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     model, info = train(data, minutes=args.minutes, init=args.init, lr=args.lr, seed=args.seed)
     meta = {"dilations": list(DILATIONS), "channels": CHANNELS, "train_songs": len(data),
             "train_seconds_each": args.seconds, "train_seed0": TRAIN_SEED0, "minutes": args.minutes,
-            "negative_every": args.negative_every, "extras": bool(args.extras), "lr": args.lr, "seed": args.seed,
+            "negative_every": args.negative_every, "extras": bool(args.extras), "styled_every": args.styled_every,
+            "styled_seed0": STYLED_SEED0, "lr": args.lr, "seed": args.seed,
             "init": str(args.init) if args.init else None, **info}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     export(model, args.out, meta=meta)
