@@ -64,7 +64,7 @@ def _scores(ref: np.ndarray, est: np.ndarray) -> tuple[float, float]:
 
 
 def _tempo_class(est_bpm: float, ref_bpm: float) -> str:
-    """'ok' within 4 %, 'octave' for x2/x1/2/x3/x1/3, else 'other' (3:2, 4:3, ...)."""
+    """'ok' within 4 %, 'octave' for x2/x1/2/x3/x1/3, '3:2' for x3/2 and x2/3, '4:3' for x4/3 and x3/4, else 'other'."""
     if not np.isfinite(est_bpm) or est_bpm <= 0:
         return "none"
     r = est_bpm / ref_bpm
@@ -73,6 +73,9 @@ def _tempo_class(est_bpm: float, ref_bpm: float) -> str:
     for k in (2.0, 0.5, 3.0, 1 / 3):
         if abs(r / k - 1) < 0.04:
             return "octave"
+    for k, label in ((1.5, "3:2"), (2 / 3, "3:2"), (4 / 3, "4:3"), (0.75, "4:3")):
+        if abs(r / k - 1) < 0.04:
+            return label
     return "other"
 
 
@@ -184,19 +187,23 @@ def run_set(label: str, songs, *, trackers: dict, quiet: bool) -> dict:
             print(f"{name[:30]:30s} {ref_bpm:5.0f} | " + " | ".join(cells), flush=True)
     n_songs = len(next(iter(res.values())))
     print(f"{label}: {n_songs} songs, {total_s / 60:.1f} min of audio")
-    print(f"{'tracker':10s} {'mean F':>7s} {'mean AMLt':>9s} {'octave err':>10s} {'other err':>9s} {'downbeat F':>10s}"
-          f" {'s/min audio':>11s} {'% of dur':>8s}")
+    print(f"{'tracker':10s} {'mean F':>7s} {'mean AMLt':>9s} {'octave err':>10s} {'other err':>9s} {'(3:2 4:3)':>9s}"
+          f" {'phase err':>9s} {'downbeat F':>10s} {'s/min audio':>11s} {'% of dur':>8s}")
     summary = {}
     for n in names:
         r = res[n]
         f = float(np.mean([x[0] for x in r]))
         amlt = float(np.mean([x[1] for x in r]))
         octv = float(np.mean([x[2] == "octave" for x in r]))
-        oth = float(np.mean([x[2] in ("other", "none") for x in r]))
+        oth = float(np.mean([x[2] not in ("ok", "octave") for x in r]))
+        n32 = int(sum(x[2] == "3:2" for x in r))
+        n43 = int(sum(x[2] == "4:3" for x in r))
+        # Right tempo but the beats between the annotated ones (off-beat): F below 0.5 at tempo "ok".
+        phase = float(np.mean([x[2] == "ok" and x[0] < 0.5 for x in r]))
         dbf = float(np.mean([x[3] for x in r]))
         summary[n] = (f, amlt)
-        print(f"{n:10s} {f:7.3f} {amlt:9.3f} {octv:10.2f} {oth:9.2f} {dbf:10.3f} {t[n] / total_s * 60:11.3f}"
-              f" {t[n] / total_s * 100:7.2f}%")
+        print(f"{n:10s} {f:7.3f} {amlt:9.3f} {octv:10.2f} {oth:9.2f} {f'({n32} {n43})':>9s} {phase:9.2f} {dbf:10.3f}"
+              f" {t[n] / total_s * 60:11.3f} {t[n] / total_s * 100:7.2f}%")
     if "librosa" in summary:
         base = summary["librosa"]
         for n in names:

@@ -123,3 +123,19 @@ def test_rendered_styled_ground_truth_stops_at_the_final_chord():
 def test_unknown_style_is_refused():
     with pytest.raises(ValueError, match="unknown style"):
         _sm().compose_styled(1, duration_s=10.0, style="polka")
+
+
+def test_training_set_mixes_styled_random_and_beatless_items():
+    pytest.importorskip("tinysoundfont", reason="tinysoundfont (dev extra) renders the pieces")
+    from robodance.audio import train_beatnet as tb
+
+    sm = _sm()
+    data = tb.make_dataset(3, seconds=6.0, negative_every=3, styled_every=2)
+    fr = 22050 / 512
+    styled = sm.make_song(tb.STYLED_SEED0, duration_s=6.0, sample_rate_hz=22050, styled=True, synth_drums=True)
+    plain = sm.make_song(tb.TRAIN_SEED0 + 1, duration_s=6.0, sample_rate_hz=22050)
+    for (x, y, _), song in ((data[0], styled), (data[1], plain)):
+        assert x.shape[1] == y.shape[1]
+        want = np.unique(np.round(song.beats_s * fr).astype(int))
+        np.testing.assert_array_equal(np.flatnonzero(y[0] == 1.0), want[want < y.shape[1]])
+    assert not data[2][1].any()                                  # the beatless item has no beat
