@@ -15,7 +15,7 @@ EXIT_OK = 0
 # the names of robodance.eval.run.CONTROLS (kept here so 'robodance --help' imports no metrics code;
 # tests/test_cli.py checks they agree), and 'random', the old name of random_aligned
 CONTROL_NAMES = ("half_beat", "random_aligned", "random_unaligned", "seam_none", "seam_blend", "seam_srm",
-                 "seam_srm_all", "random")
+                 "seam_srm_all", "jitter", "still", "foot_slide", "robot_mirror", "robot_delay", "random")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -40,7 +40,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--controls", nargs="+", default=[], choices=list(CONTROL_NAMES), metavar="CONTROL",
                    help="also score controls and ablations: half_beat (beats shifted by half a beat), "
                         "random_unaligned (random segments, not aligned to the music), random_aligned (random "
-                        "retrieval, beat-warped; 'random' is the same), seam_none|seam_blend|seam_srm|seam_srm_all")
+                        "retrieval, beat-warped; 'random' is the same), seam_none|seam_blend|seam_srm|seam_srm_all; "
+                        "sensitivity controls (the pipeline's dances degraded): jitter (noise: FID_k, PFC, foot "
+                        "skating), still (near-static: Div, FID, BAS), foot_slide (gliding feet: foot skating), "
+                        "robot_mirror and robot_delay (robot motion mirrored / half a beat late: SSIM)")
     p.add_argument("--modern", action="store_true",
                    help="physically correct features (legacy=False) instead of the public code's quirks")
     p.add_argument("--fid-public", action="store_true",

@@ -453,3 +453,18 @@ def test_mirror_canonical():
     np.testing.assert_allclose(mirror_canonical(q), p)
     with pytest.raises(InputError):
         mirror_canonical(np.zeros((3, 5, 3)))
+
+
+def test_std_floor_for_reference_columns_that_never_vary():
+    rng = np.random.default_rng(2)
+    ref = rng.standard_normal((40, 3))
+    ref[:, 2] = 0.0                                           # a feature the reference never shows
+    gen = rng.standard_normal((40, 3))
+    gen[:, 2] = 0.3
+    assert D.fid(gen, ref) > 1e15                              # public code: divided by 1e-10
+    z = D.normalize(ref, gen, floor_degenerate=True)[1]
+    med = np.median(ref[:, :2].std(axis=0))
+    np.testing.assert_allclose(z[:, 2], 0.3 / (med + D.STD_EPS))
+    assert D.fid(gen, ref, floor_degenerate=True, shrinkage=True) < 10
+    # a column constant in the generated set adds nothing to pairwise distances either way
+    assert D.diversity(gen, ref, floor_degenerate=True) == pytest.approx(D.diversity(gen, ref))

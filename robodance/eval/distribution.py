@@ -46,14 +46,27 @@ def _mat(x, what: str) -> np.ndarray:
     return a
 
 
-def normalize(reference: np.ndarray, *others: np.ndarray) -> tuple[np.ndarray, ...]:
+#: a reference column with a std below this never varies in the reference
+DEGENERATE_STD = 1e-6
+
+
+def normalize(reference: np.ndarray, *others: np.ndarray, floor_degenerate: bool = False) -> tuple[np.ndarray, ...]:
     """Z-score ``reference`` and every other (N_i, D) set with the reference mean/std.
 
+    floor_degenerate (robodance's default outside ``fid_public``): a column the reference
+    never varies (std < :data:`DEGENERATE_STD`; e.g. the legacy geometric features 5/6,
+    never set in the real clips) is divided by the median std of the other columns
+    instead of 1e-10, so one feature a generated set shows and the reference does not
+    cannot swamp FID and Div by 10^20 (the public code does not guard this).
     Returns (reference_z, *others_z), float64.
     """
     ref = _mat(reference, "reference features")
     mean = ref.mean(axis=0)
     std = ref.std(axis=0)
+    if floor_degenerate:
+        bad = std < DEGENERATE_STD
+        if bad.any() and not bad.all():
+            std = np.where(bad, np.median(std[~bad]), std)
     out = [(ref - mean) / (std + STD_EPS)]
     for o in others:
         o = _mat(o, "features")
@@ -131,10 +144,12 @@ def frechet_distance(generated: np.ndarray, reference: np.ndarray, *, eps: float
     return float(diff.dot(diff) + np.trace(s_g) + np.trace(s_r) - 2.0 * np.trace(covmean))
 
 
-def fid(generated: np.ndarray, reference: np.ndarray, *, eps: float = 1e-5, shrinkage: bool = False) -> float:
+def fid(generated: np.ndarray, reference: np.ndarray, *, eps: float = 1e-5, shrinkage: bool = False,
+        floor_degenerate: bool = False) -> float:
     """FID_k / FID_g of the protocol: z-score both with the reference stats, then Fréchet
-    (``shrinkage``: Ledoit-Wolf covariances, robodance's default; False: the public code)."""
-    r, g = normalize(reference, generated)
+    (``shrinkage``: Ledoit-Wolf covariances, and ``floor_degenerate`` (:func:`normalize`),
+    robodance's defaults; both False: the public code)."""
+    r, g = normalize(reference, generated, floor_degenerate=floor_degenerate)
     return frechet_distance(g, r, eps=eps, shrinkage=shrinkage)
 
 
@@ -149,14 +164,15 @@ def average_pairwise_distance(features: np.ndarray) -> float:
     return float(pdist(f, metric="euclidean").sum() / (n * (n - 1) / 2.0))
 
 
-def diversity(generated: np.ndarray, reference: np.ndarray) -> float:
-    """Div_k / Div_g: mean pairwise distance of the generated set, z-scored with reference stats."""
-    _, g = normalize(reference, generated)
+def diversity(generated: np.ndarray, reference: np.ndarray, *, floor_degenerate: bool = False) -> float:
+    """Div_k / Div_g: mean pairwise distance of the generated set, z-scored with reference
+    stats (``floor_degenerate``: see :func:`normalize`)."""
+    _, g = normalize(reference, generated, floor_degenerate=floor_degenerate)
     return average_pairwise_distance(g)
 
 
 def diversity_seed000(features: np.ndarray, *, reference: np.ndarray | None = None, n_samples: int = 40,
-                      seed: int = 0) -> float:
+                      seed: int = 0, floor_degenerate: bool = False) -> float:
     """Seed 000 §4.2 (3) Diversity: mean distance among ``n_samples`` randomly drawn dances.
 
     features: (N, D) one row per generated dance (robodance uses the concatenated
@@ -165,7 +181,7 @@ def diversity_seed000(features: np.ndarray, *, reference: np.ndarray | None = No
     stats when given, else with the generated set's own.
     """
     f = _mat(features, "features")
-    f = normalize(reference if reference is not None else f, f)[1]
+    f = normalize(reference if reference is not None else f, f, floor_degenerate=floor_degenerate)[1]
     rng = np.random.default_rng(seed)
     if f.shape[0] > n_samples:
         f = f[rng.choice(f.shape[0], size=n_samples, replace=False)]
@@ -173,7 +189,7 @@ def diversity_seed000(features: np.ndarray, *, reference: np.ndarray | None = No
 
 
 def multimodality(features_by_song: Mapping[str, np.ndarray] | Sequence[np.ndarray], *,
-                  reference: np.ndarray | None = None) -> float:
+                  reference: np.ndarray | None = None, floor_degenerate: bool = False) -> float:
     """Multimodality: mean over songs of the mean pairwise distance between the dances of
     that song (seed 000 §4.2 (3); Dancing2Music). Songs with fewer than 2 dances are
     skipped; NaN when none has 2.
@@ -190,5 +206,5 @@ def multimodality(features_by_song: Mapping[str, np.ndarray] | Sequence[np.ndarr
     vals = []
     for g in groups:
         if g.shape[0] >= 2:
-            vals.append(average_pairwise_distance(normalize(ref, g)[1]))
+            vals.append(average_pairwise_distance(normalize(ref, g, floor_degenerate=floor_degenerate)[1]))
     return float(np.mean(vals)) if vals else float("nan")

@@ -46,8 +46,9 @@ class EvalConfig:
     ssim_size_px: int = 64
     diversity_samples: int = 40    # seed 000 Diversity: dances sampled
     fid_eps: float = 1e-5          # Bailando's εI fallback
-    # FID as the public code computes it (np.cov + εI fallback, reference windows with a
-    # half-window hop, no mirroring); False: Ledoit-Wolf covariances, reference_hop_s, mirroring
+    # FID/Div as the public code computes them (np.cov + εI fallback, z-scores dividing by
+    # std + 1e-10, reference windows with a half-window hop, no mirroring); False: Ledoit-Wolf
+    # covariances, a std floor for reference columns that never vary, reference_hop_s, mirroring
     fid_public: bool = False
     reference_hop_s: float = 1.0   # hop between reference windows (fid_public: half a window)
     reference_mirror: bool = True  # reference windows also mirrored left-right (not with fid_public)
@@ -254,21 +255,23 @@ def set_metrics(evals: Sequence[DanceEval], *, side: str, reference: ReferenceFe
     kin = np.stack([m.features.kinetic for m in ms]).astype(np.float64)
     geo = np.stack([m.features.geometric for m in ms]).astype(np.float64)
     if reference is not None:
-        shrink = not config.fid_public
-        out["fid_k"] = _safe(D.fid, kin, reference.kinetic, eps=config.fid_eps, shrinkage=shrink)
-        out["fid_g"] = _safe(D.fid, geo, reference.geometric, eps=config.fid_eps, shrinkage=shrink)
-        out["div_k"] = _safe(D.diversity, kin, reference.kinetic)
-        out["div_g"] = _safe(D.diversity, geo, reference.geometric)
+        fix = not config.fid_public
+        out["fid_k"] = _safe(D.fid, kin, reference.kinetic, eps=config.fid_eps, shrinkage=fix, floor_degenerate=fix)
+        out["fid_g"] = _safe(D.fid, geo, reference.geometric, eps=config.fid_eps, shrinkage=fix, floor_degenerate=fix)
+        out["div_k"] = _safe(D.diversity, kin, reference.kinetic, floor_degenerate=fix)
+        out["div_g"] = _safe(D.diversity, geo, reference.geometric, floor_degenerate=fix)
         ref_all = np.concatenate([reference.kinetic, reference.geometric], axis=1).astype(np.float64)
     else:
         ref_all = None
     both = np.concatenate([kin, geo], axis=1)
+    fix = not config.fid_public
     out["diversity_seed000"] = _safe(D.diversity_seed000, both, reference=ref_all,
-                                     n_samples=config.diversity_samples)
+                                     n_samples=config.diversity_samples, floor_degenerate=fix)
     groups: dict[str, list[np.ndarray]] = defaultdict(list)
     for e, row in zip([e for e in evals if getattr(e, side) is not None], both):
         groups[e.song].append(row)
-    out["multimodality"] = _safe(D.multimodality, {k: np.stack(v) for k, v in groups.items()}, reference=ref_all)
+    out["multimodality"] = _safe(D.multimodality, {k: np.stack(v) for k, v in groups.items()}, reference=ref_all,
+                                 floor_degenerate=fix)
     if side == "robot":
         out["ssim_front"] = _nanmean(e.ssim.get("front") for e in evals if e.ssim)
         out["ssim_side"] = _nanmean(e.ssim.get("side") for e in evals if e.ssim)
@@ -393,7 +396,7 @@ def reference_floor(reference: ReferenceFeatures, config: EvalConfig = EvalConfi
         return {**nan, **out}
     shrink = not config.fid_public
     for key, feats in (("fid_k", reference.kinetic), ("fid_g", reference.geometric)):
-        r, = D.normalize(feats)
+        r, = D.normalize(feats, floor_degenerate=shrink)
         out[key] = _safe(D.frechet_distance, r[a], r[b], eps=config.fid_eps, shrinkage=shrink)
     return out
 
@@ -403,14 +406,15 @@ def reference_row(reference: ReferenceFeatures, config: EvalConfig = EvalConfig(
     its split-half FID as the floor (:func:`reference_floor`: fid_k, fid_g)."""
     ref_all = np.concatenate([reference.kinetic, reference.geometric], axis=1).astype(np.float64)
     floor = reference_floor(reference, config)
+    fix = not config.fid_public
     return {
         "n_dances": float(reference.n),
         "fid_k": floor["fid_k"], "fid_g": floor["fid_g"],
         "floor_n_half0": floor["n_half0"], "floor_n_half1": floor["n_half1"],
-        "div_k": _safe(D.diversity, reference.kinetic, reference.kinetic),
-        "div_g": _safe(D.diversity, reference.geometric, reference.geometric),
+        "div_k": _safe(D.diversity, reference.kinetic, reference.kinetic, floor_degenerate=fix),
+        "div_g": _safe(D.diversity, reference.geometric, reference.geometric, floor_degenerate=fix),
         "diversity_seed000": _safe(D.diversity_seed000, ref_all, reference=ref_all,
-                                   n_samples=config.diversity_samples),
+                                   n_samples=config.diversity_samples, floor_degenerate=fix),
     }
 
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from robodance.errors import InputError
 from robodance.eval.beats import shift_beats
+from robodance.eval.controls import TRANSFORM_CONTROLS, apply_control
 from robodance.eval.evaluate import DanceEval, EvalConfig, ReferenceFeatures, evaluate_dance, reference_features
 from robodance.eval.reference import load_reference_motions
 from robodance.eval.report import EvalReport, build_report
@@ -34,6 +35,10 @@ CONTROLS = {
     "seam_srm": "the pipeline with seam srm (seed 000 AFOA: abnormal frames by eq. 3, SRM infill)",
     "seam_srm_all": "the pipeline with seam srm and srm_all_seams (the SRM regenerates a window around every seam)",
 }
+# sensitivity controls (robodance.eval.controls): the pipeline's dances degraded in one known way
+CONTROLS.update({k: f"{what} (for {metrics})" for k, (what, metrics) in TRANSFORM_CONTROLS.items()})
+#: controls made from the pipeline's own dances (no generation): half_beat and the transforms
+DERIVED_CONTROLS = ("half_beat",) + tuple(TRANSFORM_CONTROLS)
 #: older name of the aligned random control (``--controls random``)
 CONTROL_ALIASES = {"random": "random_aligned"}
 VARIANTS = ("pipeline",) + tuple(CONTROLS)
@@ -133,7 +138,8 @@ def random_options(options=None, *, beat_align: bool = True):
 
 
 def control_options(name: str, options=None):
-    """ChoreographyOptions of a generated control (``random_*``, ``seam_*``); None for half_beat."""
+    """ChoreographyOptions of a generated control (``random_*``, ``seam_*``); None for the
+    controls derived from the pipeline's dances (:data:`DERIVED_CONTROLS`)."""
     from robodance.choreography import ChoreographyOptions
 
     name = CONTROL_ALIASES.get(name, name)
@@ -146,7 +152,7 @@ def control_options(name: str, options=None):
         return replace(base, seam="srm", srm_all_seams=True)
     if name.startswith("seam_"):
         return replace(base, seam=name[len("seam_"):], srm_all_seams=False)
-    if name == "half_beat":
+    if name in DERIVED_CONTROLS:
         return None
     raise InputError(f"unknown control {name!r}; use {', '.join(CONTROLS)}")
 
@@ -160,11 +166,15 @@ def generate_pairs(songs: Sequence[str | Path], *, seeds: int, robot: str = "op3
 
 def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict, robot: str = "op3",
                       simulate: bool = True, progress: Progress | None = None,
-                      timings: dict[str, float] | None = None) -> dict[str, list[MotionPair]]:
+                      timings: dict[str, float] | None = None, sim_seeds: int = 0,
+                      sim_out: dict[str, list[MotionPair]] | None = None) -> dict[str, list[MotionPair]]:
     """make_dance for every (variant, song, seed), each song analysed once.
 
     variants: name -> ChoreographyOptions (or None for the defaults). timings (optional):
-    filled with the wall-clock seconds spent per variant (and "audio").
+    filled with the wall-clock seconds spent per variant (and "audio", and "simulation"
+    for the sim_seeds extra). sim_seeds / sim_out: with simulate=False, the dances of
+    seeds < sim_seeds are also simulated and their simulated pairs appended to
+    sim_out[variant] (one generation, both robot sides).
     """
     import time
 
@@ -178,11 +188,42 @@ def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict
         tm["audio"] = tm.get("audio", 0.0) + time.perf_counter() - t0
         for name, opts in variants.items():
             t0 = time.perf_counter()
+            t_sim = 0.0
             for seed in range(seeds):
                 d = make_dance(song, robot=robot, seed=seed, options=opts, analysis=analysis, progress=progress)
                 out[name].append(pair_from_dance(d, song=Path(str(song)).stem, simulate=simulate, progress=progress))
-            tm[name] = tm.get(name, 0.0) + time.perf_counter() - t0
+                if sim_out is not None and not simulate and seed < sim_seeds:
+                    t1 = time.perf_counter()
+                    sim_out.setdefault(name, []).append(
+                        pair_from_dance(d, song=Path(str(song)).stem, simulate=True, progress=progress))
+                    t_sim += time.perf_counter() - t1
+            tm[name] = tm.get(name, 0.0) + time.perf_counter() - t0 - t_sim
+            if t_sim:
+                tm["simulation"] = tm.get("simulation", 0.0) + t_sim
     return out
+
+
+def transform_pairs(pairs: Sequence[MotionPair], control: str) -> list[MotionPair]:
+    """The pipeline's pairs degraded by a sensitivity control (robodance.eval.controls)."""
+    out = []
+    for p in pairs:
+        h, r = apply_control(control, human_m=p.human_m, human_fps=p.human_fps, robot_m=p.robot_m,
+                             robot_fps=p.robot_fps, beats_s=p.beats_s, song=p.song, seed=p.seed)
+        out.append(replace(p, human_m=h, robot_m=r))
+    return out
+
+
+def evaluate_control(pairs: Sequence[MotionPair], control: str, *, config: EvalConfig,
+                     generated: dict[str, list[MotionPair]] | None = None) -> list[DanceEval]:
+    """Evaluate one control: derived from the pipeline's ``pairs`` (half_beat, the
+    transforms) or, for a generated control, from ``generated[control]``."""
+    if control == "half_beat":
+        return evaluate_pairs(pairs, variant=control, config=config, shift_fraction=0.5)
+    if control in TRANSFORM_CONTROLS:
+        return evaluate_pairs(transform_pairs(pairs, control), variant=control, config=config)
+    if generated is None or control not in generated:
+        raise InputError(f"control {control!r} generates dances: generate them first")
+    return evaluate_pairs(generated[control], variant=control, config=config)
 
 
 def evaluate_pairs(pairs: Sequence[MotionPair], *, variant: str, config: EvalConfig,
@@ -213,8 +254,10 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     controls: any of :data:`CONTROLS` ("random" = "random_aligned"): "half_beat" (same
     dances, beats shifted by half a beat), "random_aligned" / "random_unaligned" (library
     segments chosen at random, warped onto the beats or not aligned at all), "seam_none" /
-    "seam_blend" / "seam_srm" (the seam ablation). All but half_beat generate dances and
-    need songs. Returns the report and the pipeline's motion pairs (for plots).
+    "seam_blend" / "seam_srm" (the seam ablation), and the sensitivity controls of
+    :mod:`robodance.eval.controls` (jitter, still, foot_slide, robot_mirror, robot_delay:
+    the pipeline's dances degraded in one known way). All but :data:`DERIVED_CONTROLS`
+    generate dances and need songs. Returns the report and the pipeline's motion pairs (for plots).
     """
     controls = list(dict.fromkeys(CONTROL_ALIASES.get(c, c) for c in controls))
     bad = [c for c in controls if c not in CONTROLS]
@@ -224,7 +267,7 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
         raise InputError("nothing to evaluate: give songs or --dance folders")
     if seeds < 1:
         raise InputError(f"--seeds must be >= 1, got {seeds}")
-    generated = [c for c in controls if c != "half_beat"]
+    generated = [c for c in controls if c not in DERIVED_CONTROLS]
     if generated and not songs:
         raise InputError(f"the control(s) {generated} generate dances: give songs")
     variants = {"pipeline": options}
@@ -235,10 +278,7 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     evals = evaluate_pairs(pairs, variant="pipeline", config=config)
     notes = []
     for c in controls:
-        if c == "half_beat":
-            evals += evaluate_pairs(pairs, variant="half_beat", config=config, shift_fraction=0.5)
-        else:
-            evals += evaluate_pairs(made[c], variant=c, config=config)
+        evals += evaluate_control(pairs, c, config=config, generated=made)
         notes.append(f"{c}: {CONTROLS[c]}.")
     src = {p.robot_source for p in pairs if p.robot_m is not None}
     if src:
