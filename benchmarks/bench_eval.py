@@ -35,7 +35,13 @@ MUSIC = REPO.parent / "shared" / "data" / "music" / "openmsx"
 
 
 def _report(out_dir: Path, evals, *, ref, cfg, notes, title: str):
-    from robodance.eval.report import build_report, markdown_table, plot_metrics_per_song, separated_summary, write_report
+    from robodance.eval.report import (
+        build_report,
+        markdown_table,
+        plot_metrics_per_song,
+        separated_summary,
+        write_report,
+    )
 
     t0 = time.perf_counter()
     rep = build_report(evals, reference=ref, config=cfg, notes=notes)
@@ -76,8 +82,16 @@ def main(argv=None) -> int:
 
     from robodance.choreography import ChoreographyOptions
     from robodance.eval.evaluate import EvalConfig
-    from robodance.eval.run import (CONTROL_ALIASES, CONTROLS, DERIVED_CONTROLS, control_options, evaluate_control,
-                                    evaluate_pairs, generate_variants, load_reference)
+    from robodance.eval.run import (
+        CONTROL_ALIASES,
+        CONTROLS,
+        DERIVED_CONTROLS,
+        control_options,
+        evaluate_control,
+        evaluate_pairs,
+        generate_variants,
+        load_reference,
+    )
 
     cfg = EvalConfig(ssim_sample_hz=args.ssim_hz, fid_public=args.fid_public)
     default = ChoreographyOptions()
@@ -113,8 +127,8 @@ def main(argv=None) -> int:
         t1 = time.perf_counter()
         evals = evaluate_pairs(pairs, variant="pipeline", config=cfg)
         t_eval[title] = (time.perf_counter() - t1) / max(1, len(pairs))
-        notes = [f"{len(songs)} OpenMSX songs x {n_seeds} seeds, robot {args.robot}, robot side from {side_txt}; "
-                 f"pipeline = default options (seam {default_seam!r}); SSIM sampled at {args.ssim_hz:g} Hz."]
+        notes = [(f"{len(songs)} OpenMSX songs x {n_seeds} seeds, robot {args.robot}, robot side from {side_txt}; "
+                  f"pipeline = default options (seam {default_seam!r}); SSIM sampled at {args.ssim_hz:g} Hz.")]
         t2 = time.perf_counter()
         for c in controls:
             evals += evaluate_control(pairs, c, config=cfg, generated=pool)

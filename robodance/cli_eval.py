@@ -71,8 +71,13 @@ def handler(args) -> int:
 
     from robodance.errors import InputError
     from robodance.eval.evaluate import EvalConfig
-    from robodance.eval.report import (dumps, markdown_table, plot_beat_grid, plot_metrics_per_song,
-                                       write_report)
+    from robodance.eval.report import (
+        dumps,
+        markdown_table,
+        plot_beat_grid,
+        plot_metrics_per_song,
+        write_report,
+    )
     from robodance.eval.run import run_eval
 
     if args.clip_s is not None and args.clip_s <= 0:

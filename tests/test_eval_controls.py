@@ -42,14 +42,14 @@ def test_unknown_or_impossible_controls(tmp_path):
 
 # ------------------------------------------------------------------ sensitivity controls
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from robodance.eval import controls as C  # noqa: E402
-from robodance.eval import distribution as D  # noqa: E402
-from robodance.eval import evaluate as E  # noqa: E402
-from robodance.eval import physics as P  # noqa: E402
-from robodance.eval.ssim import skeleton_ssim  # noqa: E402
-from tests.test_eval_metrics import J, REST, on_beat_motion  # noqa: E402
+from robodance.eval import controls as C
+from robodance.eval import distribution as D
+from robodance.eval import evaluate as E
+from robodance.eval import physics as P
+from robodance.eval.ssim import skeleton_ssim
+from tests.test_eval_metrics import REST, J, on_beat_motion
 
 FPS = 50.0
 PERIOD = 0.5

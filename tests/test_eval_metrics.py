@@ -36,7 +36,7 @@ def still(n: int) -> np.ndarray:
 def on_beat_motion(*, fps: float, period_s: float, duration_s: float, phase_s: float = 0.0) -> np.ndarray:
     """All arm joints sway along X with speed 1 - cos(2π(t - phase)/period): the speed is
     exactly zero on t = phase + k·period (one minimum per beat) and nowhere else."""
-    t = np.arange(int(round(duration_s * fps)) + 1) / fps
+    t = np.arange(round(duration_s * fps) + 1) / fps
     tau = t - phase_s
     x = 0.15 * (tau - period_s / (2 * np.pi) * np.sin(2 * np.pi * tau / period_s))
     p = still(t.size)

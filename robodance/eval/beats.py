@@ -82,7 +82,7 @@ def motion_beats_fact(positions_m: np.ndarray, *, fps: float, order_s: float = F
 
     Returns (K,) int frame indices into the (T,) envelope.
     """
-    order = max(1, int(round(order_s * fps)))
+    order = max(1, round(order_s * fps))
     return argrelextrema(summed_joint_speed(positions_m), np.less, order=order)[0]
 
 
@@ -170,7 +170,7 @@ def bas_fact(positions_m: np.ndarray, beats_s: np.ndarray, *, fps: float, legacy
     """
     p, f = _protocol(positions_m, fps, legacy)
     if skip_s > 0:
-        p = p[int(round(skip_s * f)):]
+        p = p[round(skip_s * f):]
         beats_s = np.asarray(beats_s, dtype=np.float64) - skip_s
     motion = motion_beats_fact(p, fps=f)
     beats = np.asarray(beats_s, dtype=np.float64)

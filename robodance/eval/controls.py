@@ -52,13 +52,13 @@ TRANSFORM_CONTROLS = {
                "FID_k, PFC, foot skating"),
     "still": ("a near-static dance: the pipeline's first pose held, plus a slow 3 mm sway (human and robot)",
               "Div_k/Div_g, FID, BAS, Beat Hit Rate"),
-    "foot_slide": ("the pipeline's dance gliding back and forth at 0.6 m/s (±0.15 m, diagonal in the floor "
-                   "plane) while the footwork is unchanged, so planted feet slide (human and robot)",
+    "foot_slide": (("the pipeline's dance gliding back and forth at 0.6 m/s (±0.15 m, diagonal in the floor "
+                    "plane) while the footwork is unchanged, so planted feet slide (human and robot)"),
                    "foot-skating ratio, PFC"),
     "robot_mirror": ("the robot's motion mirrored left-right (human unchanged): wrong retargeting",
                      "SSIM"),
-    "robot_delay": ("the robot's motion half a beat (the median beat interval) late, first pose held "
-                    "(human unchanged)",
+    "robot_delay": (("the robot's motion half a beat (the median beat interval) late, first pose held "
+                     "(human unchanged)"),
                     "SSIM, robot BAS and Beat Hit Rate"),
 }
 
@@ -160,7 +160,7 @@ def delay(positions_m: np.ndarray, *, fps: float, delay_s: float) -> np.ndarray:
     Beat Hit Rate: (T, J, 3) at ``fps`` shifted ``delay_s`` later, the first pose held
     for the first frames (length unchanged). Returns float64."""
     p = _poses(positions_m)
-    k = min(p.shape[0], max(0, int(round(delay_s * fps))))
+    k = min(p.shape[0], max(0, round(delay_s * fps)))
     if k == 0:
         return p.copy()
     return np.concatenate([np.repeat(p[:1], k, axis=0), p[: p.shape[0] - k]], axis=0)

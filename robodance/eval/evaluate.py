@@ -192,14 +192,14 @@ def reference_features(motions: Sequence[tuple[str, np.ndarray, float]], *, conf
     for name, pos, fps in motions:
         pos = np.asarray(pos, dtype=np.float64)
         n = pos.shape[0]
-        if w is None or n <= int(round(w * fps)):
+        if w is None or n <= round(w * fps):
             starts = [0]
         else:
-            wf = int(round(w * fps))
-            hf = max(1, int(round(hop_s * fps)))
+            wf = round(w * fps)
+            hf = max(1, round(hop_s * fps))
             starts = list(range(0, n - wf + 1, hf))
         for s in starts:
-            seg = pos[s:] if w is None else pos[s: s + int(round(w * fps))]
+            seg = pos[s:] if w is None else pos[s: s + round(w * fps)]
             if seg.shape[0] < 4:
                 continue
             if len(starts) == 1:

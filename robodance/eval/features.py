@@ -265,7 +265,7 @@ def protocol_joints(positions_m: np.ndarray, *, fps: float, joint_names: tuple[s
     smpl = canonical_to_smpl24(positions_m, **kw)
     smpl = resample(smpl, fps_in=float(fps), fps_out=PROTOCOL_FPS)
     if clip_s is not None:
-        smpl = smpl[: int(round(clip_s * PROTOCOL_FPS))]
+        smpl = smpl[: round(clip_s * PROTOCOL_FPS)]
     return smpl - smpl[:1, :1, :]
 
 

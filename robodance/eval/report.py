@@ -21,8 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-from robodance.eval.evaluate import (DanceEval, EvalConfig, ReferenceFeatures, config_dict, reference_row,
-                                     separation, set_metrics, set_spread)
+from robodance.eval.evaluate import (
+    DanceEval,
+    EvalConfig,
+    ReferenceFeatures,
+    config_dict,
+    reference_row,
+    separation,
+    set_metrics,
+    set_spread,
+)
 
 log = logging.getLogger(__name__)
 
@@ -48,21 +56,21 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
 SEPARATION_FACTOR = 2.0
 
 CAVEATS = (
-    "Features go through robodance's 19-joint skeleton mapped onto SMPL-24 "
-    "(robodance.eval.smpl: belly/spine/collars interpolated, hands extrapolated): absolute "
-    "FID_k/FID_g/Div numbers are NOT comparable to published AIST++ numbers; compare rows of "
-    "this report only.",
+    ("Features go through robodance's 19-joint skeleton mapped onto SMPL-24 "
+     "(robodance.eval.smpl: belly/spine/collars interpolated, hands extrapolated): absolute "
+     "FID_k/FID_g/Div numbers are NOT comparable to published AIST++ numbers; compare rows of "
+     "this report only."),
     ("Reference set: the real clips listed below (about 82 s of dance, 63 s of it one Bandai clip), cut "
      "into overlapping windows and (unless fid_public) mirrored left-right; the windows are strongly "
      "correlated, so FID uses Ledoit-Wolf shrunk covariances (unless fid_public) and the reference row's "
      "FID columns give the reference's own split-half FID (first half of each clip against the second): "
      "the floor a generated set cannot be expected to beat."),
-    "Robot rows: forward kinematics of the robot's motion, keypoints scaled uniformly to the "
-    "human standing height for FID/Div/PFC/skating; BAS and Beat Hit Rate are scale-free; "
-    "SSIM compares each skeleton normalised by its own height.",
+    ("Robot rows: forward kinematics of the robot's motion, keypoints scaled uniformly to the "
+     "human standing height for FID/Div/PFC/skating; BAS and Beat Hit Rate are scale-free; "
+     "SSIM compares each skeleton normalised by its own height."),
     "PFC depends strongly on clip length (dance-metrics.md §6): these are whole dances.",
-    "BAS (Bailando) averages over music beats (rewards many speed minima); BAS (FACT) over "
-    "motion beats. They are different metrics and must not be compared with each other.",
+    ("BAS (Bailando) averages over music beats (rewards many speed minima); BAS (FACT) over "
+     "motion beats. They are different metrics and must not be compared with each other."),
 )
 
 
@@ -116,7 +124,7 @@ class EvalReport:
 
 
 def build_report(dances: Sequence[DanceEval], *, reference: ReferenceFeatures | None,
-                 config: EvalConfig = EvalConfig(), notes: Sequence[str] = ()) -> EvalReport:
+                 config: EvalConfig = EvalConfig(), notes: Sequence[str] = ()) -> EvalReport:  # noqa: B008
     """Aggregate per-variant, per-side metrics over ``dances``."""
     rows: dict[str, dict[str, dict[str, float]]] = {}
     spread: dict[str, dict[str, dict[str, float]]] = {}
@@ -225,10 +233,10 @@ def to_markdown(report: EvalReport, *, figures: Sequence[str] = ()) -> str:
         out.append(f"✓: the control differs from the pipeline row (same side) by more than "
                    f"{report.separation_factor:g} x the larger of the two rows' spreads (below).")
         out += ["", "## Separation from the pipeline", "",
-                f"|Δ| / spread per metric (✓ above {report.separation_factor:g}). Spread: the standard "
-                "deviation over seeds of the metric computed on one seed's dances alone (a set 1/n_seeds the "
-                "size: conservative); Multimodality, and every metric of a one-seed run, use a bootstrap over "
-                "songs instead.", "", separation_table(report), ""]
+                (f"|Δ| / spread per metric (✓ above {report.separation_factor:g}). Spread: the standard "
+                 "deviation over seeds of the metric computed on one seed's dances alone (a set 1/n_seeds the "
+                 "size: conservative); Multimodality, and every metric of a one-seed run, use a bootstrap over "
+                 "songs instead."), "", separation_table(report), ""]
         out += [f"- {s}" for s in separated_summary(report)]
         out += ["", "### Seed-to-seed spread", "", spread_table(report), ""]
     out.append("## Caveats")
@@ -238,8 +246,8 @@ def to_markdown(report: EvalReport, *, figures: Sequence[str] = ()) -> str:
     if report.reference_names:
         out += ["", f"Reference windows ({len(report.reference_names)}): " + ", ".join(report.reference_names)]
     out += ["", "## Per dance", "",
-            "| song | seed | variant | BAS (Bailando) human/robot | BAS (FACT) human/robot | "
-            "Beat Hit Rate human/robot | SSIM front/side |", "|---|---|---|---|---|---|---|"]
+            ("| song | seed | variant | BAS (Bailando) human/robot | BAS (FACT) human/robot | "
+             "Beat Hit Rate human/robot | SSIM front/side |"), "|---|---|---|---|---|---|---|"]
     for d in report.dances:
         r = d.robot
         out.append(
@@ -269,7 +277,11 @@ def plot_beat_grid(path: Path, *, human_m: np.ndarray, human_fps: float, beats_s
         return None
     from scipy.ndimage import gaussian_filter1d
 
-    from robodance.eval.beats import BAILANDO_SMOOTH_S, kinematic_beats, mean_joint_speed
+    from robodance.eval.beats import (
+        BAILANDO_SMOOTH_S,
+        kinematic_beats,
+        mean_joint_speed,
+    )
 
     fig, ax = plt.subplots(figsize=(11, 3.2), dpi=100)
     series = [("human", human_m, human_fps, "tab:blue")]

@@ -74,7 +74,7 @@ def _load_model(mjcf_path):
 
     try:
         return mujoco.MjModel.from_xml_path(str(mjcf_path))
-    except Exception as e:  # mujoco raises ValueError with the parser message
+    except Exception as e:  # noqa: BLE001 - mujoco raises ValueError with the parser message
         raise SimulationError(f"cannot load the robot model {mjcf_path}: {e}; check the profile's mjcf") from None
 
 

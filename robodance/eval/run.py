@@ -17,7 +17,13 @@ import numpy as np
 from robodance.errors import InputError
 from robodance.eval.beats import shift_beats
 from robodance.eval.controls import TRANSFORM_CONTROLS, apply_control
-from robodance.eval.evaluate import DanceEval, EvalConfig, ReferenceFeatures, evaluate_dance, reference_features
+from robodance.eval.evaluate import (
+    DanceEval,
+    EvalConfig,
+    ReferenceFeatures,
+    evaluate_dance,
+    reference_features,
+)
 from robodance.eval.reference import load_reference_motions
 from robodance.eval.report import EvalReport, build_report
 
@@ -60,7 +66,10 @@ class MotionPair:
 
 
 def _robot_side(dance, *, simulate: bool, progress: Progress | None):
-    from robodance.eval.robot_fk import robot_poses_from_sim, robot_poses_from_trajectory
+    from robodance.eval.robot_fk import (
+        robot_poses_from_sim,
+        robot_poses_from_trajectory,
+    )
 
     if simulate:
         from robodance.pipeline import simulate_dance
@@ -75,7 +84,7 @@ def _align(human_m, human_fps, beats, robot_m, robot_fps, t0_s):
     """Put human, beats and robot on the robot's clock when the trajectory starts at t0 > 0."""
     if t0_s <= 0:
         return human_m, beats
-    k = int(round(t0_s * human_fps))
+    k = round(t0_s * human_fps)
     return human_m[k:], np.asarray(beats) - k / human_fps
 
 
@@ -247,7 +256,7 @@ def load_reference(paths=None, *, config: EvalConfig) -> ReferenceFeatures | Non
 
 def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Sequence[Path] = (),
              robot: str = "op3", simulate: bool = True, options=None, controls: Sequence[str] = (),
-             reference_paths=None, config: EvalConfig = EvalConfig(),
+             reference_paths=None, config: EvalConfig = EvalConfig(),  # noqa: B008 - frozen dataclass
              progress: Progress | None = None) -> tuple[EvalReport, list[MotionPair]]:
     """Evaluate generated dances (``songs`` x ``seeds``) and/or saved ``dance_dirs``.
 

@@ -51,7 +51,7 @@ def ssim(x: np.ndarray, y: np.ndarray, *, window: str = "gaussian", sigma_px: fl
     if window != "gaussian":
         raise MotionError(f"unknown SSIM window {window!r}; use 'gaussian' or 'global'")
     trunc = 5.0 / sigma_px          # radius 5 px -> 11 x 11
-    g = lambda a: gaussian_filter(a, sigma_px, mode="reflect", truncate=trunc)  # noqa: E731
+    g = lambda a: gaussian_filter(a, sigma_px, mode="reflect", truncate=trunc)
     mx, my = g(x), g(y)
     vx = g(x * x) - mx * mx
     vy = g(y * y) - my * my
@@ -65,7 +65,7 @@ def ssim_map_batch(x: np.ndarray, y: np.ndarray, *, sigma_px: float = 1.5) -> np
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     trunc = 5.0 / sigma_px
-    g = lambda a: gaussian_filter(a, (0, sigma_px, sigma_px), mode="reflect", truncate=trunc)  # noqa: E731
+    g = lambda a: gaussian_filter(a, (0, sigma_px, sigma_px), mode="reflect", truncate=trunc)
     mx, my = g(x), g(y)
     vx = g(x * x) - mx * mx
     vy = g(y * y) - my * my
