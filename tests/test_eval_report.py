@@ -233,3 +233,20 @@ def test_one_seed_spread_is_a_bootstrap_over_songs():
     # one song, one seed: nothing to estimate a spread from
     sp1, _ = E.set_spread(ds[:1], side="human", reference=None, config=cfg)
     assert all(not math.isfinite(v) for v in sp1.values())
+
+
+def test_cli_eval_sensitivity_controls_on_saved_dances(tmp_path, capsys):
+    from robodance.cli import main
+
+    _write_dance_dir(tmp_path / "d1", _dance(), BEATS)
+    _write_dance_dir(tmp_path / "d2", _dance(amp=0.5), BEATS)
+    rc = main(["eval", "--dance", str(tmp_path / "d1"), "--dance", str(tmp_path / "d2"), "--json",
+               "--controls", "still", "foot_slide", "robot_delay", "--clip-s", "4"])
+    assert rc == 0
+    js = json.loads(capsys.readouterr().out)
+    assert set(js["rows"]) == {"pipeline", "still", "foot_slide", "robot_delay"}
+    assert js["rows"]["foot_slide"]["human"]["foot_skating"] > js["rows"]["pipeline"]["human"]["foot_skating"] + 0.5
+    assert js["rows"]["still"]["human"]["bas_bailando"] < js["rows"]["pipeline"]["human"]["bas_bailando"]
+    # the robot controls leave the human side alone
+    assert js["rows"]["robot_delay"]["human"]["bas_bailando"] == js["rows"]["pipeline"]["human"]["bas_bailando"]
+    assert "separation" in js and "foot_slide" in js["separation"]
