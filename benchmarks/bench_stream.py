@@ -48,7 +48,7 @@ from robodance.hardware.audio_out import ClockPlayer  # noqa: E402
 from robodance.hardware.clock import MonotonicClock, realtime_priority  # noqa: E402
 from robodance.hardware.emulator import EmulatedBus, EmulatedSerial  # noqa: E402
 from robodance.hardware.joint_map import JointMap  # noqa: E402
-from robodance.hardware.live import open_profile_bus, run_live  # noqa: E402
+from robodance.hardware.live import open_profile_bus, read_group_size, run_live  # noqa: E402
 from robodance.robot.profile import load_profile  # noqa: E402
 from robodance.types import JointTrajectory  # noqa: E402
 
@@ -189,14 +189,14 @@ def _ours(profile, seconds, rate, realtime, clock, port, factory, ser):
     return {
         "result": res,
         "achieved_hz": (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 else float("nan"),
-        "jitter_p50_ms": pct(jit, 50) * 1e3, "jitter_p99_ms": pct(jit, 99) * 1e3, "jitter_max_ms": float(jit.max()) * 1e3,
+        "jitter_p50_ms": pct(jit, 50) * 1e3, "jitter_p99_ms": pct(jit, 99) * 1e3, "jitter_max_ms": (float(jit.max()) if jit.size else float("nan")) * 1e3,
         "missed": res.missed_deadlines,
         "bus_ms": float(bus_s.mean()) * 1e3, "bus_p99_ms": pct(bus_s, 99) * 1e3,
         "cpu_ms": float(cpu.mean()) * 1e3,
         "emu_cpu_ms_per_tick": (ser.emu_cpu_s - setup.get("emu", 0.0)) / max(1, n_ticks_total) * 1e3,
         "read_cpu_ms_per_tick": (read_cpu[0] - setup.get("read", 0.0)) / max(1, n_ticks_total) * 1e3,
         "audio_offset_ms": float(np.mean(offset)) * 1e3, "audio_offset_p99_ms": pct(offset, 99) * 1e3,
-        "group": None,
+        "group": read_group_size(bus, rate),      # positions read per tick (all, or a round-robin group)
     }
 
 
@@ -224,14 +224,17 @@ def _meter_reads(bus):
     return acc
 
 
-def bare(profile, seconds, rate, realtime, kind="in-process"):
-    """The SDK's GroupSyncWrite alone: changeParam for every servo + txPacket, at ``rate``."""
+def bare(profile, seconds, rate, realtime, kind="in-process", read_group=0):
+    """The SDK's GroupSyncWrite alone: changeParam for every servo + txPacket, at ``rate``.
+    ``read_group`` > 0: also the SDK's GroupSyncRead of that many present positions per tick
+    (round robin), pipelined as ours is: the request goes out after the write, its replies are
+    parsed by the SDK (rxPacket, getData) at the start of the next tick."""
     clock = MonotonicClock()
     with emulator(profile, kind, clock) as (port, factory, ser):
-        return _bare(profile, seconds, rate, realtime, clock, port, factory, ser)
+        return _bare(profile, seconds, rate, realtime, clock, port, factory, ser, read_group)
 
 
-def _bare(profile, seconds, rate, realtime, clock, port_name, factory, ser):
+def _bare(profile, seconds, rate, realtime, clock, port_name, factory, ser, read_group=0):
     jm = JointMap.from_profile(profile)
     traj = dance(profile, seconds, rate)
     ticks = jm.to_ticks(traj.positions_rad[0])
@@ -240,11 +243,13 @@ def _bare(profile, seconds, rate, realtime, clock, port_name, factory, ser):
 
         ph = sdk.PacketHandler(profile.bus.protocol)
         addr, size = (116, 4) if profile.bus.protocol == 2.0 else (30, 2)
+        raddr = 132 if profile.bus.protocol == 2.0 else 36
     else:
         import scservo_sdk as sdk
 
         ph = sdk.PacketHandler(int(profile.bus.protocol))
         addr, size = 42, 2
+        raddr = 56
     port = sdk.PortHandler(port_name)
     port.baudrate = profile.bus.baud
     if factory is not None:
@@ -254,14 +259,43 @@ def _bare(profile, seconds, rate, realtime, clock, port_name, factory, ser):
     sw = sdk.GroupSyncWrite(port, ph, addr, size)
     for i, t in zip(jm.servo_ids, ticks.tolist()):
         sw.addParam(i, list(int(t).to_bytes(size, "little", signed=True)))
+    rsize = 4 if (profile.bus.kind == "dynamixel" and profile.bus.protocol == 2.0) else 2
+    groups = []
+    if read_group:
+        # the servos' Return Delay as ours configures it (the factory 500 us would put 20 replies
+        # past the period); Feetech keeps it in EEPROM behind the lock register
+        from robodance.hardware import tables
+
+        for j in profile.joints:
+            m = tables.model(j.servo_model)
+            if profile.bus.kind == "feetech":
+                ph.write1ByteTxRx(port, j.servo_id, m.reg("lock").addr, 0)
+            ph.write1ByteTxRx(port, j.servo_id, m.reg("return_delay").addr,
+                              int(round(profile.bus.return_delay_us / 2)))
+            if profile.bus.kind == "feetech":
+                ph.write1ByteTxRx(port, j.servo_id, m.reg("lock").addr, 1)
+        ids = list(jm.servo_ids)
+        n = len(ids)
+        k = 0
+        while True:                   # the round robin's groups, built once (as ours caches its requests)
+            g = sdk.GroupSyncRead(port, ph, raddr, rsize)
+            for j in range(read_group):
+                g.addParam(ids[(k + j) % n])
+            groups.append((g, [ids[(k + j) % n] for j in range(min(read_group, n))]))
+            k = (k + read_group) % n
+            if k == 0 or read_group >= n:
+                break
     all_ticks = np.vstack([jm.to_ticks(q) for q in traj.positions_rad]).tolist()
     starts, cpu = [], []
     emu_cpu0 = ser.emu_cpu_s
     deadline = clock.now_s()
     missed = 0
+    missing = 0
+    present = {}
+    pending = None
     period = 1.0 / rate
     with realtime_priority(enabled=realtime):      # the same scheduling as run_live's loop
-        for row in all_ticks:
+        for n_tick, row in enumerate(all_ticks):
             clock.sleep_until(deadline)
             now = clock.now_s()
             if now - deadline > period:
@@ -269,17 +303,54 @@ def _bare(profile, seconds, rate, realtime, clock, port_name, factory, ser):
                 deadline += int((now - deadline) // period) * period
             starts.append(now)
             c = time.thread_time()
+            if pending is not None:
+                g, gids = pending
+                g.rxPacket()
+                for i in gids:
+                    if g.isAvailable(i, raddr, rsize):
+                        present[i] = g.getData(i, raddr, rsize)
+                    else:
+                        missing += 1
             for i, t in zip(jm.servo_ids, row):
                 sw.changeParam(i, [t & 0xFF, (t >> 8) & 0xFF, (t >> 16) & 0xFF, (t >> 24) & 0xFF][:size])
             sw.txPacket()
+            if groups:
+                pending = groups[n_tick % len(groups)]
+                pending[0].txPacket()
             cpu.append(time.thread_time() - c)
             deadline += period
     port.closePort()
     jit = np.abs(np.diff(starts) - period)
     return {"achieved_hz": (len(starts) - 1) / (starts[-1] - starts[0]),
             "jitter_p50_ms": pct(jit, 50) * 1e3, "jitter_p99_ms": pct(jit, 99) * 1e3, "jitter_max_ms": float(jit.max()) * 1e3,
-            "missed": missed, "cpu_ms": float(np.mean(cpu)) * 1e3,
+            "missed": missed, "cpu_ms": float(np.mean(cpu)) * 1e3, "missing_replies": missing,
             "emu_cpu_ms_per_tick": (ser.emu_cpu_s - emu_cpu0) / len(all_ticks) * 1e3}
+
+
+def _agg(runs):
+    """One loop's figures over rounds: deadlines missed and replies missing summed, the worst
+    jitter the max, every other figure the mean; the first run that did not complete, else the last."""
+    if len(runs) == 1:
+        out = dict(runs[0])
+        if "result" in out:
+            out["dance_ticks"] = out["result"].dance_ticks
+        return out
+    out = {}
+    for k in runs[0]:
+        vals = [r[k] for r in runs]
+        if k == "result":
+            bad = [v for v in vals if v.reason != "completed"]
+            out[k] = bad[0] if bad else vals[-1]
+            out["dance_ticks"] = sum(v.dance_ticks for v in vals)
+        elif k in ("missed", "missing_replies"):
+            out[k] = sum(vals)
+        elif k == "jitter_max_ms":
+            out[k] = max(vals)
+        elif k == "group":
+            out[k] = vals[0]
+        else:
+            out[k] = float(np.mean(vals))
+    return out
 
 
 def _setup(port, ser):
@@ -294,6 +365,9 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=180.0, help="dance length (default 180 s)")
     ap.add_argument("--robot", default="op3")
     ap.add_argument("--rates", default="100,250")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="split the dance into this many rounds, each loop in turn per round, so a drifting "
+                         "machine load hits all loops alike (ratios: the median of the rounds' ratios)")
     ap.add_argument("--clamp-bound-deg", type=float, default=None,
                     help="override the profile's max_clamp_change_deg (a host stall on a loaded machine makes "
                          "the song clock jump and, by design, stops the dance; raise it to measure timing only)")
@@ -314,29 +388,62 @@ def main() -> int:
           f"emulated bus at {profile.bus.baud} baud, {a.seconds:g} s dance, "
           f"clamp-change bound {math.degrees(profile.bus.max_clamp_change_rad):g} deg; {sched}; "
           + ("emulator in its own process on a pty" if a.emulator == "pty" else "emulator in the loop's thread"))
+    # the SDK loop that also reads what ours reads per tick (P1 Dynamixel has no sync read)
+    sync_read = not (profile.bus.kind == "dynamixel" and profile.bus.protocol == 1.0)
     for rate in [float(r) for r in a.rates.split(",")]:
-        o = ours(profile, a.seconds, rate, rt, a.emulator)
-        b = bare(profile, a.seconds, rate, rt, a.emulator)
+        rounds = []
+        for _ in range(a.rounds):            # ours, bare, bare + reads; again: the load drifts alike
+            o = ours(profile, a.seconds / a.rounds, rate, rt, a.emulator)
+            b = bare(profile, a.seconds / a.rounds, rate, rt, a.emulator)
+            br = bare(profile, a.seconds / a.rounds, rate, rt, a.emulator, read_group=o["group"]) if sync_read else None
+            rounds.append((o, b, br))
+        o, b = _agg([r[0] for r in rounds]), _agg([r[1] for r in rounds])
+        br = _agg([r[2] for r in rounds]) if sync_read else None
         res = o["result"]
-        print(f"\n== {rate:g} Hz  (ours: {res.reason}, {res.dance_ticks} dance ticks"
-              + (f": {res.message}" if res.reason != "completed" else "") + ")")
-        print(f"{'':28}{'robodance':>12}{'bare SDK loop':>16}")
-        print(f"{'achieved rate (Hz)':28}{o['achieved_hz']:12.2f}{b['achieved_hz']:16.2f}")
-        print(f"{'missed deadlines':28}{o['missed']:12d}{b['missed']:16d}")
+        print(f"\n== {rate:g} Hz  (ours: {res.reason}, {o['dance_ticks']} dance ticks"
+              + (f": {res.message}" if res.reason != "completed" else "")
+              + (f"; {a.rounds} rounds of {a.seconds / a.rounds:g} s, each loop in turn: figures over all "
+                 "rounds, ratios the median of the rounds' ratios" if a.rounds > 1 else "") + ")")
+        cols = [o, b] + ([br] if br else [])
+
+        def row(label, key, fmt="12.3f", extra=""):
+            vals = "".join(f"{c[key]:{fmt}}" if i == 0 else f"{c[key]:{'16' + fmt[2:]}}" for i, c in enumerate(cols))
+            print(f"{label:28}{vals}{extra}")
+
+        print(f"{'':28}{'robodance':>12}{'bare SDK loop':>16}"
+              + (f"{'SDK + reads':>16}" if br else ""))
+        row("achieved rate (Hz)", "achieved_hz", "12.2f")
+        row("missed deadlines", "missed", "12d")
         for k, label in (("jitter_p50_ms", "period jitter p50 (ms)"), ("jitter_p99_ms", "period jitter p99 (ms)"),
                          ("jitter_max_ms", "period jitter max (ms)")):
-            print(f"{label:28}{o[k]:12.3f}{b[k]:16.3f}")
+            row(label, k)
         print(f"{'bus time / tick (ms)':28}{o['bus_ms']:12.3f}{'':>16}  (p99 {o['bus_p99_ms']:.3f})")
-        print(f"{'CPU / tick (ms)':28}{o['cpu_ms']:12.3f}{b['cpu_ms']:16.3f}  ratio {o['cpu_ms'] / b['cpu_ms']:.2f}x")
+        def rr(f):                           # median over the rounds of ours / theirs
+            return float(np.median([f(*r) for r in rounds]))
+
+        ratio = (f"  ratio {rr(lambda o, b, br: o['cpu_ms'] / b['cpu_ms']):.2f}x"
+                 + (f", {rr(lambda o, b, br: o['cpu_ms'] / br['cpu_ms']):.2f}x" if br else ""))
+        row("CPU / tick (ms)", "cpu_ms", extra=ratio)
         if a.emulator == "in-process":
-            oh = o['cpu_ms'] - o['emu_cpu_ms_per_tick']
-            bh = b['cpu_ms'] - b['emu_cpu_ms_per_tick']
-            print(f"{'  without the emulator':28}{oh:12.3f}{bh:16.3f}  ratio {oh / bh:.2f}x")
+            def own(x):
+                return x['cpu_ms'] - x['emu_cpu_ms_per_tick']
+
+            line = f"{'  without the emulator':28}{own(o):12.3f}{own(b):16.3f}"
+            if br:
+                line += (f"{own(br):16.3f}  ratio {rr(lambda o, b, br: own(o) / own(b)):.2f}x, "
+                         f"{rr(lambda o, b, br: own(o) / own(br)):.2f}x")
+            else:
+                line += f"  ratio {rr(lambda o, b, br: own(o) / own(b)):.2f}x"
+            print(line)
         wr = o['cpu_ms'] - o['read_cpu_ms_per_tick']
-        print(f"{'  write path only':28}{wr:12.3f}{b['cpu_ms']:16.3f}  ratio {wr / b['cpu_ms']:.2f}x"
+        wratio = rr(lambda o, b, br: (o['cpu_ms'] - o['read_cpu_ms_per_tick']) / b['cpu_ms'])
+        print(f"{'  write path only':28}{wr:12.3f}{b['cpu_ms']:16.3f}  ratio {wratio:.2f}x"
               "  (clamp + convert + one sync write)")
         print(f"{'  read path (pos. + health)':28}{o['read_cpu_ms_per_tick']:12.3f}{'':>16}"
               "  (pipelined reads of every servo, incl. the emulator's replies)")
+        if br:
+            print(f"{'SDK + reads: positions/tick':28}{o['group']:12d}{'':>16}{o['group']:16d}"
+                  f"  (replies missing in the SDK loop: {br['missing_replies']})")
         if a.emulator == "pty":
             print(f"{'emulator process CPU/tick':28}{o['emu_process_cpu_ms_per_tick']:12.3f}{'':>16}"
                   "  (its own process: not in the figures above)")

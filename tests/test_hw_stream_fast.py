@@ -26,7 +26,7 @@ CASES = [  # (emulator protocol, model, driver factory)
 ]
 
 
-def _bus(proto, name, make, *, faults=(), n=6):
+def _bus(proto, name, make, *, faults=(), n=6, jit=True):
     clock = VirtualClock()
     m = tables.model(name)
     emu = EmulatedBus(proto, [EmulatedServo(i, m, memory={"return_delay": 0}) for i in range(1, n + 1)],
@@ -34,6 +34,9 @@ def _bus(proto, name, make, *, faults=(), n=6):
     ser = EmulatedSerial(emu)
     bus = make(baud=1_000_000, servos=[(i, m) for i in range(1, n + 1)], serial_factory=lambda *a: ser, clock=clock)
     bus.open()
+    assert bus._jit is not None                  # the compiled kernels load (numba comes with librosa)
+    if not jit:
+        bus._jit = None                          # the numpy paths
     return bus, ser, emu, m
 
 
@@ -98,6 +101,60 @@ def test_vectorised_reply_check_agrees_with_the_per_packet_check(proto, name, ma
     for v in variants:
         want = [bus._reply_ok(r.tobytes(), size) for r in v]
         assert bus._replies_ok(v, size).tolist() == want
+        # the compiled check accepts exactly the leading rows that pass (all ids were asked)
+        stop = _accept(bus, v)[0]
+        assert stop == (want.index(False) if False in want else len(want))
+
+
+def _accept(bus, rows, pending_ids=None):
+    """stream_jit.accept_replies over ``rows`` ((k, L) uint8): (accepted rows, ticks by joint, ids, errors)."""
+    k, L = rows.shape
+    mask = np.zeros(256, dtype=bool)
+    mask[list(bus.ids if pending_ids is None else pending_ids)] = True
+    ticks = np.full(len(bus.ids), np.nan)
+    ids, errs, nerr = np.zeros(k, dtype=np.int64), np.zeros(k, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    stop = bus._jit.accept_replies(np.ascontiguousarray(rows).reshape(-1), k, L, bus.protocol == tables.DXL2,
+                                   bus._pos_reg.size, bus._jit_enc, bus._ID_IDX, bus._ERR_IDX, bus._PARAM_IDX,
+                                   mask, bus._id_index, ticks, ids, errs, nerr)
+    return stop, ticks, ids[:stop].tolist(), errs[:stop].tolist()
+
+
+@pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
+def test_compiled_reply_check_decodes_every_value_and_refuses_repeats_and_strangers(proto, name, make):
+    """The compiled kernel decodes the extremes of each encoding as the model does, stops at a
+    repeated id or a servo that was not asked, and reports the error bytes."""
+    from robodance.hardware.bus import with_checksum
+
+    bus, ser, emu, m = _bus(proto, name, make)
+    size = bus._pos_reg.size
+    bus.set_stream_timeouts(True)
+    idx = None if bus.max_read_group() >= len(bus.ids) else [0]
+    bus.request_positions(idx)
+    emu.clock.advance(0.005)
+    row = np.frombuffer(bytes(bus.port.readPort(1000)), dtype=np.uint8)[:bus._pos_reply_len].copy()
+    bus.port.is_using = False
+    lo, hi = {"int32": (-(1 << 31), (1 << 31) - 1), "sm15": (-0x7FFF, 0x7FFF), "uint16": (0, 0xFFFF)}[m.position_encoding]
+    vals = [lo, hi, 0, 1, -1 if lo < 0 else 2, 2048]
+
+    def reply(sid, value, err=0):
+        r = row.copy()
+        r[bus._ID_IDX], r[bus._ERR_IDX] = sid, err
+        r[bus._PARAM_IDX:bus._PARAM_IDX + size] = m.encode_position(value)
+        body = r[:len(r) - bus._TRAILER].tobytes()
+        if bus.protocol == tables.DXL2:
+            c = crc16(body)
+            return np.frombuffer(body + bytes((c & 0xFF, c >> 8)), dtype=np.uint8)
+        return np.frombuffer(with_checksum(body), dtype=np.uint8)
+
+    rows = np.stack([reply(bus.ids[k], v, err=(k == 2) * 0x20) for k, v in enumerate(vals)])
+    stop, ticks, ids, errs = _accept(bus, rows)
+    assert stop == len(vals) and ids == list(bus.ids[:len(vals)])
+    assert ticks[:len(vals)].tolist() == [float(v) for v in vals] and np.isnan(ticks[len(vals):]).all()
+    assert errs == [0, 0, 0x20, 0, 0, 0]
+    # a repeated id, or a servo not asked, ends the accepted run
+    rep = np.stack([reply(bus.ids[0], 5), reply(bus.ids[1], 6), reply(bus.ids[0], 7)])
+    assert _accept(bus, rep)[0] == 2
+    assert _accept(bus, rep, pending_ids=[bus.ids[1]])[0] == 0
     assert all(bus._replies_ok(rows, size))
 
 
@@ -111,9 +168,10 @@ def test_vectorised_position_decoding_matches_the_model(proto, name, make):
     assert bus._decode_rows(params).tolist() == [float(v) for v in vals]
 
 
+@pytest.mark.parametrize("jit", [True, False], ids=["compiled", "numpy"])
 @pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
-def test_fast_goal_write_sends_the_sdk_bytes(proto, name, make, monkeypatch):
-    bus, ser, emu, m = _bus(proto, name, make)
+def test_fast_goal_write_sends_the_sdk_bytes(proto, name, make, jit, monkeypatch):
+    bus, ser, emu, m = _bus(proto, name, make, jit=jit)
     rng = np.random.default_rng(1)
     lo, hi = m.tick_range_rad()
     goals = [rng.uniform(lo, hi, len(bus.ids)) for _ in range(20)] + [np.full(len(bus.ids), lo),
@@ -124,6 +182,7 @@ def test_fast_goal_write_sends_the_sdk_bytes(proto, name, make, monkeypatch):
         bus.write_goals_rad(g)
         fast += ser.tx_log[n0:]
     monkeypatch.setattr(bus, "_sync_write_packet", lambda params: None)     # the SDK path
+    monkeypatch.setattr(bus, "_jit", None)
     sdk = []
     for g in goals:
         n0 = len(ser.tx_log)
@@ -164,10 +223,11 @@ def test_p2_goal_needing_byte_stuffing_takes_the_sdk_path(monkeypatch):
     assert run(False)[0] != -131073
 
 
+@pytest.mark.parametrize("jit", [True, False], ids=["compiled", "numpy"])
 @pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
 @pytest.mark.parametrize("kind", ["corrupt", "junk", "drop"])
-def test_fast_collect_hands_unusual_replies_to_the_sdk(proto, name, make, kind):
-    bus, ser, emu, m = _bus(proto, name, make, faults=[Fault(kind, servo_id=3, count=1)])
+def test_fast_collect_hands_unusual_replies_to_the_sdk(proto, name, make, kind, jit):
+    bus, ser, emu, m = _bus(proto, name, make, faults=[Fault(kind, servo_id=3, count=1)], jit=jit)
     bus.set_stream_timeouts(True)
     idx = None if bus.max_read_group() >= len(bus.ids) else [0]
     # first readout: servo 3 hit by the fault (when it is asked)
@@ -233,3 +293,36 @@ def test_split_status_read_matches_the_blocking_read_and_never_waits(proto, name
     emu.clock.advance(0.002)
     assert bus.collect_status() is None
     assert bus.collect_status() is None            # nothing pending
+
+
+def test_compiled_tracking_check_matches_the_numpy_lines():
+    """stream_jit.track does what live.LiveRun._check_readout's numpy path does: present from
+    the finite replies, a per-joint count of ticks off track, the first joint at the limit."""
+    from robodance.hardware import stream_jit
+    from robodance.hardware.live import TRACKING_ERROR_RAD, TRACKING_TICKS
+
+    rng = np.random.default_rng(7)
+    n = 12
+    offset, sign = rng.uniform(-1, 1, n), rng.choice([-1.0, 1.0], n)
+    present_a = np.full(n, np.nan)
+    off_a = np.zeros(n, dtype=np.int64)
+    present_b, off_b = present_a.copy(), off_a.copy()
+    firsts = set()
+    for step in range(300):
+        prev = rng.uniform(-1, 1, n)
+        servo = sign * prev + offset + rng.choice([0.0, 0.01, 0.5], n, p=[0.5, 0.3, 0.2])
+        servo[rng.random(n) < 0.2] = np.nan                       # missing replies
+        k = stream_jit.track(servo, offset, sign, present_a, prev, off_a, TRACKING_ERROR_RAD, TRACKING_TICKS)
+        fin = np.isfinite(servo)
+        present_b = np.where(fin, (servo - offset) * sign, present_b)
+        off = fin & (np.abs(present_b - prev) > TRACKING_ERROR_RAD)
+        off_b = np.where(off, off_b + 1, np.where(fin, 0, off_b))
+        bad = np.flatnonzero(off_b >= TRACKING_TICKS)
+        assert k == (int(bad[0]) if bad.size else -1)
+        np.testing.assert_array_equal(present_a, present_b)
+        np.testing.assert_array_equal(off_a, off_b)
+        firsts.add(k)
+        if k >= 0:                                               # as the live loop would stop: start over
+            off_a[:] = 0
+            off_b[:] = 0
+    assert -1 in firsts and len(firsts) > 2                      # both outcomes were exercised

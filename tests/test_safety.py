@@ -147,11 +147,38 @@ def test_fast_path_decides_as_the_full_path(prev, vel, step, dt):
     prev = _inside(np.array(prev))
     vel = np.array(vel)
     goal = prev + np.array(step)
-    fast = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
+    assert safety._jit() is not None              # the compiled fast path loads (numba comes with librosa)
+    compiled = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
     with pytest.MonkeyPatch.context() as m:
+        m.setattr(safety, "_JIT", [None])         # the numpy fast path
+        fast = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
         never = lambda limits, dt_s: (1.0 / dt_s, -1.0, -1.0, 1.0, 0.5 * dt_s)   # noqa: E731
         m.setattr(safety, "_tick_constants", never)
         full = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
-    assert np.array_equal(fast.command_rad, full.command_rad)
-    assert np.allclose(fast.velocity_rad_s, full.velocity_rad_s, rtol=0, atol=1e-9)
-    assert fast.changes == full.changes and fast.max_change_rad == full.max_change_rad
+    for got in (compiled, fast):
+        assert np.array_equal(got.command_rad, full.command_rad)
+        assert np.allclose(got.velocity_rad_s, full.velocity_rad_s, rtol=0, atol=1e-9)
+        assert got.changes == full.changes and got.max_change_rad == full.max_change_rad
+
+
+def test_compiled_fast_path_edge_inputs():
+    """Non-finite previous state is refused, and a read-only goal array (which the compiled
+    kernel's signature does not take) is decided by the numpy path, not an error."""
+    prev = _inside(np.zeros(N))
+    vel = np.zeros(N)
+    bad = prev.copy()
+    bad[3] = np.inf
+    with pytest.raises(ValueError, match="not finite"):
+        safe_command(prev, previous_rad=bad, previous_velocity_rad_s=vel, dt_s=0.01, limits=LIM)
+    vbad = vel.copy()
+    vbad[0] = np.nan
+    with pytest.raises(ValueError, match="not finite"):
+        safe_command(prev, previous_rad=prev, previous_velocity_rad_s=vbad, dt_s=0.01, limits=LIM)
+    goal = prev + 1e-4
+    goal.setflags(write=False)
+    r = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=0.01, limits=LIM)
+    assert np.array_equal(r.command_rad, goal) and r.changes == ()
+    far = prev + 0.5                         # not reachable in one tick: slewed, reported
+    far.setflags(write=False)
+    r = safe_command(far, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=0.01, limits=LIM)
+    assert r.changes and np.all(np.abs(r.command_rad - prev) < 0.5)

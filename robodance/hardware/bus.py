@@ -205,6 +205,7 @@ class SdkBus:
         self._request_cache: dict[tuple[int, ...], tuple[tuple[bytes, int] | None, np.ndarray]] = {}
         self._pending_mask = np.zeros(256, dtype=bool)    # ids of the last request
         self._status_pending: tuple[int, int] | None = None     # (id, length) of a split status read
+        self._jit = None                     # compiled stream kernels (stream_jit), set by open()
 
     # ---- protocol hooks ------------------------------------------------------
     def _sdk(self):
@@ -280,7 +281,37 @@ class SdkBus:
         self._sw_rec = np.zeros(len(self.ids), dtype=[("id", "u1"), ("v", self._GOAL_DTYPE)])
         self._sw_rec["id"] = self.ids
         self._pos_reply_len = self._PARAM_IDX + self._pos_reg.size + self._TRAILER if self._pos_reg else 0
+        self._setup_jit()
         log.info("opened %s at %d baud (%s, %d servos)", self.port_name, self.baud, self.protocol, len(self.ids))
+
+    def _setup_jit(self) -> None:
+        """The compiled kernels of the goal write and the reply check (stream_jit.py), with
+        their constant inputs; ``self._jit`` stays None (numpy paths) where numba cannot be
+        loaded or the bus is not uniform (mixed position encodings)."""
+        self._jit = None
+        if not self.ids:
+            return
+        try:
+            from robodance.hardware import stream_jit as sj
+        except Exception as e:                  # numba missing or broken: the numpy paths remain
+            log.info("compiled stream kernels unavailable (%s); using numpy", e)
+            return
+        enc = {tables.DXL2: sj.ENC_I32_LE, tables.DXL1: sj.ENC_U16_LE, tables.STS: sj.ENC_SM15_LE,
+               tables.SCS: sj.ENC_U16_BE}[self.protocol]
+        want_decode = {tables.DXL2: ("<i4", False), tables.DXL1: ("<u2", False), tables.STS: ("<u2", True),
+                       tables.SCS: (">u2", False)}[self.protocol]
+        params = self._sw_rec.tobytes()
+        pkt = self._sync_write_packet(params)
+        if pkt is None or self._pos_decode != want_decode:
+            return
+        head = np.frombuffer(pkt[:len(pkt) - len(params) - self._TRAILER], dtype=np.uint8).copy()
+        self._jit = sj
+        self._jit_enc = enc
+        self._jit_nerr = np.zeros(1, dtype=np.int64)
+        self._jit_goal = (np.array(self.ids, dtype=np.uint8), head, enc, self.protocol == tables.DXL2)
+        self._jit_buf = np.zeros(len(pkt) + 8, dtype=np.uint8)
+        self._jit_ids = np.zeros(len(self.ids), dtype=np.int64)
+        self._jit_errs = np.zeros(len(self.ids), dtype=np.int64)
 
     def close(self) -> None:
         if self.port is not None and self.port.is_open:
@@ -419,6 +450,14 @@ class SdkBus:
 
     def write_goals_rad(self, servo_rad: np.ndarray) -> None:
         """One sync write of every goal position (servo angles, rad, (n,))."""
+        if self._jit is not None and not self.port.is_using:
+            # compiled fast path (stream_jit.goal_packet): the same bytes in one call
+            buf = self._jit_buf
+            m = self._jit.goal_packet(np.asarray(servo_rad, dtype=np.float64), self._center, self._tpr,
+                                      self._tmin, self._tmax, *self._jit_goal, buf)
+            if m > 0:
+                self._send(buf[:m].tobytes(), "the goal sync write")
+                return
         ticks = self.rad_to_ticks(servo_rad)
         rec = self._sw_rec
         rec["v"] = self._goal_words(ticks)
@@ -482,7 +521,23 @@ class SdkBus:
             buf = self._call(self.port.readPort, L * len(want))
             k = len(buf) // L
             stop = 0
-            if k:
+            if k and self._jit is not None:
+                # compiled fast path (stream_jit.accept_replies): the checks below in one call
+                ids_out, errs = self._jit_ids, self._jit_errs
+                if k > len(ids_out):
+                    ids_out = self._jit_ids = np.zeros(k, dtype=np.int64)
+                    errs = self._jit_errs = np.zeros(k, dtype=np.int64)
+                stop = self._jit.accept_replies(np.frombuffer(bytearray(buf), dtype=np.uint8), k, L,
+                                                self.protocol == tables.DXL2, size, self._jit_enc,
+                                                self._ID_IDX, self._ERR_IDX, self._PARAM_IDX, self._pending_mask,
+                                                self._id_index, ticks, ids_out, errs, self._jit_nerr)
+                if stop:
+                    got.update(ids_out[:stop].tolist())
+                if self._jit_nerr[0]:
+                    for sid, err in zip(ids_out[:stop].tolist(), errs[:stop].tolist()):
+                        if err and self.hardware_flags(sid, err):
+                            hw[sid] = err
+            elif k:
                 rows = np.frombuffer(bytes(buf[:k * L]), dtype=np.uint8).reshape(k, L)
                 sids = rows[:, self._ID_IDX]
                 ok = self._replies_ok(rows, size)

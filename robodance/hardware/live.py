@@ -42,6 +42,7 @@ from robodance.hardware.files import atomic_write_text
 from robodance.hardware.joint_map import JointMap
 from robodance.robot.profile import RobotProfile
 from robodance.robot.safety import JointLimits, safe_command
+from robodance.robot.safety import warm_up as safety_warm_up
 from robodance.types import JointTrajectory
 
 log = logging.getLogger(__name__)
@@ -393,6 +394,7 @@ class LiveRun:
         self.prev_v = np.zeros(self.n)
         self.present = np.full(self.n, np.nan)
         self.off_track = np.zeros(self.n, dtype=np.int64)
+        self._jit = getattr(bus, "_jit", None)      # the compiled stream kernels, if the bus loaded them
         self.tick_index = 0
         self.missed = 0
         self.t_run0 = clock.now_s()
@@ -450,21 +452,29 @@ class LiveRun:
             return
         r = self.bus.collect_positions()
         self.pending = False
-        fin = np.isfinite(r.servo_rad)
-        if fin.any():
-            self.present = np.where(fin, self.jmap.servo_rad_to_joint(r.servo_rad), self.present)
-            off = fin & (np.abs(self.present - self.prev) > TRACKING_ERROR_RAD)
-            self.off_track = np.where(off, self.off_track + 1, np.where(fin, 0, self.off_track))
-            bad = np.flatnonzero(self.off_track >= TRACKING_TICKS)
-            if bad.size:
-                k = int(bad[0])
-                j = self.profile.joints[k]
-                self.detect_t = self.now()
-                raise _Stop("tracking_error",
-                            f"servo {j.servo_id} ({j.name}) does not follow its command: at "
-                            f"{math.degrees(self.present[k]):.1f} deg, commanded {math.degrees(self.prev[k]):.1f} deg, "
-                            f"for {TRACKING_TICKS} ticks; it is jammed, overloaded, short of power, or its bus "
-                            "watchdog tripped (the host stalled)", EXIT_HARDWARE)
+        if self._jit is not None:
+            # compiled: the numpy lines below in one call, in place (stream_jit.track); present
+            # and off_track are this run's own arrays (the log takes copies)
+            k = self._jit.track(r.servo_rad, self.jmap.offset_rad, self.jmap.sign, self.present, self.prev,
+                                self.off_track, TRACKING_ERROR_RAD, TRACKING_TICKS)
+        else:
+            k = -1
+            fin = np.isfinite(r.servo_rad)
+            if fin.any():
+                self.present = np.where(fin, self.jmap.servo_rad_to_joint(r.servo_rad), self.present)
+                off = fin & (np.abs(self.present - self.prev) > TRACKING_ERROR_RAD)
+                self.off_track = np.where(off, self.off_track + 1, np.where(fin, 0, self.off_track))
+                bad = np.flatnonzero(self.off_track >= TRACKING_TICKS)
+                if bad.size:
+                    k = int(bad[0])
+        if k >= 0:
+            j = self.profile.joints[k]
+            self.detect_t = self.now()
+            raise _Stop("tracking_error",
+                        f"servo {j.servo_id} ({j.name}) does not follow its command: at "
+                        f"{math.degrees(self.present[k]):.1f} deg, commanded {math.degrees(self.prev[k]):.1f} deg, "
+                        f"for {TRACKING_TICKS} ticks; it is jammed, overloaded, short of power, or its bus "
+                        "watchdog tripped (the host stalled)", EXIT_HARDWARE)
         missing = [sid for sid in r.missing if sid not in self.silent]
         if missing:
             # one retry for all the missing replies together: a single request and one wait bounded
@@ -777,7 +787,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
     runlog = RunLog(profile, rate_hz=rate, port=bus.port_name, baud=bus.baud) if log_path else None
     result: LiveResult | None = None
     run = None
-    bus.open()
+    bus.open()                          # also loads the compiled stream kernels (stream_jit)
+    safety_warm_up()                    # and the clamp's: no compilation inside the loop
     try:
         check = verify_bus(bus, profile)
         if not check.ok:

@@ -90,6 +90,23 @@ def _edge_brake(at: np.ndarray, v: np.ndarray, limits: JointLimits, amax: np.nda
 
 
 _TICK_CONSTANTS: dict = {}
+_JIT: list = []                  # [safety_jit module or None], loaded on first use
+
+
+def _jit():
+    """The compiled fast path (safety_jit), or None where numba cannot be loaded."""
+    if not _JIT:
+        try:
+            from robodance.robot import safety_jit
+        except Exception:                        # numba missing or broken: the numpy fast path
+            safety_jit = None
+        _JIT.append(safety_jit)
+    return _JIT[0]
+
+
+def warm_up() -> None:
+    """Load (or compile) the compiled fast path now, e.g. before a real-time loop starts."""
+    _jit()
 
 
 def _tick_constants(limits: JointLimits, dt_s: float) -> tuple:
@@ -135,22 +152,43 @@ def safe_command(
     n = len(limits.joint_names)
     if goal.shape != (n,) or prev.shape != (n,) or prev_v.shape != (n,):
         raise ValueError(f"expected ({n},) arrays, got goal {goal.shape}, previous {prev.shape}, velocity {prev_v.shape}")
-    if not np.isfinite(prev.sum() + prev_v.sum()):          # any NaN or inf makes the sum non-finite
-        raise ValueError("previous command or velocity is not finite")
-
     # fast path (the common streaming case, once per control tick): every goal in range and
     # reachable within the speed and acceleration limits, with room to brake before the edge
     # it is heading to (v**2/(2 amax) + |v| dt/2 <= distance: the braking bound of
     # _brake_speed without the square root), passes unchanged. Any NaN fails a comparison.
-    # The full path below would pass the same goals; this is only fewer numpy calls.
+    # The full path below would pass the same goals; this is only fewer numpy calls (and,
+    # where numba loads, one compiled call: safety_jit.fast_pass).
     inv_dt, vmax_tol, adt_tol, inv_2a, half_dt = _tick_constants(limits, dt_s)
+    jit = _jit()
+    if jit is not None:
+        v_fast = np.empty(n)
+        try:
+            ok = jit.fast_pass(goal, prev, prev_v, limits.min_rad, limits.max_rad, inv_dt, vmax_tol, adt_tol,
+                               inv_2a, half_dt, v_fast)
+        except TypeError:                        # e.g. a read-only goal array: the numpy paths decide
+            ok = 0
+            if not np.isfinite(prev.sum() + prev_v.sum()):
+                ok = -1
+        if ok < 0:
+            raise ValueError("previous command or velocity is not finite")
+        if ok:
+            return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
+                               max_change_rad=0.0)
+        return _full_path(goal, prev, prev_v, dt_s, limits)
+    if not np.isfinite(prev.sum() + prev_v.sum()):          # any NaN or inf makes the sum non-finite
+        raise ValueError("previous command or velocity is not finite")
     v_fast = (goal - prev) * inv_dt
     av = np.abs(v_fast)
     room = np.where(v_fast >= 0, limits.max_rad - goal, goal - limits.min_rad)
     if ((av <= vmax_tol) & (np.abs(v_fast - prev_v) <= adt_tol) & (av * (av * inv_2a + half_dt) <= room)).all():
         return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
                            max_change_rad=0.0)
+    return _full_path(goal, prev, prev_v, dt_s, limits)
 
+
+def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: float,
+               limits: JointLimits) -> SafeCommand:
+    """safe_command for goals the fast path does not pass (see its docstring)."""
     changes: list[CommandChange] = []
     bad = ~np.isfinite(goal)
     rejected = bool(bad.any())
