@@ -5,7 +5,11 @@ the issue's 3-minute dance) through the whole live path (``run_live``: clamp, on
 write per tick, pipelined position reads, health polls, run log) to the emulated bus at
 1 Mbps in real time (wire timing modelled: 10 bits per byte, replies readable when their
 last byte has arrived), and, in the same run, a bare loop of the SDK's GroupSyncWrite on
-the same emulator at the same rate. The emulator runs by default in the loop's own thread
+the same emulator at the same rate, and a bare SDK loop that also reads what ours reads
+(GroupSyncWrite + GroupSyncRead of the same positions per tick, pipelined as ours: request
+after the write, the SDK's rxPacket at the next tick; the servos' Return Delay set as ours
+sets it). ``--rounds R`` splits the dance into R rounds and runs the three loops in turn in
+each, so a drifting machine load hits them alike; ratios are then the median of the rounds'. The emulator runs by default in the loop's own thread
 (an in-process serial port: its CPU is metered and shown subtracted; its replies arrive
 exactly on wire time). ``--emulator pty`` runs it as ``robodance emulate`` in its own
 process on a pseudo-terminal instead, so both loops go through pyserial and the tty driver
@@ -14,15 +18,15 @@ at normal priority, so on a loaded machine replies can come several ms late and 
 then stops as for a silent servo (by design). It reports:
 
 * achieved rate, tick-period jitter |period - nominal| (p50, p99, max), missed deadlines;
-* bus time per tick (wall time inside bus calls) and CPU time per tick, for both loops,
+* bus time per tick (wall time inside bus calls) and CPU time per tick, for all loops,
   with and without the emulator's own CPU (it runs in the same thread), and the
-  overhead ratio (ours / bare);
+  overhead ratios (ours / bare write loop, ours / SDK loop with reads);
 * the offset between the song (audio) clock and the motion clock.
 
 Targets (issue #3): no missed deadline at 100 Hz, p99 jitter <= 1 ms, CPU per tick <= 1.2x
 the bare loop. Both loops wait the same way (clock.MonotonicClock.sleep_until) under the same scheduling
 (SCHED_FIFO where permitted, as run_live asks for; ``--no-realtime``: neither).
-Run: ``python benchmarks/bench_stream.py [--seconds 180] [--robot op3] [--no-realtime]
+Run: ``python benchmarks/bench_stream.py [--seconds 180] [--rounds 3] [--robot op3] [--no-realtime]
 [--emulator in-process|pty]``.
 """
 
