@@ -465,3 +465,41 @@ def test_an_adapter_slower_than_the_period_is_refused_before_anything_moves(tmp_
     err = capsys.readouterr().err
     assert "latency timer" in err and "16 ms" in err and "--rate-hz 31" in err
     assert rig.emu.sync_writes == 0 and not any(rig.emu.servo(j.servo_id).torque for j in p.joints)
+
+
+class _SongJump(ClockPlayer):
+    """A song clock that jumps ahead by ``jump_s`` at ``at_s`` (a short host stall)."""
+
+    def __init__(self, clock, at_s, jump_s):
+        super().__init__(clock)
+        self.at_s, self.jump_s = at_s, jump_s
+
+    def position_s(self):
+        p = super().position_s()
+        return p + self.jump_s if p >= self.at_s else p
+
+
+def test_after_a_song_clock_jump_the_commands_lock_back_onto_the_dance(tmp_path):
+    """The ramp ends at rest but the dance starts moving, and at 1.5 s the song jumps 40 ms:
+    both times the clamp slews, then (following the goal's motion: previous_goal_rad) it
+    catches the dance, and the last second goes out exactly as the trajectory says."""
+    from robodance.hardware.live import sample_trajectory
+
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    traj = wave(p, seconds=4.0, amp_rad=0.25, freq_hz=0.8)
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
+    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
+                        player=_SongJump(rig.clock, 1.5, 0.04))
+    assert code == 0
+    d = _assert_log_whole(rig)
+    ph = np.array(d["ticks"]["phase"])
+    song = np.array(d["ticks"]["song_s"], dtype=float)[ph == 1]
+    cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
+    want = np.array([sample_trajectory(traj, s) for s in song])
+    dev = np.abs(cmd - want).max(axis=1)
+    jump = int(np.argmax(song >= 1.5))
+    assert dev[jump:jump + 3].max() > 1e-3                   # the jump was slewed, not passed
+    late = (song >= song[-1] - 1.0) & (song < traj.t0_s + (traj.n_frames - 1) / traj.rate_hz)
+    assert late.sum() > 90 and dev[late].max() < 2e-6        # locked on again (log rounding: 1e-6)

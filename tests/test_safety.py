@@ -23,13 +23,17 @@ def _inside(x):
     return np.clip(x, LIM.min_rad, LIM.max_rad)
 
 
+prev_goal_st = st.one_of(st.none(), goal_st)       # the streaming callers pass the last goal
+
+
 @settings(max_examples=300, deadline=None)
 @given(goal=goal_st, prev=st.lists(finite, min_size=N, max_size=N),
-       vel=st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N), dt=dt_st)
-def test_command_always_finite_inside_range_and_under_speed(goal, prev, vel, dt):
+       vel=st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N), dt=dt_st, pg=prev_goal_st)
+def test_command_always_finite_inside_range_and_under_speed(goal, prev, vel, dt, pg):
     prev = _inside(np.array(prev))
     vel = np.array(vel)
-    r = safe_command(np.array(goal), previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
+    r = safe_command(np.array(goal), previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM,
+                     previous_goal_rad=None if pg is None else np.array(pg))
     assert np.all(np.isfinite(r.command_rad))
     assert np.all(r.command_rad >= LIM.min_rad - 1e-12) and np.all(r.command_rad <= LIM.max_rad + 1e-12)
     assert np.all(np.abs(r.command_rad - prev) <= LIM.max_velocity_rad_s * dt + 1e-9)
@@ -60,16 +64,20 @@ def test_feasible_goal_passes_unchanged():
     assert r.changes == () and r.max_change_rad < 1e-12
 
 
+@pytest.mark.parametrize("feedforward", [False, True], ids=["still", "last-goal"])
 @pytest.mark.parametrize("dt", [0.002, 0.01, 0.02])
-def test_step_goal_is_reached_without_overshoot_under_limits(dt):
+def test_step_goal_is_reached_without_overshoot_under_limits(dt, feedforward):
     prev = np.zeros(N)
     v = np.zeros(N)
     goal = np.zeros(N)
     goal[2] = 1.2
     peak = 0.0
     accs = []
+    pg = np.zeros(N)                               # the goal stepped from 0 (as a song-clock jump)
     for _ in range(int(3.0 / dt)):
-        r = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=v, dt_s=dt, limits=LIM)
+        r = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=v, dt_s=dt, limits=LIM,
+                         previous_goal_rad=pg if feedforward else None)
+        pg = goal
         accs.append(abs(r.velocity_rad_s[2] - v[2]) / dt)
         prev, v = r.command_rad, r.velocity_rad_s
         peak = max(peak, prev[2])
@@ -83,11 +91,12 @@ def test_step_goal_is_reached_without_overshoot_under_limits(dt):
 
 @settings(max_examples=300, deadline=None)
 @given(goal=st.lists(finite, min_size=N, max_size=N), prev=st.lists(finite, min_size=N, max_size=N),
-       vel=st.lists(st.floats(-3.3, 3.3), min_size=N, max_size=N), dt=dt_st)
-def test_acceleration_limit_holds_inside_the_range(goal, prev, vel, dt):
+       vel=st.lists(st.floats(-3.3, 3.3), min_size=N, max_size=N), dt=dt_st, pg=prev_goal_st)
+def test_acceleration_limit_holds_inside_the_range(goal, prev, vel, dt, pg):
     prev = _inside(np.array(prev))
     v0 = np.array(vel)
-    r = safe_command(np.array(goal), previous_rad=prev, previous_velocity_rad_s=v0, dt_s=dt, limits=LIM)
+    r = safe_command(np.array(goal), previous_rad=prev, previous_velocity_rad_s=v0, dt_s=dt, limits=LIM,
+                     previous_goal_rad=None if pg is None else np.array(pg))
     acc = np.abs(r.velocity_rad_s - v0) / dt
     # the range may override the acceleration limit only where the command sits on a range edge
     on_edge = (np.abs(r.command_rad - LIM.min_rad) < 1e-12) | (np.abs(r.command_rad - LIM.max_rad) < 1e-12)
@@ -182,3 +191,52 @@ def test_compiled_fast_path_edge_inputs():
     far.setflags(write=False)
     r = safe_command(far, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=0.01, limits=LIM)
     assert r.changes and np.all(np.abs(r.command_rad - prev) < 0.5)
+
+
+def _track(traj, *, kick_at, kick_rad, feedforward, dt=0.01):
+    """Stream ``traj`` ((T, N) rad) through the clamp, the command pushed ``kick_rad`` off at
+    tick ``kick_at`` (a transient); returns per tick the number of changed joints, and the command."""
+    prev, v, pg = traj[0].copy(), np.zeros(N), None
+    changed, cmds = [], []
+    for k in range(1, len(traj)):
+        if k == kick_at:
+            prev = prev + kick_rad
+        r = safe_command(traj[k], previous_rad=prev, previous_velocity_rad_s=v, dt_s=dt, limits=LIM,
+                         previous_goal_rad=pg if feedforward else None)
+        changed.append(len(r.changes))
+        cmds.append(r.command_rad)
+        prev, v, pg = r.command_rad, r.velocity_rad_s, traj[k]
+    return np.array(changed), np.array(cmds)
+
+
+def _feasible_wave(seconds=12.0, dt=0.01):
+    t = np.arange(int(seconds / dt)) * dt
+    stand = np.array(PROFILE.stand_pose_rad)
+    amp = np.minimum(0.25, 0.8 * np.minimum(stand - LIM.min_rad, LIM.max_rad - stand))
+    s = np.clip(t / 2.0, 0.0, 1.0)
+    env = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+    return stand[None] + amp[None] * env[:, None] * np.sin(2 * np.pi * 0.8 * t[:, None] + np.linspace(0, np.pi, N))
+
+
+def test_a_slewed_joint_locks_back_onto_a_moving_feasible_goal():
+    """After a 1-degree transient, with the last goal given the clamp catches the moving goal
+    and passes the trajectory unchanged again within a fraction of a second; without it the
+    joint trails the goal for the rest of the dance."""
+    traj = _feasible_wave()
+    changed, cmds = _track(traj, kick_at=500, kick_rad=0.02, feedforward=True)
+    assert changed[:498].sum() == 0                      # feasible: untouched before the transient
+    after = np.flatnonzero(changed[498:])
+    assert after.size and after.max() < 50               # re-locked within 0.5 s
+    np.testing.assert_array_equal(cmds[-200:], traj[-200:])
+    old, old_cmds = _track(traj, kick_at=500, kick_rad=0.02, feedforward=False)
+    assert old[-200:].all() and np.abs(old_cmds[-1] - traj[-1]).max() > 0.01
+
+
+def test_a_still_goal_is_slewed_the_same_with_or_without_the_last_goal():
+    prev, v = np.zeros(N), np.zeros(N)
+    goal = np.full(N, 0.3)
+    a = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=v, dt_s=0.01, limits=LIM)
+    b = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=v, dt_s=0.01, limits=LIM,
+                     previous_goal_rad=goal.copy())
+    np.testing.assert_allclose(a.command_rad, b.command_rad, rtol=0, atol=1e-12)
+    assert a.changes == b.changes

@@ -392,6 +392,7 @@ class LiveRun:
         self.n = profile.n_joints
         self.prev = np.zeros(self.n)
         self.prev_v = np.zeros(self.n)
+        self.prev_goal = None                     # last tick's goal: the clamp follows a moving goal
         self.present = np.full(self.n, np.nan)
         self.off_track = np.zeros(self.n, dtype=np.int64)
         self._jit = getattr(bus, "_jit", None)      # the compiled stream kernels, if the bus loaded them
@@ -597,7 +598,8 @@ class LiveRun:
         if goal_fn is not None:
             song_s, goal_rad = goal_fn()
         sc = safe_command(goal_rad, previous_rad=self.prev, previous_velocity_rad_s=self.prev_v, dt_s=self.dt,
-                          limits=self.limits)
+                          limits=self.limits, previous_goal_rad=self.prev_goal)
+        self.prev_goal = goal_rad
         if check_clamp and (sc.rejected or sc.max_change_rad > self.profile.bus.max_clamp_change_rad):
             self.detect_t = self.now()
             worst = max(sc.changes, key=lambda c: abs(c.command_rad - c.goal_rad) if math.isfinite(c.goal_rad) else 1e9)

@@ -129,6 +129,7 @@ def safe_command(
     previous_velocity_rad_s: np.ndarray,
     dt_s: float,
     limits: JointLimits,
+    previous_goal_rad: np.ndarray | None = None,
 ) -> SafeCommand:
     """Decide the command for one control tick.
 
@@ -143,6 +144,14 @@ def safe_command(
     limits this tick passes unchanged, so a feasible streamed trajectory goes through
     untouched; any other goal is slewed toward at the limits, braking into it, and every
     joint whose command differs from its goal is reported.
+
+    previous_goal_rad: (n,) the goal of the last tick, when the caller streams a trajectory.
+    A slewed joint then brakes into the goal *as it moves* (its velocity estimated as
+    (goal - previous goal) / dt_s): it closes the gap and matches the goal's speed, so
+    after a transient (a host stall, a jump in the song clock) the command locks back onto
+    a feasible trajectory and passes it unchanged again. Without it the goal is taken as
+    still, and a joint behind a moving goal keeps a steady lag of about v**2/(2 amax).
+    Every limit above holds either way; only the target speed inside them changes.
     """
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, got {dt_s}")
@@ -174,7 +183,7 @@ def safe_command(
         if ok:
             return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
                                max_change_rad=0.0)
-        return _full_path(goal, prev, prev_v, dt_s, limits)
+        return _full_path(goal, prev, prev_v, dt_s, limits, previous_goal_rad)
     if not np.isfinite(prev.sum() + prev_v.sum()):          # any NaN or inf makes the sum non-finite
         raise ValueError("previous command or velocity is not finite")
     v_fast = (goal - prev) * inv_dt
@@ -183,11 +192,11 @@ def safe_command(
     if ((av <= vmax_tol) & (np.abs(v_fast - prev_v) <= adt_tol) & (av * (av * inv_2a + half_dt) <= room)).all():
         return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
                            max_change_rad=0.0)
-    return _full_path(goal, prev, prev_v, dt_s, limits)
+    return _full_path(goal, prev, prev_v, dt_s, limits, previous_goal_rad)
 
 
 def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: float,
-               limits: JointLimits) -> SafeCommand:
+               limits: JointLimits, previous_goal_rad: np.ndarray | None = None) -> SafeCommand:
     """safe_command for goals the fast path does not pass (see its docstring)."""
     changes: list[CommandChange] = []
     bad = ~np.isfinite(goal)
@@ -211,9 +220,20 @@ def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: flo
     #    discrete-time braking bound so the joint decelerates into the goal instead of
     #    overshooting it. Distance covered while slowing by amax*dt_s per tick from v is
     #    v**2/(2 amax) + v*dt_s/2; solve for v.
-    v_brake = _brake_speed(np.abs(dist), amax, dt_s)
-    v_cap = np.minimum(np.minimum(vmax, v_brake), v_edge)
-    v_speed = np.clip(v_want, -v_cap, v_cap)
+    if previous_goal_rad is None:
+        v_brake = _brake_speed(np.abs(dist), amax, dt_s)
+        v_cap = np.minimum(np.minimum(vmax, v_brake), v_edge)
+        v_speed = np.clip(v_want, -v_cap, v_cap)
+    else:
+        # a moving goal: brake the velocity *relative* to the goal's (u) over the gap that
+        # remains once the goal has moved on this tick; u = 0 gives the lines above
+        pg = np.clip(np.asarray(previous_goal_rad, dtype=np.float64), limits.min_rad, limits.max_rad)
+        u = np.where(np.isfinite(pg) & ~bad, (clipped - pg) / dt_s, 0.0)
+        u = np.clip(u, -vmax, vmax)
+        gap = dist - u * dt_s
+        w = np.sign(gap) * np.minimum(np.abs(gap) / dt_s, _brake_speed(np.abs(gap), amax, dt_s))
+        v_cap = np.minimum(vmax, v_edge)
+        v_speed = np.clip(u + w, -v_cap, v_cap)
     v = np.clip(v_speed, prev_v - amax * dt_s, prev_v + amax * dt_s)
     v = np.clip(v, -vmax, vmax)
     # The acceleration limit wins over the goal: a joint arriving fast may pass its goal

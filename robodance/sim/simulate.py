@@ -480,7 +480,8 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     step = mujoco.mj_step
     act_identity = model.nu == n and bool(np.array_equal(act, np.arange(n)))
     for k in range(k_total):
-        sc = safe_command(sched[k], previous_rad=prev, previous_velocity_rad_s=prev_v, dt_s=dt, limits=limits)
+        sc = safe_command(sched[k], previous_rad=prev, previous_velocity_rad_s=prev_v, dt_s=dt, limits=limits,
+                          previous_goal_rad=sched[k - 1] if k else None)
         prev, prev_v = sc.command_rad, sc.velocity_rad_s
         if sc.changes:
             change_ticks.append((k, sc.changes))
