@@ -93,12 +93,19 @@ class SongClock(ClockPlayer):
 
 
 def dance(profile, seconds, rate):
+    """A synthetic dance that is feasible like every limited pipeline dance: it starts at
+    rest, fades in over 2 s and stays inside the limits, so the clamp passes it untouched
+    (its fast path, the streaming case)."""
     t = np.arange(int(seconds * rate)) / rate
-    lo = np.array([j.min_rad for j in profile.joints]) + 0.02
-    hi = np.array([j.max_rad for j in profile.joints]) - 0.02
+    lo = np.array([j.min_rad for j in profile.joints])
+    hi = np.array([j.max_rad for j in profile.joints])
+    stand = np.array(profile.stand_pose_rad)
+    amp = np.minimum(0.25, 0.8 * np.minimum(stand - lo, hi - stand))
     ph = np.linspace(0, math.pi, profile.n_joints)
-    pos = np.array(profile.stand_pose_rad)[None] + 0.25 * np.sin(2 * math.pi * 0.8 * t[:, None] + ph[None])
-    return JointTrajectory(profile.joint_names, rate, np.clip(pos, lo, hi))
+    s = np.clip(t / 2.0, 0.0, 1.0)
+    env = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)            # min-jerk fade-in: at rest at t = 0
+    pos = stand[None] + amp[None] * env[:, None] * np.sin(2 * math.pi * 0.8 * t[:, None] + ph[None])
+    return JointTrajectory(profile.joint_names, rate, pos)
 
 
 def pct(a, q):
