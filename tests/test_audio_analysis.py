@@ -43,7 +43,7 @@ def render_clicks(times_s, *, total_s: float, amps=None, freqs=None) -> np.ndarr
     freqs = np.full(n_t, 1500.0) if freqs is None else freqs
     for t, a, f in zip(times_s, amps, freqs):
         c = _click(freq=f, amp=a)
-        k = int(round(t * SR))
+        k = round(t * SR)
         n = min(c.size, y.size - k)
         if n > 0:
             y[k:k + n] += c[:n]
@@ -163,7 +163,7 @@ def test_every_field_filled_on_one_frame_grid():
     assert a.sample_rate_hz == ANALYSIS_SAMPLE_RATE_HZ
     assert a.frame_rate_hz == pytest.approx(ANALYSIS_SAMPLE_RATE_HZ / ANALYSIS_HOP_LENGTH)
     f = a.onset_strength.shape[0]
-    assert f == 1 + int(round(a.duration_s * ANALYSIS_SAMPLE_RATE_HZ)) // ANALYSIS_HOP_LENGTH
+    assert f == 1 + round(a.duration_s * ANALYSIS_SAMPLE_RATE_HZ) // ANALYSIS_HOP_LENGTH
     assert a.spectral_flux.shape == (f,) and a.rms.shape == (f,)
     assert a.mfcc.shape == (13, f) and a.mel.shape == (N_MELS, f) and a.chroma.shape == (12, f)
     for arr in (a.onset_strength, a.spectral_flux, a.rms, a.mfcc, a.mel, a.chroma):

@@ -134,6 +134,21 @@ def test_drop_unheard_runs_keeps_short_gaps_and_drops_long_ones():
     assert not set(frames[-2:]) & set(kept)
 
 
+@pytest.mark.parametrize("k,phase", [(2, 1), (3, 0), (3, 2)])
+def test_slower_level_finds_the_notated_beat_among_half_believed_subdivisions(k, phase):
+    frames = np.arange(20, 2000, 12)
+    act = np.zeros(2100)
+    act[frames] = 0.5
+    act[frames[phase::k]] = 0.95                 # the notated beat: every k-th tracked beat, clearly stronger
+    assert bt.slower_level(frames, act, ratio=1.3) == k
+    even = np.zeros(2100)
+    even[frames] = 0.8 + 0.05 * np.random.default_rng(k).standard_normal(frames.size)
+    assert bt.slower_level(frames, even, ratio=1.3) == 1           # every beat alike: keep the level
+    assert bt.slower_level(frames, act, ratio=0.0) == 1            # disabled
+    weak = act * 0.3                                                # grid not believed: no slower level
+    assert bt.slower_level(frames, weak, ratio=1.3) == 1
+
+
 @pytest.mark.parametrize("bpb,phase", [(3, 1), (4, 2), (3, 0), (5, 3)])
 def test_bar_pointer_finds_meter_and_phase(bpb, phase):
     rng = np.random.default_rng(bpb)

@@ -86,8 +86,8 @@ TRACKERS = ("auto", "learned", "dsp")
 #: What "auto" means ("learned" or "dsp"). With "learned", "auto" falls back to the DSP tracker when the
 #: weights are missing or the network does not believe its own grid (beats.ACT_MIN_MEDIAN_BEAT).
 #: The DSP tracker stays the default: the learned tracker (with that fallback) is far ahead on the
-#: composed dev sets but behind on the held-out OpenMSX set (F 0.815 / AMLt 0.827 vs 0.839 / 0.857,
-#: session 2; models/beatnet.md).
+#: composed dev sets (dev, dev-x and the styled dev-s) but behind on the held-out OpenMSX set (session 3:
+#: F 0.805 / AMLt 0.800 vs 0.839 / 0.857; session 2: 0.815 / 0.827; models/beatnet.md).
 AUTO_TRACKER = "dsp"
 
 

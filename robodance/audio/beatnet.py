@@ -138,7 +138,7 @@ def load_model() -> BeatNet | BeatNetEnsemble | None:
         return None
     try:
         return load_npz(p)
-    except Exception as err:  # a damaged file must not stop the analysis
+    except Exception as err:  # noqa: BLE001 - a damaged file must not stop the analysis
         log.warning("could not load the beat model %s (%s); using the DSP onset envelope", p, err)
         return None
 

@@ -94,7 +94,7 @@ class TempoEstimate:
     tempo_bpm: float
     confidence: float
     significance: float
-    tempograms: "Tempograms | None" = None
+    tempograms: Tempograms | None = None
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,7 @@ class BeatResult:
 
 def detrend(envelope: np.ndarray, *, frame_rate_hz: float, window_s: float = 1.0) -> np.ndarray:
     """Subtract a moving average (``window_s`` s) and half-wave rectify; (F,) float64."""
-    w = max(1, int(round(window_s * frame_rate_hz)))
+    w = max(1, round(window_s * frame_rate_hz))
     m = uniform_filter1d(envelope.astype(np.float64), w, mode="nearest")
     return np.maximum(envelope - m, 0.0)
 
@@ -141,8 +141,8 @@ def band_onset_envelopes(
 
 
 def _windows(n: int, *, frame_rate_hz: float) -> tuple[int, list[int]]:
-    w = min(n, int(round(_TEMPO_WINDOW_S * frame_rate_hz)))
-    h = max(1, int(round(_TEMPO_HOP_S * frame_rate_hz)))
+    w = min(n, round(_TEMPO_WINDOW_S * frame_rate_hz))
+    h = max(1, round(_TEMPO_HOP_S * frame_rate_hz))
     starts = list(range(0, n - w + 1, h)) or [0]
     return w, starts
 
@@ -317,7 +317,7 @@ def dp_beats(
         if cand[j] > 0:
             score[t] = o[t] + cand[j]
             back[t] = prev[j]
-    tail = np.arange(max(0, n - int(round(p[-1]))), n)
+    tail = np.arange(max(0, n - round(float(p[-1]))), n)
     t = int(tail[np.argmax(score[tail])])
     beats = [t]
     while back[t] >= 0:
@@ -535,6 +535,43 @@ DBN_TEMPO_SPAN = 1.4
 METER_LOG_PRIOR = {4: 0.0, 3: -1.0, 5: -2.0}
 #: Per-beat probability that the bar pointer restarts (phase change, odd bar).
 BAR_RESTART_PROB = 0.01
+#: Metrical-level check of the learned path (:func:`slower_level`): when every k-th tracked beat (k = 2 or 3)
+#: has a clearly stronger activation than the others (median ratio above this), the network marks the notated
+#: beat at k x the tracked period and the beats are decoded again at that period. 0 disables the check.
+#: Chosen on the composed dev sets with the shipped network (session 3): mean (F + AMLt)/2 on dev-s 0.858 (off)
+#: -> 0.910 / 0.914 / 0.899 / 0.880 at 1.2 / 1.3 / 1.4 / 1.5; dev + dev-x 0.925 (off) -> 0.931 / 0.932 / 0.932.
+ACT_LEVEL_RATIO = 1.3
+
+
+def slower_level(beat_frames: np.ndarray, beat_act: np.ndarray, *, ratio: float | None = None) -> int:
+    """The factor k in (1, 2, 3) by which the tracked beat period should grow, from the activation's hierarchy.
+
+    beat_frames: (B,) int frames of the tracked beats; beat_act: (F,) float 0..1. For k = 2 and 3 the
+    beats are split into k interleaved classes (every k-th beat); r_k is the largest class median
+    activation over the median of the other classes' medians. A network that half-believes the
+    subdivision (the eighths of a 2/4 rag, the triplet eighths of a slow 12/8 blues, the quarters of
+    a 6/4 piece) marks its notated beat higher; k is the one with the larger r_k if r_k > ``ratio``,
+    else 1 (``ratio`` None: ACT_LEVEL_RATIO). Needs at least 8 beats per class and a believed tracked
+    grid (median activation at least ACT_MIN_MEDIAN_BEAT; a slower level picked out of a grid on weak
+    peaks would pass the belief gate on the strongest of them).
+    """
+    ratio = ACT_LEVEL_RATIO if ratio is None else ratio
+    b = np.asarray(beat_frames, dtype=np.int64)
+    if ratio <= 0 or b.size < 16:
+        return 1
+    v = _peak_near(np.asarray(beat_act, dtype=np.float64), b, before=1, after=1)
+    if float(np.median(v)) < ACT_MIN_MEDIAN_BEAT:
+        return 1                # the tracked grid itself is not believed: no slower level from it
+    best, best_r = 1, ratio
+    for k in (2, 3):
+        if b.size < 8 * k:
+            continue
+        m = np.array([np.median(v[p::k]) for p in range(k)])
+        j = int(np.argmax(m))
+        r = float(m[j] / max(float(np.median(np.delete(m, j))), 1e-3))
+        if r > best_r:
+            best, best_r = k, r
+    return best
 
 
 def refine_peaks(frames: np.ndarray, activation: np.ndarray) -> np.ndarray:
@@ -606,7 +643,9 @@ def track_beats_activation(
     Tempo by the same Fourier x autocorrelation tempogram and prior as the DSP path
     (the activation has peaks at the beat level only, so octave errors are rarer),
     beats by the Ellis DP along the local tempo curve, then runs of unheard beats
-    and quiet passages removed. No phase correction: the network decides the phase.
+    and quiet passages removed; when every 2nd or 3rd tracked beat is clearly the
+    stronger one (:func:`slower_level`) the DP runs again at 2 or 3 x the period.
+    No phase correction: the network decides the phase.
     Returns ``(result, refined)``: refined is (B,) float64 sub-frame beat positions
     (:func:`refine_peaks`).
     """
@@ -629,8 +668,12 @@ def track_beats_activation(
         period = local_period_frames(tempo.tempograms, tempo_bpm=tempo.tempo_bpm, n_frames=a.size,
                                      frame_rate_hz=frame_rate_hz)
         frames = dp_beats(unit_std(a), period_frames=period, tightness=tightness)
-    frames = drop_unheard_runs(frames, a)
-    frames = trim_weak_ends(frames, a, ratio=ACT_END_RATIO, run=2)
+    frames = trim_weak_ends(drop_unheard_runs(frames, a), a, ratio=ACT_END_RATIO, run=2)
+    k = slower_level(frames, a) if decoder != "dbn" else 1
+    if k > 1:
+        log.info("the activation marks every %d-th tracked beat: decoding at %d x the period", k, k)
+        frames = dp_beats(unit_std(a), period_frames=period * k, tightness=tightness)
+        frames = trim_weak_ends(drop_unheard_runs(frames, a), a, ratio=ACT_END_RATIO, run=2)
     if onset is not None:
         frames = trim_weak_ends(frames, np.asarray(onset, dtype=np.float64), ratio=ACT_END_ONSET_RATIO)
     frames = drop_quiet_beats(frames, rms)
