@@ -24,15 +24,7 @@ def _dance(phase=0.0, amp=1.0):
 
 
 def _reference():
-    rng = np.random.default_rng(0)
-    motions = []
-    for k in range(6):
-        m = still(400)
-        t = np.arange(400) / 50.0
-        for j in range(m.shape[1]):
-            m[:, j, :] += 0.05 * rng.standard_normal(3) * np.sin(2 * np.pi * (0.5 + k * 0.3) * t)[:, None]
-        motions.append((f"ref{k}", m, 50.0))
-    return E.reference_features(motions, config=E.EvalConfig(clip_s=4.0))
+    return E.reference_features(_reference_motions(), config=E.EvalConfig(clip_s=4.0))
 
 
 def test_evaluate_dance_human_and_robot():

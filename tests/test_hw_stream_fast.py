@@ -80,16 +80,21 @@ def test_fast_position_request_sends_the_sdk_bytes(proto, name, make, monkeypatc
     assert sent["fast"] == sent["sdk"]
 
 
-@pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
-def test_vectorised_reply_check_agrees_with_the_per_packet_check(proto, name, make):
-    bus, ser, emu, m = _bus(proto, name, make)
-    size = bus._pos_reg.size
+def _raw_replies(proto, name, make):
+    """(bus, emulator, model, the bytes of the position replies to one request, read off the port)."""
+    bus, _, emu, m = _bus(proto, name, make)
     bus.set_stream_timeouts(True)
-    idx = None if bus.max_read_group() >= len(bus.ids) else [0]
-    bus.request_positions(idx)
+    bus.request_positions(None if bus.max_read_group() >= len(bus.ids) else [0])
     emu.clock.advance(0.005)
     raw = bytes(bus.port.readPort(1000))
     bus.port.is_using = False
+    return bus, emu, m, raw
+
+
+@pytest.mark.parametrize("proto,name,make", CASES, ids=[c[1] for c in CASES])
+def test_vectorised_reply_check_agrees_with_the_per_packet_check(proto, name, make):
+    bus, emu, m, raw = _raw_replies(proto, name, make)
+    size = bus._pos_reg.size
     L = bus._pos_reply_len
     rows = np.frombuffer(raw, dtype=np.uint8).reshape(-1, L).copy()
     rng = np.random.default_rng(3)
@@ -125,14 +130,9 @@ def test_compiled_reply_check_decodes_every_value_and_refuses_repeats_and_strang
     repeated id or a servo that was not asked, and reports the error bytes."""
     from robodance.hardware.bus import with_checksum
 
-    bus, ser, emu, m = _bus(proto, name, make)
+    bus, emu, m, raw = _raw_replies(proto, name, make)
     size = bus._pos_reg.size
-    bus.set_stream_timeouts(True)
-    idx = None if bus.max_read_group() >= len(bus.ids) else [0]
-    bus.request_positions(idx)
-    emu.clock.advance(0.005)
-    row = np.frombuffer(bytes(bus.port.readPort(1000)), dtype=np.uint8)[:bus._pos_reply_len].copy()
-    bus.port.is_using = False
+    row = np.frombuffer(raw, dtype=np.uint8)[:bus._pos_reply_len].copy()
     lo, hi = {"int32": (-(1 << 31), (1 << 31) - 1), "sm15": (-0x7FFF, 0x7FFF), "uint16": (0, 0xFFFF)}[m.position_encoding]
     vals = [lo, hi, 0, 1, -1 if lo < 0 else 2, 2048]
 
