@@ -161,6 +161,8 @@ def safe_command(
     n = len(limits.joint_names)
     if goal.shape != (n,) or prev.shape != (n,) or prev_v.shape != (n,):
         raise ValueError(f"expected ({n},) arrays, got goal {goal.shape}, previous {prev.shape}, velocity {prev_v.shape}")
+    if previous_goal_rad is not None and np.shape(previous_goal_rad) != (n,):
+        raise ValueError(f"expected a ({n},) previous goal, got {np.shape(previous_goal_rad)}")
     # fast path (the common streaming case, once per control tick): every goal in range and
     # reachable within the speed and acceleration limits, with room to brake before the edge
     # it is heading to (v**2/(2 amax) + |v| dt/2 <= distance: the braking bound of
