@@ -14,8 +14,9 @@ each, so a drifting machine load hits them alike; ratios are then the median of 
 exactly on wire time). ``--emulator pty`` runs it as ``robodance emulate`` in its own
 process on a pseudo-terminal instead, so both loops go through pyserial and the tty driver
 as on a real port and each loop's CPU is its own; but pty data is moved by a kernel worker
-at normal priority, so on a loaded machine replies can come several ms late and the dance
-then stops as for a silent servo (by design). It reports:
+at normal priority, so every loop runs at normal priority there (as run_live does on a
+pseudo-terminal), and on a loaded machine replies can still come several ms late and the
+dance then stops as for a silent servo (by design; at 250 Hz the reads fill the period). It reports:
 
 * achieved rate, tick-period jitter |period - nominal| (p50, p99, max), missed deadlines;
 * bus time per tick (wall time inside bus calls) and CPU time per tick, for all loops,
@@ -388,9 +389,12 @@ def main() -> int:
                     help="in-process (default): in the loop's thread, CPU metered; pty: 'robodance emulate' in its "
                          "own process on a pseudo-terminal, both loops through pyserial as on a real port")
     a = ap.parse_args()
-    rt = not a.no_realtime
+    # on a pseudo-terminal run_live streams at normal priority (live.is_pseudo_terminal): so do the SDK loops
+    rt = not a.no_realtime and a.emulator != "pty"
     with realtime_priority(enabled=rt) as probe:
-        sched = "SCHED_FIFO (both loops)" if probe.active else f"normal scheduling (both loops; {probe.reason})"
+        sched = ("SCHED_FIFO (all loops)" if probe.active else
+                 "normal scheduling (all loops: on a pseudo-terminal run_live does not ask for real time)"
+                 if a.emulator == "pty" and not a.no_realtime else f"normal scheduling (all loops; {probe.reason})")
     profile = load_profile(a.robot)
     if a.clamp_bound_deg is not None:
         profile = dataclasses.replace(profile, bus=dataclasses.replace(

@@ -503,3 +503,22 @@ def test_after_a_song_clock_jump_the_commands_lock_back_onto_the_dance(tmp_path)
     assert dev[jump:jump + 3].max() > 1e-3                   # the jump was slewed, not passed
     late = (song >= song[-1] - 1.0) & (song < traj.t0_s + (traj.n_frames - 1) / traj.rate_hz)
     assert late.sum() > 90 and dev[late].max() < 2e-6        # locked on again (log rounding: 1e-6)
+
+
+def test_pseudo_terminals_are_recognised(tmp_path):
+    """run_live streams at normal priority on a pseudo-terminal (robodance emulate): a
+    real-time loop delays the kernel work that carries a pty's replies."""
+    import os
+
+    from robodance.hardware.live import is_pseudo_terminal
+
+    master, slave = os.openpty()
+    try:
+        assert is_pseudo_terminal(os.ttyname(slave))
+    finally:
+        os.close(master)
+        os.close(slave)
+    f = tmp_path / "plain"
+    f.write_text("x")
+    assert not is_pseudo_terminal(str(f)) and not is_pseudo_terminal("/dev/null")
+    assert not is_pseudo_terminal("/dev/ttyUSB-that-is-not-there")

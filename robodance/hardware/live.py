@@ -92,6 +92,21 @@ def latency_timer_ms(port: str) -> int | None:
         return None
 
 
+def is_pseudo_terminal(port: str) -> bool:
+    """True for a Unix98 pseudo-terminal (``robodance emulate`` serves one; Linux majors
+    136-143). Its data is moved by a normal-priority kernel worker, which a SCHED_FIFO loop
+    delays: measured here, the 20 position replies of a sync read came back with p99 8.8 ms
+    to a normal-priority reader and 50 ms to a real-time one."""
+    import os
+    import stat
+
+    try:
+        st = os.stat(port)
+    except OSError:
+        return False
+    return stat.S_ISCHR(st.st_mode) and 136 <= os.major(st.st_rdev) <= 143
+
+
 def stream_margin_ms(port: str, rate_hz: float) -> float:
     """Reply margin of a blocking read while streaming: above the adapter's latency, at most
     a fraction of the period would be better, but a margin below the latency fails every read."""
@@ -823,10 +838,16 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
         reason, message, code = "completed", "dance completed", EXIT_OK
         sched = ""
         want_rt = realtime and not getattr(clock, "virtual", False) and (os.cpu_count() or 1) >= 2
+        if want_rt and is_pseudo_terminal(bus.port_name):
+            want_rt = False
+            say(f"note: {bus.port_name} is a pseudo-terminal (an emulated bus): streaming at normal priority, "
+                "since a real-time loop delays the kernel work that carries its replies")
         rt = realtime_priority(enabled=want_rt)
         try:
             with rt, _collector_paused():                 # the streaming loop only, not the setup
-                sched = "SCHED_FIFO" if rt.active else (rt.reason if want_rt else "normal (not asked for)")
+                sched = "SCHED_FIFO" if rt.active else (rt.reason if want_rt else
+                                                        "normal (a pseudo-terminal)" if realtime and
+                                                        is_pseudo_terminal(bus.port_name) else "normal (not asked for)")
                 if want_rt:
                     log.info("real-time scheduling: %s", sched)
                     if not rt.active:
