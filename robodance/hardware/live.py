@@ -838,16 +838,15 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
         reason, message, code = "completed", "dance completed", EXIT_OK
         sched = ""
         want_rt = realtime and not getattr(clock, "virtual", False) and (os.cpu_count() or 1) >= 2
+        not_rt = "normal (not asked for)"
         if want_rt and is_pseudo_terminal(bus.port_name):
-            want_rt = False
+            want_rt, not_rt = False, "normal (a pseudo-terminal)"
             say(f"note: {bus.port_name} is a pseudo-terminal (an emulated bus): streaming at normal priority, "
                 "since a real-time loop delays the kernel work that carries its replies")
         rt = realtime_priority(enabled=want_rt)
         try:
             with rt, _collector_paused():                 # the streaming loop only, not the setup
-                sched = "SCHED_FIFO" if rt.active else (rt.reason if want_rt else
-                                                        "normal (a pseudo-terminal)" if realtime and
-                                                        is_pseudo_terminal(bus.port_name) else "normal (not asked for)")
+                sched = "SCHED_FIFO" if rt.active else (rt.reason if want_rt else not_rt)
                 if want_rt:
                     log.info("real-time scheduling: %s", sched)
                     if not rt.active:
