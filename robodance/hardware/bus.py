@@ -296,13 +296,13 @@ class SdkBus:
         except Exception as e:                  # numba missing or broken: the numpy paths remain
             log.info("compiled stream kernels unavailable (%s); using numpy", e)
             return
-        enc = {tables.DXL2: sj.ENC_I32_LE, tables.DXL1: sj.ENC_U16_LE, tables.STS: sj.ENC_SM15_LE,
-               tables.SCS: sj.ENC_U16_BE}[self.protocol]
-        want_decode = {tables.DXL2: ("<i4", False), tables.DXL1: ("<u2", False), tables.STS: ("<u2", True),
-                       tables.SCS: (">u2", False)}[self.protocol]
+        # the kernels' encoding from the position format (goal and present positions share it;
+        # tests compare the goal bytes with the SDK's on every protocol)
+        enc = {("<i4", False): sj.ENC_I32_LE, ("<u2", False): sj.ENC_U16_LE, ("<u2", True): sj.ENC_SM15_LE,
+               (">u2", False): sj.ENC_U16_BE}.get(self._pos_decode)
         params = self._sw_rec.tobytes()
         pkt = self._sync_write_packet(params)
-        if pkt is None or self._pos_decode != want_decode:
+        if pkt is None or enc is None:
             return
         head = np.frombuffer(pkt[:len(pkt) - len(params) - self._TRAILER], dtype=np.uint8).copy()
         self._jit = sj
@@ -521,22 +521,19 @@ class SdkBus:
             buf = self._call(self.port.readPort, L * len(want))
             k = len(buf) // L
             stop = 0
+            acc_ids: list[int] = []
+            acc_errs = None                  # (stop,) error bytes of the accepted replies
             if k and self._jit is not None:
                 # compiled fast path (stream_jit.accept_replies): the checks below in one call
-                ids_out, errs = self._jit_ids, self._jit_errs
-                if k > len(ids_out):
-                    ids_out = self._jit_ids = np.zeros(k, dtype=np.int64)
-                    errs = self._jit_errs = np.zeros(k, dtype=np.int64)
+                # (k <= len(want): the read asked for at most that many replies)
                 stop = self._jit.accept_replies(np.frombuffer(bytearray(buf), dtype=np.uint8), k, L,
                                                 self.protocol == tables.DXL2, size, self._jit_enc,
                                                 self._ID_IDX, self._ERR_IDX, self._PARAM_IDX, self._pending_mask,
-                                                self._id_index, ticks, ids_out, errs, self._jit_nerr)
-                if stop:
-                    got.update(ids_out[:stop].tolist())
+                                                self._id_index, ticks, self._jit_ids, self._jit_errs,
+                                                self._jit_nerr)
+                acc_ids = self._jit_ids[:stop].tolist()
                 if self._jit_nerr[0]:
-                    for sid, err in zip(ids_out[:stop].tolist(), errs[:stop].tolist()):
-                        if err and self.hardware_flags(sid, err):
-                            hw[sid] = err
+                    acc_errs = self._jit_errs[:stop]
             elif k:
                 rows = np.frombuffer(bytes(buf[:k * L]), dtype=np.uint8).reshape(k, L)
                 sids = rows[:, self._ID_IDX]
@@ -554,12 +551,14 @@ class SdkBus:
                     acc = rows[:stop]
                     kk = self._id_index[sids[:stop]]
                     ticks[kk] = self._decode_rows(acc[:, self._PARAM_IDX:self._PARAM_IDX + size])
-                    got.update(sids[:stop].tolist())
-                    errs = acc[:, self._ERR_IDX]
-                    if errs.any():
-                        for sid, err in zip(sids[:stop].tolist(), errs.tolist()):
-                            if err and self.hardware_flags(sid, err):
-                                hw[sid] = err
+                    acc_ids = sids[:stop].tolist()
+                    if acc[:, self._ERR_IDX].any():
+                        acc_errs = acc[:, self._ERR_IDX]
+            got.update(acc_ids)
+            if acc_errs is not None:
+                for sid, err in zip(acc_ids, acc_errs.tolist()):
+                    if err and self.hardware_flags(sid, err):
+                        hw[sid] = err
             if stop * L < len(buf):
                 self.port.unread(buf[stop * L:])
         for _ in range(2 * len(want) + 2):

@@ -170,28 +170,27 @@ def safe_command(
     # The full path below would pass the same goals; this is only fewer numpy calls (and,
     # where numba loads, one compiled call: safety_jit.fast_pass).
     inv_dt, vmax_tol, adt_tol, inv_2a, half_dt = _tick_constants(limits, dt_s)
+    ok = None                                # 1 pass, 0 full path, -1 previous state not finite
     jit = _jit()
     if jit is not None:
         v_fast = np.empty(n)
         try:
             ok = jit.fast_pass(goal, prev, prev_v, limits.min_rad, limits.max_rad, inv_dt, vmax_tol, adt_tol,
                                inv_2a, half_dt, v_fast)
-        except TypeError:                        # e.g. a read-only goal array: the numpy paths decide
-            ok = 0
-            if not np.isfinite(prev.sum() + prev_v.sum()):
-                ok = -1
-        if ok < 0:
-            raise ValueError("previous command or velocity is not finite")
-        if ok:
-            return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
-                               max_change_rad=0.0)
-        return _full_path(goal, prev, prev_v, dt_s, limits, previous_goal_rad)
-    if not np.isfinite(prev.sum() + prev_v.sum()):          # any NaN or inf makes the sum non-finite
+        except TypeError:                        # e.g. a read-only goal array: numpy decides
+            ok = None
+    if ok is None:
+        if not np.isfinite(prev.sum() + prev_v.sum()):      # any NaN or inf makes the sum non-finite
+            ok = -1
+        else:
+            v_fast = (goal - prev) * inv_dt
+            av = np.abs(v_fast)
+            room = np.where(v_fast >= 0, limits.max_rad - goal, goal - limits.min_rad)
+            ok = int(((av <= vmax_tol) & (np.abs(v_fast - prev_v) <= adt_tol)
+                      & (av * (av * inv_2a + half_dt) <= room)).all())
+    if ok < 0:
         raise ValueError("previous command or velocity is not finite")
-    v_fast = (goal - prev) * inv_dt
-    av = np.abs(v_fast)
-    room = np.where(v_fast >= 0, limits.max_rad - goal, goal - limits.min_rad)
-    if ((av <= vmax_tol) & (np.abs(v_fast - prev_v) <= adt_tol) & (av * (av * inv_2a + half_dt) <= room)).all():
+    if ok:
         return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
                            max_change_rad=0.0)
     return _full_path(goal, prev, prev_v, dt_s, limits, previous_goal_rad)
