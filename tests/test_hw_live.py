@@ -496,13 +496,73 @@ def test_after_a_song_clock_jump_the_commands_lock_back_onto_the_dance(tmp_path)
     d = _assert_log_whole(rig)
     ph = np.array(d["ticks"]["phase"])
     song = np.array(d["ticks"]["song_s"], dtype=float)[ph == 1]
+    motion = np.array(d["ticks"]["motion_s"], dtype=float)[ph == 1]
     cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
-    want = np.array([sample_trajectory(traj, s) for s in song])
+    want = np.array([sample_trajectory(traj, s) for s in motion])
     dev = np.abs(cmd - want).max(axis=1)
     jump = int(np.argmax(song >= 1.5))
-    assert dev[jump:jump + 3].max() > 1e-3                   # the jump was slewed, not passed
+    assert np.abs(motion - song)[jump + 3:].max() < 1e-6     # the motion clock followed the jump
+    assert dev[jump:jump + 6].max() > 1e-3                   # the jump was slewed, not passed
     late = (song >= song[-1] - 1.0) & (song < traj.t0_s + (traj.n_frames - 1) / traj.rate_hz)
     assert late.sum() > 90 and dev[late].max() < 2e-6        # locked on again (log rounding: 1e-6)
+
+
+class _JitteryPlayer(ClockPlayer):
+    """A song clock read a little late on every tick (scheduling, audio blocks: up to about
+    3 ms), on a host that stalls for 25 ms every ``stall_every`` ticks (missed deadlines)."""
+
+    def __init__(self, clock, seed=0, stall_every=70):
+        super().__init__(clock)
+        self.rng, self.last, self.calls, self.stall_every = np.random.default_rng(seed), 0.0, 0, stall_every
+
+    def position_s(self):
+        p = super().position_s()
+        if p > 0:
+            p += abs(self.rng.normal(0.0, 0.001))
+        self.last = max(self.last, p)
+        self.calls += 1
+        if self.calls % self.stall_every == 0:
+            self.clock.advance(0.025)                 # the host stalls before this tick's write
+        return self.last
+
+
+def test_a_dance_at_its_limits_streams_unchanged_through_an_uneven_song_clock(tmp_path):
+    """A pipeline dance sits at (the headroom below) the joint limits. Sampled at each tick's
+    raw song position, the song clock's unevenness alone would make the clamp change it
+    (and fall behind); sampled at the motion clock, and clamped over the real time since the
+    last command after missed deadlines, every command passes unchanged."""
+    from robodance.hardware.live import sample_trajectory
+    from robodance.robot.limits import enforce_limits
+    from robodance.robot.safety import JointLimits, safe_command
+
+    p = load_profile("sts_kit")
+    beats = np.arange(0.5, 4.0, 0.5)
+    traj, rep = enforce_limits(wave(p, seconds=4.0, amp_rad=0.6, freq_hz=2.0), p, beats_s=beats, rate_hz=RATE)
+    assert any(c.kind == "shrink" for c in rep.changes)       # the dance was cut down to the limits
+    rig = Rig(p, tmp_path=tmp_path)
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
+    assert play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
+                        player=_JitteryPlayer(rig.clock)) == 0
+    d = _assert_log_whole(rig)
+    ph = np.array(d["ticks"]["phase"])
+    song = np.array(d["ticks"]["song_s"], dtype=float)[ph == 1]
+    motion = np.array(d["ticks"]["motion_s"], dtype=float)[ph == 1]
+    cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
+    want = np.array([sample_trajectory(traj, s) for s in motion])
+    assert np.abs(cmd[1:] - want[1:]).max() < 2e-6            # every command as planned (log rounding)
+    # on the song within a period (a stalled tick reads the song before the stall)
+    assert np.abs(motion - song)[50:].max() < 0.012 and d["summary"]["motion_clock"]["resyncs"] == 0
+    assert d["summary"]["missed_deadlines"] >= 5                # one per stall
+    # the same song readings, sampled raw, are changed by the clamp: the test can fail
+    lim = JointLimits.from_profile(p)
+    goals = np.array([sample_trajectory(traj, s) for s in song])
+    prev, pv, pg, worst = goals[0], np.zeros(p.n_joints), None, 0.0
+    for g in goals[1:]:
+        r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=pv, dt_s=1 / RATE, limits=lim,
+                         previous_goal_rad=pg)
+        prev, pv, pg, worst = r.command_rad, r.velocity_rad_s, g, max(worst, r.max_change_rad)
+    assert worst > 1e-3
 
 
 def test_pseudo_terminals_are_recognised(tmp_path):

@@ -24,6 +24,7 @@ def _inside(x):
 
 
 prev_goal_st = st.one_of(st.none(), goal_st)       # the streaming callers pass the last goal
+prev_dt_st = st.one_of(st.none(), st.floats(0.002, 0.05))   # uneven ticks (a live stream's missed deadlines)
 
 
 @settings(max_examples=300, deadline=None)
@@ -91,13 +92,14 @@ def test_step_goal_is_reached_without_overshoot_under_limits(dt, feedforward):
 
 @settings(max_examples=300, deadline=None)
 @given(goal=st.lists(finite, min_size=N, max_size=N), prev=st.lists(finite, min_size=N, max_size=N),
-       vel=st.lists(st.floats(-3.3, 3.3), min_size=N, max_size=N), dt=dt_st, pg=prev_goal_st)
-def test_acceleration_limit_holds_inside_the_range(goal, prev, vel, dt, pg):
+       vel=st.lists(st.floats(-3.3, 3.3), min_size=N, max_size=N), dt=dt_st, pg=prev_goal_st, pdt=prev_dt_st)
+def test_acceleration_limit_holds_inside_the_range(goal, prev, vel, dt, pg, pdt):
+    """|v - v_prev| <= amax over the time between the middles of the two steps."""
     prev = _inside(np.array(prev))
     v0 = np.array(vel)
     r = safe_command(np.array(goal), previous_rad=prev, previous_velocity_rad_s=v0, dt_s=dt, limits=LIM,
-                     previous_goal_rad=None if pg is None else np.array(pg))
-    acc = np.abs(r.velocity_rad_s - v0) / dt
+                     previous_goal_rad=None if pg is None else np.array(pg), previous_dt_s=pdt)
+    acc = np.abs(r.velocity_rad_s - v0) / (dt if pdt is None else 0.5 * (dt + pdt))
     # the range may override the acceleration limit only where the command sits on a range edge
     on_edge = (np.abs(r.command_rad - LIM.min_rad) < 1e-12) | (np.abs(r.command_rad - LIM.max_rad) < 1e-12)
     ok = (acc <= LIM.max_acceleration_rad_s2 * (1 + 1e-6) + 1e-6) | on_edge
@@ -147,8 +149,8 @@ def test_out_of_range_goal_is_clamped_and_reported():
 @settings(max_examples=300, deadline=None)
 @given(prev=st.lists(st.floats(-1.0, 1.0), min_size=N, max_size=N),
        vel=st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N),
-       step=st.lists(st.floats(-0.05, 0.05), min_size=N, max_size=N), dt=dt_st)
-def test_fast_path_decides_as_the_full_path(prev, vel, step, dt):
+       step=st.lists(st.floats(-0.05, 0.05), min_size=N, max_size=N), dt=dt_st, pdt=prev_dt_st)
+def test_fast_path_decides_as_the_full_path(prev, vel, step, dt, pdt):
     """Goals near the previous command (mostly feasible): the fast path gives exactly what the
     full path gives with the fast path switched off."""
     import robodance.robot.safety as safety
@@ -157,13 +159,14 @@ def test_fast_path_decides_as_the_full_path(prev, vel, step, dt):
     vel = np.array(vel)
     goal = prev + np.array(step)
     assert safety._jit() is not None              # the compiled fast path loads (numba comes with librosa)
-    compiled = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
+    kw = dict(previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM, previous_dt_s=pdt)
+    compiled = safe_command(goal, **kw)
     with pytest.MonkeyPatch.context() as m:
         m.setattr(safety, "_JIT", [None])         # the numpy fast path
-        fast = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
-        never = lambda limits, dt_s: (1.0 / dt_s, -1.0, -1.0, 1.0, 0.5 * dt_s)   # noqa: E731
+        fast = safe_command(goal, **kw)
+        never = lambda limits, dt_s, accel_dt_s: (1.0 / dt_s, -1.0, -1.0, 1.0, 0.5 * dt_s)   # noqa: E731
         m.setattr(safety, "_tick_constants", never)
-        full = safe_command(goal, previous_rad=prev, previous_velocity_rad_s=vel, dt_s=dt, limits=LIM)
+        full = safe_command(goal, **kw)
     for got in (compiled, fast):
         assert np.array_equal(got.command_rad, full.command_rad)
         assert np.allclose(got.velocity_rad_s, full.velocity_rad_s, rtol=0, atol=1e-9)

@@ -8,8 +8,9 @@
    (:func:`configure_for_streaming`);
 3. read the present pose, latch it as the goal, torque on;
 4. ramp (minimum jerk, bounded speed) to the first frame;
-5. stream at a fixed rate, each tick sampling the trajectory at the song's playback
-   position, every command through :func:`robodance.robot.safety.safe_command`;
+5. stream at a fixed rate, each tick sampling the trajectory at the motion clock (one
+   period per tick, phase-locked to the song's playback position: :mod:`motion_clock`),
+   every command through :func:`robodance.robot.safety.safe_command`;
 6. stop: at the end, on a signal, a silent servo, a hardware error, a lost port, or a
    command the clamp would change by more than ``max_clamp_change_rad``: decelerate,
    then hold / sit / torque off as the profile says (``on_stop``).
@@ -41,6 +42,7 @@ from robodance.hardware.bus import (PortLostError, SdkBus, ServoFaultError, Serv
 from robodance.hardware.files import atomic_write_text
 from robodance.hardware.joint_map import JointMap
 from robodance.robot.profile import RobotProfile
+from robodance.hardware.motion_clock import MotionClock
 from robodance.robot.safety import JointLimits, safe_command
 from robodance.robot.safety import warm_up as safety_warm_up
 from robodance.types import JointTrajectory
@@ -279,6 +281,7 @@ class RunLog:
         self.rows_t: list[float] = []
         self.rows_phase: list[int] = []
         self.rows_song: list[float] = []
+        self.rows_motion: list[float] = []
         self.rows_late: list[float] = []
         self.rows_bus: list[float] = []
         self.rows_cpu: list[float] = []
@@ -287,10 +290,11 @@ class RunLog:
         self.faults: list[dict] = []
         self.summary: dict = {}
 
-    def tick(self, *, t_s, phase, song_s, late_s, bus_s, cpu_s, command_rad, present_rad) -> None:
+    def tick(self, *, t_s, phase, song_s, motion_s, late_s, bus_s, cpu_s, command_rad, present_rad) -> None:
         self.rows_t.append(t_s)
         self.rows_phase.append(phase)
         self.rows_song.append(song_s)
+        self.rows_motion.append(motion_s)
         self.rows_late.append(late_s)
         self.rows_bus.append(bus_s)
         self.rows_cpu.append(cpu_s)
@@ -317,6 +321,7 @@ class RunLog:
 
         return {"meta": self.meta, "summary": self.summary, "faults": self.faults,
                 "ticks": {"t_s": col(self.rows_t), "phase": self.rows_phase, "song_s": col(self.rows_song),
+                          "motion_s": col(self.rows_motion),
                           "late_s": col(self.rows_late, 7), "bus_s": col(self.rows_bus, 7),
                           "cpu_s": col(self.rows_cpu, 7),
                           "commanded_rad": self._arr(self.rows_cmd, n), "present_rad": self._arr(self.rows_present, n)},
@@ -348,6 +353,7 @@ class LiveResult:
     health_polls: int = 0                    # status reads sent while streaming (voltage, temperature, errors)
     health_missed: int = 0                   # of those, replies that were late, lost or corrupt
     realtime: str = ""                       # the streaming loop's scheduling (SCHED_FIFO, or why not)
+    motion_clock: dict = field(default_factory=dict)   # max |song - motion| (s), resyncs (song clock jumps)
 
 
 class _Stop(Exception):
@@ -415,6 +421,9 @@ class LiveRun:
         self.missed = 0
         self.t_run0 = clock.now_s()
         self.next_deadline = None
+        self.motion_clock: MotionClock | None = None
+        self.tick_periods = 1                     # control periods since the last tick (> 1 after missed ones)
+        self.prev_step_s = self.dt                # time between the last two commands
         self.group = read_group_size(bus, self.rate_hz)
         self._rr = 0
         self.pending = False
@@ -438,6 +447,12 @@ class LiveRun:
         self.tick_starts: list[float] = []
 
     # -- helpers
+    def motion_clock_stats(self) -> dict:
+        mc = self.motion_clock
+        if mc is None:
+            return {}
+        return {"max_error_s": mc.max_abs_error_s, "resyncs": mc.resyncs}
+
     def now(self) -> float:
         return self.clock.now_s() - self.t_run0
 
@@ -454,10 +469,12 @@ class LiveRun:
         self.clock.sleep_until(self.next_deadline)
         now = self.clock.now_s()
         late = now - self.next_deadline
+        self.tick_periods = 1
         if late > self.dt:
             skipped = int(late // self.dt)
             self.missed += skipped
             self.next_deadline += skipped * self.dt
+            self.tick_periods += skipped
         self.tick_starts.append(now)
         self.next_deadline += self.dt
         return late
@@ -590,10 +607,11 @@ class LiveRun:
         self.bus.request_positions(idx)
         self.pending = True
 
-    def tick(self, goal_rad: np.ndarray | None, *, phase: int, song_s: float = float("nan"), read: bool = True,
+    def tick(self, goal_rad: np.ndarray | None, *, phase: int, song_s: float = float("nan"),
+             motion_s: float = float("nan"), read: bool = True,
              check_clamp: bool = False, goal_fn=None) -> None:
-        """One control tick. ``goal_fn() -> (song_s, goal_rad)``, when given, is called after the
-        wait and the reads, just before the clamp, so the pose matches the song at the write."""
+        """One control tick. ``goal_fn() -> (song_s, motion_s, goal_rad)``, when given, is called
+        after the wait and the reads, just before the clamp, so the pose matches the song at the write."""
         late = self._wait_tick()
         t_start = self.now()
         c0 = time.thread_time()
@@ -611,9 +629,15 @@ class LiveRun:
                 self.health_due = True
         bus_s = time.perf_counter() - b0
         if goal_fn is not None:
-            song_s, goal_rad = goal_fn()
-        sc = safe_command(goal_rad, previous_rad=self.prev, previous_velocity_rad_s=self.prev_v, dt_s=self.dt,
-                          limits=self.limits, previous_goal_rad=self.prev_goal)
+            song_s, motion_s, goal_rad = goal_fn()
+        # after missed deadlines the servos have had several periods since the last command:
+        # the clamp's limits apply over that time (and the velocity change over the time
+        # between the middles of the two steps), so a dance that skipped ahead with the song
+        # stays within them instead of being slewed (and falling behind)
+        step_s = self.dt * self.tick_periods
+        sc = safe_command(goal_rad, previous_rad=self.prev, previous_velocity_rad_s=self.prev_v, dt_s=step_s,
+                          limits=self.limits, previous_goal_rad=self.prev_goal, previous_dt_s=self.prev_step_s)
+        self.prev_step_s = step_s
         self.prev_goal = goal_rad
         if check_clamp and (sc.rejected or sc.max_change_rad > self.profile.bus.max_clamp_change_rad):
             self.detect_t = self.now()
@@ -639,7 +663,7 @@ class LiveRun:
             self.dance_ticks += 1
         cpu = time.thread_time() - c0
         if self.log is not None:
-            self.log.tick(t_s=t_start, phase=phase, song_s=song_s, late_s=late, bus_s=bus_s, cpu_s=cpu,
+            self.log.tick(t_s=t_start, phase=phase, song_s=song_s, motion_s=motion_s, late_s=late, bus_s=bus_s, cpu_s=cpu,
                           command_rad=sc.command_rad, present_rad=self.present.copy())
         self.tick_index += 1
 
@@ -690,13 +714,15 @@ class LiveRun:
             self.tick(target_rad, phase=phase, read=(phase != PHASE_STOP))
 
     def dance(self, traj: JointTrajectory) -> None:
-        """Stream ``traj`` clocked by the song position; a song clock that stops advancing for
-        0.5 s (a stalled or vanished sound device) is replaced by the run clock."""
+        """Stream ``traj`` clocked by the song position, sampled at the motion clock (one period
+        per tick, phase-locked to the song: see motion_clock). A song clock that stops advancing
+        for 0.5 s (a stalled or vanished sound device) is replaced by the run clock."""
         t_end = traj.t0_s + (traj.n_frames - 1) / traj.rate_hz
         if self.next_deadline is not None:
             self.clock.sleep_until(self.next_deadline)    # start the song on a tick
         self.audio.start()
-        st = {"last": -1.0, "moved": self.clock.now_s(), "fallback": None, "song": 0.0}
+        st = {"last": -1.0, "moved": self.clock.now_s(), "fallback": None, "motion": 0.0}
+        self.motion_clock = mc = MotionClock(self.dt)
 
         def goal():
             now = self.clock.now_s()
@@ -710,13 +736,13 @@ class LiveRun:
                                 "clocked by the system clock")
             if st["fallback"] is not None:
                 song = st["fallback"][1] + (now - st["fallback"][0])
-            st["song"] = song
-            return song, sample_trajectory(traj, song)
+            st["motion"] = motion = mc.step(song, self.tick_periods)
+            return song, motion, sample_trajectory(traj, motion)
 
         try:
             while True:
                 self.tick(None, goal_fn=goal, phase=PHASE_DANCE, check_clamp=True)
-                if st["song"] >= t_end:
+                if st["motion"] >= t_end:
                     break
         finally:
             self.audio.stop()
@@ -895,7 +921,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                             dance_ticks=run.dance_ticks, missed_deadlines=run.missed, stop_t_s=run.stop_t,
                             detect_t_s=run.detect_t, torque=torque, t0_clock_s=run.t_run0,
                             warnings=tuple(warnings), period_jitter_s=jit, health_polls=run.status_sent,
-                            health_missed=run.status_missed, realtime=sched)
+                            health_missed=run.status_missed, realtime=sched, motion_clock=run.motion_clock_stats())
         return result
     finally:
         try:
@@ -909,7 +935,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                                       "stop_t_s": result.stop_t_s, "detect_t_s": result.detect_t_s,
                                       "torque": result.torque, "period_jitter_s": result.period_jitter_s,
                                       "t0_clock_s": result.t0_clock_s, "health_polls": result.health_polls,
-                                      "health_missed": result.health_missed, "realtime": result.realtime}
+                                      "health_missed": result.health_missed, "realtime": result.realtime,
+                                      "motion_clock": result.motion_clock}
                 else:
                     runlog.summary = {"exit_code": EXIT_HARDWARE, "reason": "setup_failed",
                                       "message": "the run ended before or while starting (see the error)"}

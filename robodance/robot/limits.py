@@ -62,6 +62,16 @@ __all__ = ["LimitConfig", "enforce_limits", "joint_groups_range", "segment_peaks
 
 _SHRINK_SCOPES = ("legs", "joint", "group", "all")
 
+# Dances are planned this far inside the velocity and acceleration limits: the live stream
+# samples them at the motion clock (robodance.hardware.motion_clock), whose rate may differ
+# from the plan's by up to 1 % while it follows the song. Stretched by (1 + e), a sampled
+# plan's velocities grow by (1 + e) and its second differences by at most (1 + 3 e) (the
+# linear interpolation between plan samples puts at most three of them under one
+# second-difference window), so with e = 0.01 a plan at 0.97 of the limits streams through
+# the safety clamp unchanged. Planned at 1.0, an uneven song clock made the clamp slew and
+# fall behind, until a live run stopped on the clamp bound (session 3).
+STREAM_HEADROOM = 0.97
+
 
 @dataclass(frozen=True)
 class LimitConfig:
@@ -72,7 +82,8 @@ class LimitConfig:
     max_keyframe_interval_s: no keyframe interval longer than this (s).
     min_beat_gap_s: beats closer than this to the trajectory ends or to each other are
         dropped from the keyframe grid (s).
-    velocity_scale / acceleration_scale: fractions of the profile's limits to plan with.
+    velocity_scale / acceleration_scale: fractions of the profile's limits to plan with
+        (STREAM_HEADROOM by default: room for the live motion clock's rate correction).
     shrink_scope: "legs" (default: one α for all leg joints, one per joint elsewhere),
         "joint", "group" (one α per joint group) or "all" (one α for every joint).
     bisection_iterations: resolution of α is 2**-n (bracketing search, 5 bits per step).
@@ -86,8 +97,8 @@ class LimitConfig:
     subdivisions: int = 4
     max_keyframe_interval_s: float = 0.1
     min_beat_gap_s: float = 0.02
-    velocity_scale: float = 1.0
-    acceleration_scale: float = 1.0
+    velocity_scale: float = STREAM_HEADROOM
+    acceleration_scale: float = STREAM_HEADROOM
     shrink_scope: str = "legs"
     bisection_iterations: int = 15
     strategy: str = "beat"

@@ -109,15 +109,16 @@ def warm_up() -> None:
     _jit()
 
 
-def _tick_constants(limits: JointLimits, dt_s: float) -> tuple:
-    """(1/dt, vmax + tol, amax dt + tol, 1/(2 amax), dt/2) for the fast path, cached per limits and dt."""
-    key = (limits, dt_s)
+def _tick_constants(limits: JointLimits, dt_s: float, accel_dt_s: float) -> tuple:
+    """(1/dt, vmax + tol, amax accel_dt + tol, 1/(2 amax), dt/2) for the fast path, cached per
+    limits and step."""
+    key = (limits, dt_s, accel_dt_s)
     c = _TICK_CONSTANTS.get(key)
     if c is None:
         if len(_TICK_CONSTANTS) > 64:
             _TICK_CONSTANTS.clear()
         a = limits.max_acceleration_rad_s2
-        c = _TICK_CONSTANTS[key] = (1.0 / dt_s, limits.max_velocity_rad_s + 1e-9, a * dt_s + 1e-9,
+        c = _TICK_CONSTANTS[key] = (1.0 / dt_s, limits.max_velocity_rad_s + 1e-9, a * accel_dt_s + 1e-9,
                                     0.5 / a, 0.5 * dt_s)
     return c
 
@@ -130,6 +131,7 @@ def safe_command(
     dt_s: float,
     limits: JointLimits,
     previous_goal_rad: np.ndarray | None = None,
+    previous_dt_s: float | None = None,
 ) -> SafeCommand:
     """Decide the command for one control tick.
 
@@ -152,9 +154,17 @@ def safe_command(
     a feasible trajectory and passes it unchanged again. Without it the goal is taken as
     still, and a joint behind a moving goal keeps a steady lag of about v**2/(2 amax).
     Every limit above holds either way; only the target speed inside them changes.
+
+    previous_dt_s: the time between the last two commands, when the ticks are not evenly
+    spaced (a live stream after missed deadlines passes dt_s = the time since the last
+    command). The velocity may then change by max_acceleration * (previous_dt_s + dt_s) / 2,
+    the time between the middles of the two steps; None means previous_dt_s = dt_s.
     """
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, got {dt_s}")
+    if previous_dt_s is not None and not previous_dt_s > 0:
+        raise ValueError(f"previous_dt_s must be positive, got {previous_dt_s}")
+    accel_dt = dt_s if previous_dt_s is None or previous_dt_s == dt_s else 0.5 * (previous_dt_s + dt_s)
     goal = np.asarray(goal_rad, dtype=np.float64)
     prev = np.asarray(previous_rad, dtype=np.float64)
     prev_v = np.asarray(previous_velocity_rad_s, dtype=np.float64)
@@ -169,7 +179,7 @@ def safe_command(
     # _brake_speed without the square root), passes unchanged. Any NaN fails a comparison.
     # The full path below would pass the same goals; this is only fewer numpy calls (and,
     # where numba loads, one compiled call: safety_jit.fast_pass).
-    inv_dt, vmax_tol, adt_tol, inv_2a, half_dt = _tick_constants(limits, dt_s)
+    inv_dt, vmax_tol, adt_tol, inv_2a, half_dt = _tick_constants(limits, dt_s, accel_dt)
     ok = None                                # 1 pass, 0 full path, -1 previous state not finite
     jit = _jit()
     if jit is not None:
@@ -193,11 +203,12 @@ def safe_command(
     if ok:
         return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
                            max_change_rad=0.0)
-    return _full_path(goal, prev, prev_v, dt_s, limits, previous_goal_rad)
+    return _full_path(goal, prev, prev_v, dt_s, limits, previous_goal_rad, accel_dt)
 
 
 def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: float,
-               limits: JointLimits, previous_goal_rad: np.ndarray | None = None) -> SafeCommand:
+               limits: JointLimits, previous_goal_rad: np.ndarray | None = None,
+               accel_dt_s: float | None = None) -> SafeCommand:
     """safe_command for goals the fast path does not pass (see its docstring)."""
     changes: list[CommandChange] = []
     bad = ~np.isfinite(goal)
@@ -211,11 +222,12 @@ def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: flo
     # 2. pass: a goal reachable this tick within the speed and acceleration limits is
     #    sent as it is (a feasible streamed trajectory goes through untouched).
     vmax, amax = limits.max_velocity_rad_s, limits.max_acceleration_rad_s2
+    dv_max = amax * (dt_s if accel_dt_s is None else accel_dt_s)     # velocity change allowed this tick
     dist = clipped - prev
     v_want = dist / dt_s
     tol = 1e-9
     v_edge = _edge_brake(clipped, v_want, limits, amax, dt_s)
-    passes = ((np.abs(v_want) <= vmax + tol) & (np.abs(v_want - prev_v) <= amax * dt_s + tol)
+    passes = ((np.abs(v_want) <= vmax + tol) & (np.abs(v_want - prev_v) <= dv_max + tol)
               & (np.abs(v_want) <= v_edge + tol))
     # 3. slew: otherwise move toward the goal at the limits, capping speed by the
     #    discrete-time braking bound so the joint decelerates into the goal instead of
@@ -235,7 +247,7 @@ def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: flo
         w = np.sign(gap) * np.minimum(np.abs(gap) / dt_s, _brake_speed(np.abs(gap), amax, dt_s))
         v_cap = np.minimum(vmax, v_edge)
         v_speed = np.clip(u + w, -v_cap, v_cap)
-    v = np.clip(v_speed, prev_v - amax * dt_s, prev_v + amax * dt_s)
+    v = np.clip(v_speed, prev_v - dv_max, prev_v + dv_max)
     v = np.clip(v, -vmax, vmax)
     # The acceleration limit wins over the goal: a joint arriving fast may pass its goal
     # by at most v**2 / (2 amax) before it turns back (always inside the range).
