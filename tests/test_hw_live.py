@@ -498,12 +498,13 @@ def test_after_a_song_clock_jump_the_commands_lock_back_onto_the_dance(tmp_path)
     song = np.array(d["ticks"]["song_s"], dtype=float)[ph == 1]
     motion = np.array(d["ticks"]["motion_s"], dtype=float)[ph == 1]
     cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
-    want = np.array([sample_trajectory(traj, s) for s in motion])
+    want = np.array([sample_trajectory(traj, s + p.bus.command_lead_s) for s in motion])   # poses lead the song
     dev = np.abs(cmd - want).max(axis=1)
     jump = int(np.argmax(song >= 1.5))
     assert np.abs(motion - song)[jump + 3:].max() < 1e-6     # the motion clock followed the jump
     assert dev[jump:jump + 6].max() > 1e-3                   # the jump was slewed, not passed
-    late = (song >= song[-1] - 1.0) & (song < traj.t0_s + (traj.n_frames - 1) / traj.rate_hz)
+    # (this wave ends moving, so the hold of its last pose is braked: not compared)
+    late = (song >= song[-1] - 1.0) & (motion + p.bus.command_lead_s < traj.t0_s + (traj.n_frames - 1) / traj.rate_hz)
     assert late.sum() > 90 and dev[late].max() < 2e-6        # locked on again (log rounding: 1e-6)
 
 
@@ -549,8 +550,11 @@ def test_a_dance_at_its_limits_streams_unchanged_through_an_uneven_song_clock(tm
     song = np.array(d["ticks"]["song_s"], dtype=float)[ph == 1]
     motion = np.array(d["ticks"]["motion_s"], dtype=float)[ph == 1]
     cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
-    want = np.array([sample_trajectory(traj, s) for s in motion])
-    assert np.abs(cmd[1:] - want[1:]).max() < 2e-6            # every command as planned (log rounding)
+    want = np.array([sample_trajectory(traj, s + p.bus.command_lead_s) for s in motion])   # poses lead the song
+    assert np.abs(cmd - want).max() < 2e-6                    # every command as planned (log rounding)
+    # the poses lead the song: the robot starts dancing (from its first pose) before the music
+    assert p.bus.command_lead_s > 0 and motion[0] == pytest.approx(traj.t0_s - p.bus.command_lead_s, abs=1e-6)
+    assert np.all(song[motion < traj.t0_s - 1e-9] == 0.0)
     # on the song within a period (a stalled tick reads the song before the stall)
     assert np.abs(motion - song)[50:].max() < 0.012 and d["summary"]["motion_clock"]["resyncs"] == 0
     assert d["summary"]["missed_deadlines"] >= 5                # one per stall

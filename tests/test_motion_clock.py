@@ -69,3 +69,12 @@ def test_output_latency_missed_deadlines_and_bad_input():
         MotionClock(DT).step(float("nan"))
     with pytest.raises(ValueError):
         MotionClock(0.0)
+
+
+def test_a_pre_roll_runs_freely_until_the_song_moves_then_locks_on():
+    mc = MotionClock(DT, start_s=-0.05)
+    song = np.concatenate([np.zeros(8), np.arange(1, 600) * DT + 0.004])     # starts (late) at tick 8
+    t = np.array([mc.step(float(s)) for s in song])
+    assert np.allclose(t[:9], -0.05 + np.arange(9) * DT)                     # one period per tick
+    assert np.all(np.abs(np.diff(t) - DT) <= 0.01 * DT + 1e-12)             # no step at the lock
+    assert np.abs(t - song)[400:].max() < 1e-3 and mc.resyncs == 0

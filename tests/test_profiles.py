@@ -89,6 +89,8 @@ def test_bad_profiles_are_refused_with_a_reason(over, needle):
     ({"rate_hz": 0}, "rate_hz"),
     ({"rate_hz": float("nan")}, "finite"),
     ({"ramp_speed_rad_s": float("inf")}, "finite"),
+    ({"command_lead_ms": -5}, "command_lead_ms"),
+    ({"command_lead_ms": 900}, "command_lead_ms"),
     ({"bauds": 1000000}, "did you mean 'baud'"),
 ])
 def test_bad_bus_settings_are_refused(bus, needle):

@@ -181,3 +181,25 @@ def test_support_margin_matches_scipy_hull():
         hull = ConvexHull(pts[k][ok[k]])
         want = np.min(-(hull.equations[:, :2] @ com[k] + hull.equations[:, 2]))
         assert math.isclose(got[k], want, abs_tol=1e-9), k
+
+
+def test_commanding_ahead_by_the_profiles_lead_puts_the_robot_on_time(profile):
+    """Position servos trail their goals: with the profile's command lead the simulated joints
+    follow the trajectory on its own times far closer than with none (commands are the
+    trajectory shifted by whole ticks, held at the end)."""
+    traj = arm_dance(profile, duration_s=6.0, rate_hz=RATE_HZ, tempo_bpm=120.0)
+    lead = profile.bus.command_lead_s
+    assert lead > 0
+    on_time, late = (simulate(traj, profile, settle_s=0.3, lead_s=x) for x in (None, 0.0))
+    n_lead = round(lead * RATE_HZ)
+    assert on_time.command_lead_s == pytest.approx(n_lead / RATE_HZ) and late.command_lead_s == 0.0
+    q = traj.positions_rad
+    assert np.allclose(on_time.commanded_rad[:-n_lead], q[n_lead:], atol=1e-12)    # the clamp left it alone
+    assert np.allclose(on_time.commanded_rad[-n_lead:], q[-1], atol=1e-12)
+
+    def rms(res):        # row k: the state at the end of tick k, the time of sample k + 1
+        return float(np.sqrt(np.mean((res.joint_positions_rad[:-1] - q[1:]) ** 2)))
+
+    assert rms(on_time) < 0.6 * rms(late)
+    with pytest.raises(SimulationError, match="lead_s"):
+        simulate(traj, profile, settle_s=0.3, lead_s=-0.1)

@@ -277,7 +277,8 @@ class RunLog:
     def __init__(self, profile: RobotProfile, *, rate_hz: float, port: str, baud: int) -> None:
         self.meta = {"robot": profile.name, "joints": list(profile.joint_names),
                      "servo_ids": [j.servo_id for j in profile.joints], "rate_hz": rate_hz, "port": port,
-                     "baud": baud, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+                     "baud": baud, "command_lead_s": profile.bus.command_lead_s,
+                     "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         self.rows_t: list[float] = []
         self.rows_phase: list[int] = []
         self.rows_song: list[float] = []
@@ -715,18 +716,24 @@ class LiveRun:
 
     def dance(self, traj: JointTrajectory) -> None:
         """Stream ``traj`` clocked by the song position, sampled at the motion clock (one period
-        per tick, phase-locked to the song: see motion_clock). A song clock that stops advancing
-        for 0.5 s (a stalled or vanished sound device) is replaced by the run clock."""
+        per tick, phase-locked to the song: see motion_clock) plus the profile's
+        ``command_lead_s`` (the servos trail their goals, so each pose is commanded that far
+        ahead: the robot starts moving that long before the music). A song clock that stops
+        advancing for 0.5 s (a stalled or vanished sound device) is replaced by the run clock."""
         t_end = traj.t0_s + (traj.n_frames - 1) / traj.rate_hz
+        lead = self.profile.bus.command_lead_s
         if self.next_deadline is not None:
-            self.clock.sleep_until(self.next_deadline)    # start the song on a tick
-        self.audio.start()
-        st = {"last": -1.0, "moved": self.clock.now_s(), "fallback": None, "motion": 0.0}
-        self.motion_clock = mc = MotionClock(self.dt)
+            self.clock.sleep_until(self.next_deadline)    # start on a tick
+        # the motion clock is on the song's time; it runs freely from t0 - lead until the song
+        # (started when the clock reaches t0) moves, then locks on
+        self.motion_clock = mc = MotionClock(self.dt, start_s=traj.t0_s - lead if lead > 0 else None)
+        st = {"last": -1.0, "moved": self.clock.now_s(), "fallback": None, "motion": traj.t0_s - lead,
+              "audio": False}
 
         def goal():
             now = self.clock.now_s()
-            if st["fallback"] is None:
+            song = 0.0
+            if st["audio"] and st["fallback"] is None:
                 song = self.audio.position_s()
                 if song > st["last"]:
                     st["last"], st["moved"] = song, now
@@ -737,12 +744,15 @@ class LiveRun:
             if st["fallback"] is not None:
                 song = st["fallback"][1] + (now - st["fallback"][0])
             st["motion"] = motion = mc.step(song, self.tick_periods)
-            return song, motion, sample_trajectory(traj, motion)
+            return song, motion, sample_trajectory(traj, motion + lead)
 
         try:
             while True:
+                if not st["audio"] and st["motion"] + self.dt >= traj.t0_s - 1e-9:
+                    self.audio.start()                   # the next tick is the song's start
+                    st["audio"], st["moved"] = True, self.clock.now_s()
                 self.tick(None, goal_fn=goal, phase=PHASE_DANCE, check_clamp=True)
-                if st["motion"] >= t_end:
+                if st["motion"] >= t_end:              # the last pose is held to the song's end
                     break
         finally:
             self.audio.stop()

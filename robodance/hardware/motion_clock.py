@@ -36,14 +36,19 @@ class MotionClock:
     low-pass of the measured error (s), so one uneven reading barely moves the rate.
     resync_s / resync_ticks: the song ahead by more than resync_s on resync_ticks ticks in
     a row is a jump (followed at once); behind by more than resync_s, a stop (held).
+    start_s: None: until the song clock first moves (a sound device's output latency) the
+    clock follows it (holds). A time: the clock runs freely from there, one period per
+    tick, until the song moves, then locks on (a pre-roll: the robot starts moving before
+    the music, since its poses are commanded ahead of it).
     """
 
     def __init__(self, period_s: float, *, max_rate_error: float = 0.01, time_constant_s: float = 0.5,
-                 filter_s: float = 0.1, resync_s: float = 0.03, resync_ticks: int = 3) -> None:
+                 filter_s: float = 0.1, resync_s: float = 0.03, resync_ticks: int = 3,
+                 start_s: float | None = None) -> None:
         if not (period_s > 0 and 0 <= max_rate_error < 0.5 and time_constant_s > 0 and filter_s > 0
-                and resync_s > 0 and resync_ticks >= 1):
+                and resync_s > 0 and resync_ticks >= 1 and (start_s is None or math.isfinite(start_s))):
             raise ValueError("period_s, time_constant_s, filter_s and resync_s must be > 0, "
-                             "max_rate_error in [0, 0.5)")
+                             "max_rate_error in [0, 0.5), start_s finite")
         self.period_s = float(period_s)
         self.max_rate_error = float(max_rate_error)
         self.time_constant_s = float(time_constant_s)
@@ -52,6 +57,7 @@ class MotionClock:
         self.resync_ticks = int(resync_ticks)
         self._far = 0                        # ticks in a row with |error| > resync_s
         self.t: float | None = None          # motion time of the last tick
+        self._start = start_s
         self._song0: float | None = None
         self._moving = False
         self._held: bool | None = None      # the clock holds for a stopped song
@@ -72,12 +78,21 @@ class MotionClock:
             raise ValueError(f"song position must be finite, got {song_s!r}")
         if self._song0 is None:
             self._song0 = song_s
-        if not self._moving:
-            # until the song clock first moves (a sound device's output latency), follow it
-            self.t = song_s
-            self._moving = song_s > self._song0
-            return self.t
         n = max(1, int(periods))
+        if not self._moving:
+            if self._start is None:
+                # until the song clock first moves (a sound device's output latency), follow it
+                self.t = song_s
+                self._moving = song_s > self._song0
+                return self.t
+            # pre-roll: run freely until the song moves, then lock on from where the clock is
+            if self.t is None:
+                self.t = self._start
+                return self.t
+            if song_s <= self._song0:
+                self.t += n * self.period_s
+                return self.t
+            self._moving = True
         if self._held is not None:
             if song_s <= self.t:
                 return self.t                    # the song stopped: hold until it catches up
@@ -98,8 +113,4 @@ class MotionClock:
         if not self._far:                    # a reading far off is either a glitch or a jump: not filtered
             self.max_abs_error_s = max(self.max_abs_error_s, abs(err))
             self._err += (err - self._err) * min(1.0, n * self.period_s / self.filter_s)
-        return self.t
-        if not self._far:                    # a reading far off is either a glitch or a jump: not filtered
-            self.max_abs_error_s = max(self.max_abs_error_s, abs(err))
-            self._err += (err - self._err) * min(1.0, max(1, int(periods)) * self.period_s / self.filter_s)
         return self.t

@@ -49,6 +49,9 @@ class BusSpec:
     max_clamp_change_rad: float = 0.1745   # safe stop when the clamp must move a command more (max_clamp_change_deg)
     ramp_speed_rad_s: float = 0.3          # speed of the ramp to the first pose and to the sit pose
     sit_pose_rad: tuple[tuple[str, float], ...] = ()   # on_stop = "sit": joint -> angle ([bus] sit_pose_deg)
+    # each pose is commanded this far ahead of its time in the song, so the servos, which
+    # trail their goal, reach it on the music ([bus] command_lead_ms; live and simulation)
+    command_lead_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -163,7 +166,7 @@ def _known(table: dict, keys: set[str], where: str) -> None:
 
 ROBOT_KEYS = {"name", "description", "mjcf", "on_stop"}
 BUS_KEYS = {"kind", "protocol", "baud", "rate_hz", "return_delay_us", "watchdog_ms", "max_clamp_change_deg",
-            "ramp_speed_rad_s", "sit_pose_deg"}
+            "ramp_speed_rad_s", "sit_pose_deg", "command_lead_ms"}
 JOINT_KEYS = {"name", "group", "id", "model", "sign", "offset_deg", "min_deg", "max_deg", "stand_deg",
               "max_velocity_rad_s", "max_acceleration_rad_s2"}
 PROTOCOLS = {"dynamixel": (1.0, 2.0), "feetech": (0.0, 1.0)}
@@ -204,6 +207,7 @@ def parse_profile(raw: dict, *, source: str = "") -> RobotProfile:
             watchdog_ms=_int(bus_t, "watchdog_ms", bw, 100, lo=0, hi=2540),
             max_clamp_change_rad=math.radians(_num(bus_t, "max_clamp_change_deg", bw, 10.0, lo=0.01, hi=180.0)),
             ramp_speed_rad_s=_num(bus_t, "ramp_speed_rad_s", bw, 0.3, lo=0.01, hi=10.0),
+            command_lead_s=_num(bus_t, "command_lead_ms", bw, 0.0, lo=0.0, hi=500.0) / 1000.0,
             sit_pose_rad=tuple((str(k), math.radians(_num(sit, k, f"{bw} sit_pose_deg", lo=-360, hi=360)))
                                for k in sit),
         )

@@ -44,7 +44,7 @@ def arm_dance(
     Four phrases of 8 beats cycle: arm pumps (shoulder pitch, anti-phase), arm raises
     (shoulder roll), elbow pumps with head nods, and a head pan with arm sway; phrases
     cross-fade over 2 beats, and the dance fades in from the stand pose at rest over the
-    first 2 beats. Returns (T, n) rad at ``rate_hz``, T = round(duration_s *
+    first 2 beats and back to it over the last 2. Returns (T, n) rad at ``rate_hz``, T = round(duration_s *
     rate_hz). Peak speeds stay under ~0.8x the profile's velocity limit for amplitudes
     up to 0.3 rad at 120 bpm.
     """
@@ -90,8 +90,9 @@ def arm_dance(
         _mirror(profile, q, "knee", b)
         _mirror(profile, q, "hip_pitch", -0.5 * b)
         _mirror(profile, q, "ank_pitch", 0.5 * b)
-    # start from rest: fade the whole dance in over the first 2 beats (zero speed at t = 0)
-    u = np.clip(t / (2 * beat), 0.0, 1.0)
+    # start and end at rest: fade the whole dance in over the first 2 beats and out over the
+    # last 2 (zero speed at both ends, like every limited pipeline dance)
+    u = np.clip(np.minimum(t, t[-1] - t) / (2 * beat), 0.0, 1.0)
     q = stand + (0.5 - 0.5 * np.cos(np.pi * u))[:, None] * (q - stand)
     lo = np.array([j.min_rad for j in profile.joints])
     hi = np.array([j.max_rad for j in profile.joints])

@@ -105,7 +105,7 @@ class SimResult:
     qpos: np.ndarray
     torso_height_m: np.ndarray
     torso_tilt_rad: np.ndarray
-    n_preroll: int                 # settle + ramp ticks before the playback
+    n_preroll: int                 # settle + ramp + lead ticks before the playback (song time t0)
     settle_s: float
     ramp_s: float
     stand_height_m: float
@@ -113,6 +113,7 @@ class SimResult:
     sim_time_s: float
     wall_time_s: float
     mjcf_path: str
+    command_lead_s: float = 0.0    # the commands led the trajectory by this (whole ticks)
 
     @property
     def realtime_factor(self) -> float:
@@ -375,6 +376,7 @@ def simulate(
     settle_s: float,
     ramp_s: float | None = None,
     thresholds: SimThresholds = SimThresholds(),
+    lead_s: float | None = None,
 ) -> SimResult:
     """Play ``traj`` on ``profile``'s MuJoCo model and check it (module docstring).
 
@@ -382,7 +384,10 @@ def simulate(
     names must match the profile). settle_s: seconds to hold the stand pose first (>= 0).
     ramp_s: seconds of the cosine ramp from the stand pose to frame 0 (None: at most a
     quarter of each joint's velocity limit, at least 0.5 s). seed: perturbs the initial
-    joint angles by N(0, 1 mrad); the same seed gives an identical result.
+    joint angles by N(0, 1 mrad); the same seed gives an identical result. lead_s: each
+    pose is commanded this far ahead of its time (rounded to whole ticks; None: the
+    profile's ``bus.command_lead_s``), as the live stream does; the tracking checks and
+    the recorded joint angles still compare with the trajectory on its own times.
     Raises SimulationError on a model/trajectory mismatch, a non-positive or too high
     control rate, or a diverging simulation.
     """
@@ -391,7 +396,8 @@ def simulate(
     previous_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(_mujoco_warning)     # to logging, not ./MUJOCO_LOG.TXT
     try:
-        return _simulate(traj, profile, seed=seed, settle_s=settle_s, ramp_s=ramp_s, thresholds=thresholds)
+        return _simulate(traj, profile, seed=seed, settle_s=settle_s, ramp_s=ramp_s, thresholds=thresholds,
+                         lead_s=profile.bus.command_lead_s if lead_s is None else lead_s)
     finally:
         mujoco.set_mju_user_warning(previous_handler)
 
@@ -401,7 +407,7 @@ def _mujoco_warning(msg: str) -> None:
 
 
 def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle_s: float,
-              ramp_s: float | None, thresholds: SimThresholds) -> SimResult:
+              ramp_s: float | None, thresholds: SimThresholds, lead_s: float) -> SimResult:
     import mujoco
 
     wall0 = time.perf_counter()
@@ -430,7 +436,11 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     mujoco.mj_forward(model, data)
     stand_height = float(data.xpos[idx.root_body, 2])
 
-    # ---- the schedule: settle, ramp, playback
+    if not (math.isfinite(lead_s) and lead_s >= 0):
+        raise SimulationError(f"lead_s must be a finite number >= 0, found {lead_s}")
+    # ---- the schedule: settle, ramp, then the trajectory commanded n_lead ticks ahead of its
+    # times (it starts n_lead ticks before song time t0, and its last pose is held as long)
+    n_lead = int(round(lead_s / dt))
     n_settle = int(round(settle_s / dt))
     first = goals[0]
     if not np.all(np.isfinite(first)):
@@ -442,7 +452,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
         raise SimulationError(f"ramp_s must be a finite number >= 0, found {ramp_s}")
     n_ramp = int(math.ceil(ramp_s / dt - 1e-9))
     n_play = goals.shape[0]
-    n_pre = n_settle + n_ramp
+    n_pre = n_settle + n_ramp + n_lead          # the tick at song time t0
     k_total = n_pre + n_play
 
     # ---- the goal of every tick: hold, cosine ramp, then the trajectory
@@ -450,9 +460,9 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     sched[:n_settle] = stand
     if n_ramp:
         u = np.arange(1, n_ramp + 1) / n_ramp
-        sched[n_settle:n_pre] = stand + np.outer(0.5 - 0.5 * np.cos(np.pi * u), first_c - stand)
-    sched[n_pre:] = goals
-
+        sched[n_settle:n_settle + n_ramp] = stand + np.outer(0.5 - 0.5 * np.cos(np.pi * u), first_c - stand)
+    sched[n_settle + n_ramp:k_total - n_lead] = goals
+    sched[k_total - n_lead:] = goals[-1]
     # ---- recorders (one row per control tick, the state at the end of the tick)
     nq = model.nq
     qpos_h = np.empty((k_total, nq))
@@ -537,8 +547,9 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
         pair = tuple(sorted((model.body(a).name, model.body(b).name)))
         self_pairs.setdefault(pair, t0 + (k - n_pre + 1) * dt)
     changes: dict[tuple[str, str], list] = {}
+    n_dance0 = n_settle + n_ramp                 # the first tick commanding the trajectory (lead included)
     for k, chs in change_ticks:
-        if k < n_pre:
+        if k < n_dance0:
             continue
         ts = t0 + (k - n_pre) * dt
         for ch in chs:
@@ -647,8 +658,8 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
 
     n_changed = sum(r[3] for r in changes.values())
     rejected = any(k[1] == "nan" for k in changes)
-    ticks_changed = _ticks_with_changes(cmd_h[play], goals, limits)
-    frac_c = ticks_changed / max(1, n_play)
+    ticks_changed = _ticks_with_changes(cmd_h[n_dance0:], sched[n_dance0:], limits)
+    frac_c = ticks_changed / max(1, k_total - n_dance0)
     st = FAIL if rejected else WARN if ticks_changed else PASS
     checks.append(Check("safety_clamps", st, round(frac_c, 4), 0.0,
                         f"{n_changed} joint-tick changes by safe_command" + ("; non-finite goals held" if rejected else "")))
@@ -663,7 +674,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
         commanded_rad=cmd_h[play].copy(), state_times_s=state_times, qpos=qpos_h,
         torso_height_m=height_h, torso_tilt_rad=tilt, n_preroll=n_pre, settle_s=n_settle * dt,
         ramp_s=n_ramp * dt, stand_height_m=stand_height, safety_changes=safety, sim_time_s=sim_time,
-        wall_time_s=wall, mjcf_path=str(profile.mjcf_path()),
+        wall_time_s=wall, mjcf_path=str(profile.mjcf_path()), command_lead_s=n_lead * dt,
     )
     log.info("simulated %s: %.1f s in %.2f s (%.0fx real time), verdict %s", profile.name, sim_time, wall,
              res.realtime_factor, res.verdict)
