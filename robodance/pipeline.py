@@ -37,6 +37,8 @@ log = logging.getLogger(__name__)
 POSE_FPS = 50.0
 #: Re-repairs of self-contacts that the limits stage brought back (each: repair + limits).
 MAX_COLLISION_PASSES = 2
+#: Other draws of a dance's seeded move choices tried when its arms sweep too little.
+MAX_REDRAWS = 3
 
 Progress = Callable[[str], None]
 
@@ -147,8 +149,9 @@ def make_dance(
 
     from robodance.choreography import choreograph
     from robodance.motion.library import load_library
+    from robodance.report import MIN_ARM_RANGE_FRACTION
     from robodance.robot.collision import avoid_self_collision, contact_frames
-    from robodance.robot.limits import enforce_limits
+    from robodance.robot.limits import enforce_limits, joint_groups_range
     from robodance.robot.retarget import retarget
 
     timings: dict[str, float] = {}
@@ -157,34 +160,52 @@ def make_dance(
     else:
         song_path, audio_path = resolve_song(song)
 
-    with _timed(timings, "choreography", progress):
-        library = load_library()
-        chor = choreograph(analysis, library, seed=seed, fps=POSE_FPS, options=options,
-                           still_placements=robot_still_placements(profile))
-    with _timed(timings, "retarget", progress):
-        raw = retarget(chor.poses, profile)
-    with _timed(timings, "self_collision", progress):
-        clear, collision_changes = avoid_self_collision(raw, profile)
-    with _timed(timings, "limits", progress):
-        # the choreography's beats include its fallback grid for songs with no detected beat
-        traj, report = enforce_limits(clear, profile, beats_s=chor.beats_s, rate_hz=rate)
-    # the limits stage reshapes the path between keyframes, which can bring an arm back
-    # onto the body: verify the streamed trajectory and repair it again where it does
-    for attempt in range(MAX_COLLISION_PASSES + 1):
+    library = load_library()
+    still = robot_still_placements(profile)
+
+    def one_draw(draw: int):
+        with _timed(timings, "choreography", progress):
+            chor = choreograph(analysis, library, seed=seed, fps=POSE_FPS, options=options,
+                               still_placements=still, draw=draw)
+        with _timed(timings, "retarget", progress):
+            raw = retarget(chor.poses, profile)
         with _timed(timings, "self_collision", progress):
-            # verified at half the repair's clearances: only a path that nearly touches is redone
-            near = contact_frames(traj, profile, clearance_m=0.002, forearm_clearance_m=0.01, stride=2)
-            if near.size == 0:
-                break
-            if attempt == MAX_COLLISION_PASSES:
-                log.warning("%d frames still bring an arm within 2-10 mm of the body after %d repairs; "
-                            "the simulation's self_collision check decides", near.size, attempt)
-                break
-            clear, more = avoid_self_collision(traj, profile)
-            collision_changes += more
+            clear, collision_changes = avoid_self_collision(raw, profile)
         with _timed(timings, "limits", progress):
+            # the choreography's beats include its fallback grid for songs with no detected beat
             traj, report = enforce_limits(clear, profile, beats_s=chor.beats_s, rate_hz=rate)
-    report = replace(report, changes=collision_changes + tuple(report.changes))
+        # the limits stage reshapes the path between keyframes, which can bring an arm back
+        # onto the body: verify the streamed trajectory and repair it again where it does
+        for attempt in range(MAX_COLLISION_PASSES + 1):
+            with _timed(timings, "self_collision", progress):
+                # verified at half the repair's clearances: only a path that nearly touches is redone
+                near = contact_frames(traj, profile, clearance_m=0.002, forearm_clearance_m=0.01, stride=2)
+                if near.size == 0:
+                    break
+                if attempt == MAX_COLLISION_PASSES:
+                    log.warning("%d frames still bring an arm within 2-10 mm of the body after %d repairs; "
+                                "the simulation's self_collision check decides", near.size, attempt)
+                    break
+                clear, more = avoid_self_collision(traj, profile)
+                collision_changes += more
+            with _timed(timings, "limits", progress):
+                traj, report = enforce_limits(clear, profile, beats_s=chor.beats_s, rate_hz=rate)
+        return chor, raw, traj, replace(report, changes=collision_changes + tuple(report.changes))
+
+    # A dance must sweep at least half of the arms' usable range (the report's check). The
+    # choice of moves is seeded; a short song's few moves can miss it, so up to
+    # MAX_REDRAWS other draws of the same (song, seed) are tried and the widest kept.
+    chor, raw, traj, report = one_draw(0)
+    best = joint_groups_range(traj, profile).get("arms", 1.0)
+    for draw in range(1, MAX_REDRAWS + 1):
+        if best >= MIN_ARM_RANGE_FRACTION or chor.beats_s.size < 2:
+            break
+        log.info("the arms sweep %.2f of their range (< %.2f); drawing the choreography again (%d)",
+                 best, MIN_ARM_RANGE_FRACTION, draw)
+        cand = one_draw(draw)
+        arms = joint_groups_range(cand[2], profile).get("arms", 1.0)
+        if arms > best:
+            (chor, raw, traj, report), best = cand, arms
     return Dance(
         song_path=song_path, audio_path=audio_path, analysis=analysis, choreography=chor,
         poses=chor.poses, raw_trajectory=raw, trajectory=traj, limit_report=report,

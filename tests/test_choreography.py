@@ -155,6 +155,19 @@ def test_different_seeds_give_visibly_different_dances():
     assert dist > 0.02, dist
 
 
+def test_one_seed_draws_differently_on_different_songs():
+    """The random choices are seeded by the seed and the song: the 'random' control does not
+    make the same picks on every song (which made its dances across songs near copies)."""
+    from robodance.choreography.core import song_fingerprint
+
+    a, b = steady_song(40.0), steady_song(48.0)          # the same beat grid, one 8 s longer
+    assert song_fingerprint(a) == song_fingerprint(steady_song(40.0)) != song_fingerprint(b)
+    picks = [[s.move_name for s in run(x, seed=3, method="random").segments if s.kind == "move"][:6]
+             for x in (a, b)]
+    assert picks[0] != picks[1]                          # seeded by the seed alone, these were equal
+    assert run(a, seed=3, method="random").segments == run(a, seed=3, method="random").segments
+
+
 @pytest.mark.parametrize("fps", [30.0, 50.0, 24.0])
 def test_output_covers_the_song_at_fps(fps):
     song = steady_song(12.3)

@@ -57,3 +57,31 @@ def test_seeds_make_the_same_and_different_dances(short_song):
     n = min(d1.trajectory.n_frames, d2.trajectory.n_frames)  # the limits may append a braking tail
     diff = np.abs(d1.trajectory.positions_rad[:n] - d2.trajectory.positions_rad[:n]).mean()
     assert diff > 0.05, f"seeds 1 and 2 give nearly the same dance (mean |dq| {diff:.3f} rad)"
+
+
+
+def test_a_dance_whose_arms_sweep_too_little_is_drawn_again(short_song, monkeypatch):
+    """The pipeline tries MAX_REDRAWS other draws of the seeded move choice when the arms
+    sweep less than the report requires, and keeps the widest (here the bar is set out of
+    reach, so every draw is tried)."""
+    import robodance.choreography as chor_pkg
+    import robodance.report as report
+    from robodance import pipeline
+    from robodance.robot.limits import joint_groups_range
+
+    draws = []
+    real = chor_pkg.choreograph
+
+    def spy(*a, draw=0, **k):
+        draws.append(draw)
+        return real(*a, draw=draw, **k)
+
+    monkeypatch.setattr(chor_pkg, "choreograph", spy)
+    first = pipeline.make_dance(short_song, seed=1)
+    assert draws == [0]                                   # the default bar is met: one draw
+    monkeypatch.setattr(report, "MIN_ARM_RANGE_FRACTION", 1.01)
+    draws.clear()
+    widest = pipeline.make_dance(short_song, seed=1)
+    assert draws == list(range(pipeline.MAX_REDRAWS + 1))
+    p = first.profile
+    assert joint_groups_range(widest.trajectory, p)["arms"] >= joint_groups_range(first.trajectory, p)["arms"]

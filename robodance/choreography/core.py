@@ -12,6 +12,7 @@ Steps (method "rule"):
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import numbers
@@ -197,11 +198,24 @@ def _nearest_beat(beats: np.ndarray, t: float) -> int:
     return int(np.argmin(np.abs(beats - t)))
 
 
+def song_fingerprint(analysis: MusicAnalysis) -> int:
+    """A 64-bit number that identifies the song to the choreography's random choices: a hash
+    of its duration and beat times (to the millisecond), so it needs no audio and does not
+    change with the float rounding of one analysis to the next."""
+    ms = np.round(np.concatenate([[float(analysis.duration_s)], np.asarray(analysis.beats_s, np.float64)]) * 1000.0)
+    digest = hashlib.blake2b(ms.astype("<i8").tobytes(), digest_size=8).digest()
+    return int.from_bytes(digest, "little")
+
+
 def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, fps: float,
                 options: ChoreographyOptions | None = None,
                 neutral_pose_m: np.ndarray | None = None,
-                still_placements: frozenset[tuple[str, float, int]] = frozenset()) -> Choreography:
-    """Build a dance for ``analysis`` from ``library``, deterministic for a given ``seed``.
+                still_placements: frozenset[tuple[str, float, int]] = frozenset(), draw: int = 0) -> Choreography:
+    """Build a dance for ``analysis`` from ``library``, deterministic for a given song and ``seed``.
+
+    The random choices are seeded by ``seed`` and the song (:func:`song_fingerprint`), so
+    one seed gives different dances on different songs, not the same draws on each;
+    ``draw`` > 0 gives other choices for the same song and seed (the pipeline's redraw).
 
     still_placements: (move name, beat ratio, beats per bar) known to hold still for a
     whole bar on the target robot (see :func:`robodance.choreography.rule.stillest_bar_travel`);
@@ -227,7 +241,10 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
     if neutral.shape != (N_JOINTS, 3):
         raise InputError(f"neutral_pose_m must have shape ({N_JOINTS}, 3), found {neutral.shape}")
 
-    rng = np.random.default_rng(int(seed))
+    if not (isinstance(draw, numbers.Integral) and draw >= 0):
+        raise InputError(f"draw must be a non-negative integer, found {draw!r}")
+    entropy = [int(seed), song_fingerprint(analysis)] + ([int(draw)] if draw else [])
+    rng = np.random.default_rng(np.random.SeedSequence(entropy))
     grid = beat_grid(analysis, tempo_fallback=opts.no_beat == "tempo")
     notes = list(grid.notes)
     n_frames = max(1, math.ceil(dur * fps - 1e-9))
