@@ -326,7 +326,10 @@ def _clamp_pass(target: np.ndarray, profile: RobotProfile, *, rate_hz: float, ma
     prev_v = np.zeros(n)
     idx = {name: i for i, name in enumerate(profile.joint_names)}
     for t in range(n_t):
-        res = safe_command(target[t], previous_rad=prev, previous_velocity_rad_s=prev_v, dt_s=dt, limits=limits)
+        # with the last goal, as the live stream and the simulation call it (a slewed joint
+        # locks back onto a moving trajectory instead of trailing it)
+        res = safe_command(target[t], previous_rad=prev, previous_velocity_rad_s=prev_v, dt_s=dt, limits=limits,
+                           previous_goal_rad=target[t - 1] if t else None)
         out[t] = res.command_rad
         for c in res.changes:
             kinds[t, idx[c.joint]] = code.get(c.kind, 1)
