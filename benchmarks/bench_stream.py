@@ -22,7 +22,9 @@ dance then stops as for a silent servo (by design; at 250 Hz the reads fill the 
 * bus time per tick (wall time inside bus calls) and CPU time per tick, for all loops,
   with and without the emulator's own CPU (it runs in the same thread), and the
   overhead ratios (ours / bare write loop, ours / SDK loop with reads);
-* the offset between the song (audio) clock and the motion clock.
+* the offset between the song (audio) clock and the motion clock the poses are sampled
+  at (|song - motion| p50/p99/max once the song plays), and the time from reading the
+  song position to the end of the goal write.
 
 Targets (issue #3): no missed deadline at 100 Hz, p99 jitter <= 1 ms, CPU per tick <= 1.2x
 the bare loop. Both loops wait the same way (clock.MonotonicClock.sleep_until) under the same scheduling
@@ -197,6 +199,12 @@ def _ours(profile, seconds, rate, realtime, clock, port, factory, ser):
         offset = w[idx[ok]] - pairs[ok, 0]
     else:
         offset = np.array([np.nan])
+    # the motion clock (what the poses are sampled at) against the song clock it follows,
+    # once the song plays (not in the pre-roll of the command lead)
+    song_s = np.array(ticks["song_s"], dtype=float)[dance_mask]
+    motion_s = np.array(ticks["motion_s"], dtype=float)[dance_mask]
+    playing = song_s > 0
+    mc_err = np.abs(song_s - motion_s)[playing]
     n_ticks_total = res.ticks
     return {
         "result": res,
@@ -208,6 +216,8 @@ def _ours(profile, seconds, rate, realtime, clock, port, factory, ser):
         "emu_cpu_ms_per_tick": (ser.emu_cpu_s - setup.get("emu", 0.0)) / max(1, n_ticks_total) * 1e3,
         "read_cpu_ms_per_tick": (read_cpu[0] - setup.get("read", 0.0)) / max(1, n_ticks_total) * 1e3,
         "audio_offset_ms": float(np.mean(offset)) * 1e3, "audio_offset_p99_ms": pct(offset, 99) * 1e3,
+        "motion_err_p50_ms": pct(mc_err, 50) * 1e3, "motion_err_p99_ms": pct(mc_err, 99) * 1e3,
+        "motion_err_max_ms": (float(mc_err.max()) if mc_err.size else float("nan")) * 1e3,
         "group": read_group_size(bus, rate),      # positions read per tick (all, or a round-robin group)
     }
 
@@ -462,8 +472,11 @@ def main() -> int:
         if a.emulator == "pty":
             print(f"{'emulator process CPU/tick':28}{o['emu_process_cpu_ms_per_tick']:12.3f}{'':>16}"
                   "  (its own process: not in the figures above)")
-        print(f"{'song -> goal written (ms)':28}{o['audio_offset_ms']:12.3f}   (p99 {o['audio_offset_p99_ms']:.3f}; "
-              "motion lags the song clock by this; silent song clock here: no sound device)")
+        print(f"{'song read -> goal written':28}{o['audio_offset_ms']:12.3f}   (ms, p99 {o['audio_offset_p99_ms']:.3f}; "
+              "silent song clock here: no sound device)")
+        print(f"{'|song - motion clock|':28}{o['motion_err_p50_ms']:12.3f}   (ms, p50; p99 {o['motion_err_p99_ms']:.3f}, "
+              f"max {o['motion_err_max_ms']:.3f}; poses are commanded "
+              f"{1000 * profile.bus.command_lead_s:.0f} ms ahead of the motion clock: the servos' lag)")
     return 0
 
 

@@ -722,8 +722,6 @@ class LiveRun:
         advancing for 0.5 s (a stalled or vanished sound device) is replaced by the run clock."""
         t_end = traj.t0_s + (traj.n_frames - 1) / traj.rate_hz
         lead = self.profile.bus.command_lead_s
-        if self.next_deadline is not None:
-            self.clock.sleep_until(self.next_deadline)    # start on a tick
         # the motion clock is on the song's time; it runs freely from t0 - lead until the song
         # (started when the clock reaches t0) moves, then locks on
         self.motion_clock = mc = MotionClock(self.dt, start_s=traj.t0_s - lead if lead > 0 else None)
@@ -749,7 +747,10 @@ class LiveRun:
         try:
             while True:
                 if not st["audio"] and st["motion"] + self.dt >= traj.t0_s - 1e-9:
-                    self.audio.start()                   # the next tick is the song's start
+                    # the next tick is the song's start: start it on that tick's deadline
+                    if self.next_deadline is not None:
+                        self.clock.sleep_until(self.next_deadline)
+                    self.audio.start()
                     st["audio"], st["moved"] = True, self.clock.now_s()
                 self.tick(None, goal_fn=goal, phase=PHASE_DANCE, check_clamp=True)
                 if st["motion"] >= t_end:              # the last pose is held to the song's end
