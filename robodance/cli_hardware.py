@@ -196,6 +196,9 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
              f"{result.torque}")
     else:
         _err(f"dance stopped: {result.message}; {result.torque}")
+    if result.servo_lag_s is not None:
+        _say(f"the servos trailed their commands by {1000 * result.servo_lag_s:.0f} ms (median over the moving "
+             f"joints); the profile commands {1000 * profile.bus.command_lead_s:.0f} ms ahead (command_lead_ms)")
     if getattr(args, "log", None):
         _say(f"run log: {args.log}")
     return result.exit_code

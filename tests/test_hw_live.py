@@ -558,6 +558,8 @@ def test_a_dance_at_its_limits_streams_unchanged_through_an_uneven_song_clock(tm
     # on the song within a period (a stalled tick reads the song before the stall)
     assert np.abs(motion - song)[50:].max() < 0.012 and d["summary"]["motion_clock"]["resyncs"] == 0
     assert d["summary"]["missed_deadlines"] >= 5                # one per stall
+    # the emulated servos move toward each goal at their speed: they trail by about a tick
+    assert 0.0 <= d["summary"]["servo_lag_s"] < 0.03
     # the same song readings, sampled raw, are changed by the clamp: the test can fail
     lim = JointLimits.from_profile(p)
     goals = np.array([sample_trajectory(traj, s) for s in song])

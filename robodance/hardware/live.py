@@ -43,6 +43,7 @@ from robodance.hardware.files import atomic_write_text
 from robodance.hardware.joint_map import JointMap
 from robodance.robot.profile import RobotProfile
 from robodance.hardware.motion_clock import MotionClock
+from robodance.hardware.servo_lag import servo_lag_s
 from robodance.robot.safety import JointLimits, safe_command
 from robodance.robot.safety import warm_up as safety_warm_up
 from robodance.types import JointTrajectory
@@ -355,6 +356,7 @@ class LiveResult:
     health_missed: int = 0                   # of those, replies that were late, lost or corrupt
     realtime: str = ""                       # the streaming loop's scheduling (SCHED_FIFO, or why not)
     motion_clock: dict = field(default_factory=dict)   # max |song - motion| (s), resyncs (song clock jumps)
+    servo_lag_s: float | None = None         # how far the servos trailed their commands (with a run log)
 
 
 class _Stop(Exception):
@@ -928,11 +930,20 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
             torque = ("unknown: the port is gone; X-series servos stop on their bus watchdog "
                       f"within {armed} ms" if armed else "unknown: the port is gone; the servos keep their last goal")
         jit = _jitter(run.tick_starts, run.dt)
+        lag = None
+        if runlog is not None and run.dance_ticks:
+            dance = np.asarray(runlog.rows_phase) == PHASE_DANCE
+            try:
+                lag, _ = servo_lag_s(np.asarray(runlog.rows_cmd)[dance], np.asarray(runlog.rows_present)[dance],
+                                     rate_hz=run.rate_hz)
+            except ValueError:
+                lag = None
         result = LiveResult(exit_code=code, reason=reason, message=message, ticks=run.tick_index,
                             dance_ticks=run.dance_ticks, missed_deadlines=run.missed, stop_t_s=run.stop_t,
                             detect_t_s=run.detect_t, torque=torque, t0_clock_s=run.t_run0,
                             warnings=tuple(warnings), period_jitter_s=jit, health_polls=run.status_sent,
-                            health_missed=run.status_missed, realtime=sched, motion_clock=run.motion_clock_stats())
+                            health_missed=run.status_missed, realtime=sched, motion_clock=run.motion_clock_stats(),
+                            servo_lag_s=lag)
         return result
     finally:
         try:
@@ -947,7 +958,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                                       "torque": result.torque, "period_jitter_s": result.period_jitter_s,
                                       "t0_clock_s": result.t0_clock_s, "health_polls": result.health_polls,
                                       "health_missed": result.health_missed, "realtime": result.realtime,
-                                      "motion_clock": result.motion_clock}
+                                      "motion_clock": result.motion_clock, "servo_lag_s": result.servo_lag_s,
+                                      "command_lead_s": profile.bus.command_lead_s}
                 else:
                     runlog.summary = {"exit_code": EXIT_HARDWARE, "reason": "setup_failed",
                                       "message": "the run ended before or while starting (see the error)"}
