@@ -206,6 +206,7 @@ def _write_outputs(out: Path, dance, rep) -> None:
         "beats_s": [round(float(b), 6) for b in dance.choreography.beats_s],
         "downbeats_s": [round(float(b), 6) for b in dance.choreography.downbeats_s],
         "seed": dance.seed,
+        "draw": dance.choreography.draw,        # with the seed and the song: the seeded choices made
         "segments": [asdict(s) for s in dance.choreography.segments],
     })
     p = dance.poses

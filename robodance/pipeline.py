@@ -149,9 +149,9 @@ def make_dance(
 
     from robodance.choreography import choreograph
     from robodance.motion.library import load_library
-    from robodance.report import MIN_ARM_RANGE_FRACTION
+    from robodance.report import MIN_ARM_RANGE_FRACTION, motion_range
     from robodance.robot.collision import avoid_self_collision, contact_frames
-    from robodance.robot.limits import enforce_limits, joint_groups_range
+    from robodance.robot.limits import enforce_limits
     from robodance.robot.retarget import retarget
 
     timings: dict[str, float] = {}
@@ -196,14 +196,14 @@ def make_dance(
     # choice of moves is seeded; a short song's few moves can miss it, so up to
     # MAX_REDRAWS other draws of the same (song, seed) are tried and the widest kept.
     chor, raw, traj, report = one_draw(0)
-    best = joint_groups_range(traj, profile).get("arms", 1.0)
+    best = motion_range(traj, profile).get("arms", 1.0)
     for draw in range(1, MAX_REDRAWS + 1):
         if best >= MIN_ARM_RANGE_FRACTION or chor.beats_s.size < 2:
             break
         log.info("the arms sweep %.2f of their range (< %.2f); drawing the choreography again (%d)",
                  best, MIN_ARM_RANGE_FRACTION, draw)
         cand = one_draw(draw)
-        arms = joint_groups_range(cand[2], profile).get("arms", 1.0)
+        arms = motion_range(cand[2], profile).get("arms", 1.0)
         if arms > best:
             (chor, raw, traj, report), best = cand, arms
     return Dance(

@@ -17,6 +17,7 @@ from robodance.hardware import calibration
 from robodance.hardware.audio_out import ClockPlayer
 from robodance.hardware.clock import VirtualClock
 from robodance.hardware.emulator import EmulatedBus, EmulatedSerial, Fault
+from robodance.hardware.live import EXIT_SAFETY
 from robodance.robot.profile import load_profile, parse_profile
 from robodance.types import JointTrajectory
 
@@ -343,6 +344,43 @@ def test_a_stalled_song_clock_falls_back_to_the_run_clock(tmp_path):
     assert np.all(np.diff(song) >= 0) and song[-1] >= 1.99
 
 
+def test_a_song_clock_that_never_starts_falls_back_without_a_jump(tmp_path):
+    """The dance's pre-roll (the command lead) runs on while the sound device never starts:
+    after 0.5 s the run clock takes over from where the motion is, not from the song's start."""
+    p = load_profile("op3")
+    assert p.bus.command_lead_s > 0
+    rig = Rig(p, tmp_path=tmp_path)
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    dance = SimpleNamespace(trajectory=wave(p, seconds=2.0), profile=p, audio_path=None)
+    assert play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
+                        player=_StallingPlayer(rig.clock, 0.0)) == 0
+    d = _assert_log_whole(rig)
+    assert [f["kind"] for f in d["faults"]] == ["audio_stalled"]
+    motion = np.array([m for m, ph in zip(d["ticks"]["motion_s"], d["ticks"]["phase"]) if ph == 1], dtype=float)
+    assert np.all(np.diff(motion) >= 0) and np.diff(motion).max() <= 0.0101 and motion[-1] >= 1.99
+
+
+def test_a_long_host_stall_is_slewed_not_sent_in_one_write(tmp_path):
+    """After a 60 ms stall (6 periods) the servos have stopped at their last goal: one write may
+    carry at most two periods' worth of motion; the rest is slewed, and where the slew would
+    leave the dance too far behind the run ends in the safe stop (clamp_bound), by design."""
+    p = load_profile("sts_kit")
+    traj = wave(p, seconds=4.0, amp_rad=0.2, freq_hz=1.0)        # up to 1.26 rad/s: a stall jumps 4 deg
+    rig = Rig(p, tmp_path=tmp_path)
+    player = _JitteryPlayer(rig.clock, stall_every=90)
+    player.stall_s = 0.06
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
+    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock, player=player)
+    d = _assert_log_whole(rig)
+    assert (code, d["summary"]["reason"]) in ((0, "completed"), (EXIT_SAFETY, "clamp_bound"))
+    ph = np.array(d["ticks"]["phase"])
+    cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
+    vmax = np.array([j.max_velocity_rad_s for j in p.joints])
+    assert d["summary"]["missed_deadlines"] >= 5
+    assert np.all(np.abs(np.diff(cmd, axis=0)) <= 2 * vmax / RATE + 1e-5)
+
+
 def test_an_unexpected_error_still_ends_in_the_safe_stop(tmp_path, capsys):
     p = load_profile("op3")
     rig = Rig(p, tmp_path=tmp_path)
@@ -515,6 +553,7 @@ class _JitteryPlayer(ClockPlayer):
     def __init__(self, clock, seed=0, stall_every=70):
         super().__init__(clock)
         self.rng, self.last, self.calls, self.stall_every = np.random.default_rng(seed), 0.0, 0, stall_every
+        self.stall_s = 0.025
 
     def position_s(self):
         p = super().position_s()
@@ -523,7 +562,7 @@ class _JitteryPlayer(ClockPlayer):
         self.last = max(self.last, p)
         self.calls += 1
         if self.calls % self.stall_every == 0:
-            self.clock.advance(0.025)                 # the host stalls before this tick's write
+            self.clock.advance(self.stall_s)          # the host stalls before this tick's write
         return self.last
 
 

@@ -78,3 +78,13 @@ def test_a_pre_roll_runs_freely_until_the_song_moves_then_locks_on():
     assert np.allclose(t[:9], -0.05 + np.arange(9) * DT)                     # one period per tick
     assert np.all(np.abs(np.diff(t) - DT) <= 0.01 * DT + 1e-12)             # no step at the lock
     assert np.abs(t - song)[400:].max() < 1e-3 and mc.resyncs == 0
+
+
+def test_a_sound_device_slower_than_the_pre_roll_is_waited_for_never_stepped_back_from():
+    """The device's output latency (80 ms) outlasts the pre-roll (60 ms): the clock runs on,
+    then holds until the song catches up, and goes on with it."""
+    mc = MotionClock(DT, start_s=-0.06)
+    song = np.concatenate([np.zeros(14), np.arange(1, 300) * DT])
+    t = np.array([mc.step(float(s)) for s in song])
+    assert np.all(np.diff(t) >= 0)
+    assert np.abs(t - song)[40:].max() < 1e-9

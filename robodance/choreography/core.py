@@ -140,6 +140,7 @@ class Choreography:
     segments: contiguous, covering [0, poses' end). beats_s: (B,) float64 the beat grid
     danced to (the song's beats, or the fallback grid); downbeats_s: (D,) float64 bar
     starts. beat_source: "analysis" | "tempo" | "none". notes: warnings for the user.
+    draw: which draw of the seeded choices this is (0; more when the pipeline drew again).
     """
 
     poses: PoseSequence
@@ -150,6 +151,7 @@ class Choreography:
     seed: int
     options: ChoreographyOptions
     notes: tuple[str, ...] = ()
+    draw: int = 0
 
 
 def _validate_library(library: Sequence[Move]) -> list[Move]:
@@ -200,8 +202,9 @@ def _nearest_beat(beats: np.ndarray, t: float) -> int:
 
 def song_fingerprint(analysis: MusicAnalysis) -> int:
     """A 64-bit number that identifies the song to the choreography's random choices: a hash
-    of its duration and beat times (to the millisecond), so it needs no audio and does not
-    change with the float rounding of one analysis to the next."""
+    of its duration and beat times rounded to the millisecond, so it needs no audio and the
+    same analysis gives the same number (a beat that moved across a half millisecond would
+    change it)."""
     ms = np.round(np.concatenate([[float(analysis.duration_s)], np.asarray(analysis.beats_s, np.float64)]) * 1000.0)
     digest = hashlib.blake2b(ms.astype("<i8").tobytes(), digest_size=8).digest()
     return int.from_bytes(digest, "little")
@@ -318,7 +321,7 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
              dur, len(segs), n_moves, beats.size, grid.source, int(seed))
     return Choreography(poses=PoseSequence(positions_m=positions, fps=float(fps)), segments=tuple(segs),
                         beats_s=beats.copy(), downbeats_s=grid.downbeats_s.copy(), beat_source=grid.source,
-                        seed=int(seed), options=opts, notes=tuple(notes))
+                        seed=int(seed), options=opts, notes=tuple(notes), draw=int(draw))
 
 
 def _realise(p: Plan, moves: list[Move], beats: np.ndarray, sway_piece) -> tuple[Piece, SegmentChoice]:

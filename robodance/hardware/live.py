@@ -62,6 +62,8 @@ PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
 # does not follow (jammed, overloaded, browned out, or its bus watchdog tripped).
 TRACKING_ERROR_RAD = math.radians(20.0)
 TRACKING_TICKS = 3
+# The clamp's step after missed deadlines covers at most this many periods (see LiveRun.tick).
+MAX_STEP_PERIODS = 2
 # Slack around a status read on the wire (the USB adapter's frame scheduling, servo jitter).
 STATUS_MARGIN_S = 0.0005
 
@@ -633,15 +635,15 @@ class LiveRun:
         bus_s = time.perf_counter() - b0
         if goal_fn is not None:
             song_s, motion_s, goal_rad = goal_fn()
-        # after missed deadlines the servos have had several periods since the last command:
-        # the clamp's limits apply over that time (and the velocity change over the time
-        # between the middles of the two steps), so a dance that skipped ahead with the song
-        # stays within them instead of being slewed (and falling behind)
-        step_s = self.dt * self.tick_periods
+        # after a missed deadline the servos have had two periods since the last command: the
+        # clamp's limits apply over that time (and the velocity change over the time between
+        # the middles of the two steps), so a dance that skipped ahead with the song stays
+        # within them instead of being slewed (and falling behind). Not over longer gaps: a
+        # servo that reached its last goal has stopped, and one write must not carry a
+        # stall's worth of motion (MAX_STEP_PERIODS), so those are slewed as usual.
+        step_s = self.dt * min(self.tick_periods, MAX_STEP_PERIODS)
         sc = safe_command(goal_rad, previous_rad=self.prev, previous_velocity_rad_s=self.prev_v, dt_s=step_s,
                           limits=self.limits, previous_goal_rad=self.prev_goal, previous_dt_s=self.prev_step_s)
-        self.prev_step_s = step_s
-        self.prev_goal = goal_rad
         if check_clamp and (sc.rejected or sc.max_change_rad > self.profile.bus.max_clamp_change_rad):
             self.detect_t = self.now()
             worst = max(sc.changes, key=lambda c: abs(c.command_rad - c.goal_rad) if math.isfinite(c.goal_rad) else 1e9)
@@ -650,6 +652,7 @@ class LiveRun:
                         f"clamp ({worst.kind}) allows {math.degrees(worst.command_rad):.1f} deg: a change above "
                         f"{math.degrees(self.profile.bus.max_clamp_change_rad):.1f} deg; the trajectory is not within "
                         "the robot's limits (run 'robodance check' on the song)", EXIT_SAFETY)
+        self.prev_step_s, self.prev_goal = step_s, goal_rad          # of the command sent
         b1 = time.perf_counter()
         t_write = self.clock.now_s()
         self.bus.write_goals_rad(self.jmap.joint_to_servo_rad(sc.command_rad))
@@ -727,7 +730,8 @@ class LiveRun:
         # the motion clock is on the song's time; it runs freely from t0 - lead until the song
         # (started when the clock reaches t0) moves, then locks on
         self.motion_clock = mc = MotionClock(self.dt, start_s=traj.t0_s - lead if lead > 0 else None)
-        st = {"last": -1.0, "moved": self.clock.now_s(), "fallback": None, "motion": traj.t0_s - lead,
+        # "motion" + dt is the next tick's motion time (the first tick's is t0 - lead)
+        st = {"last": -1.0, "moved": self.clock.now_s(), "fallback": None, "motion": traj.t0_s - lead - self.dt,
               "audio": False}
 
         def goal():
@@ -738,7 +742,9 @@ class LiveRun:
                 if song > st["last"]:
                     st["last"], st["moved"] = song, now
                 elif now - st["moved"] > 0.5 and song < t_end:
-                    st["fallback"] = (now, song)            # (clock time, song time) of the switch
+                    # (clock time, song time) of the switch; a song that never started goes on from
+                    # where the motion is (the pre-roll ran on meanwhile), not from its start
+                    st["fallback"] = (now, max(song, st["motion"]))
                     self._fault("audio_stalled", "the song clock stopped advancing; the dance goes on "
                                 "clocked by the system clock")
             if st["fallback"] is not None:
@@ -931,7 +937,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                       f"within {armed} ms" if armed else "unknown: the port is gone; the servos keep their last goal")
         jit = _jitter(run.tick_starts, run.dt)
         lag = None
-        if runlog is not None and run.dance_ticks:
+        # (only when every servo is read every tick: a round-robin read leaves stale positions)
+        if runlog is not None and run.dance_ticks and run.group >= run.n:
             dance = np.asarray(runlog.rows_phase) == PHASE_DANCE
             try:
                 lag, _ = servo_lag_s(np.asarray(runlog.rows_cmd)[dance], np.asarray(runlog.rows_present)[dance],

@@ -15,8 +15,8 @@ that fraction, which the planning headroom covers (``robodance.robot.limits``
 The song clock's failures are not slewed away over seconds. A song ahead by more than
 ``resync_s`` on ``resync_ticks`` ticks in a row (a skip; one late reading alone does not
 count) is jumped to. A song that falls behind by more than ``resync_s`` has stopped (a
-stalled sound device): the clock holds just ahead of it until the song catches up, then
-goes on with it. The safety clamp takes each jump (and stops the dance if it is too big).
+stalled sound device): the clock holds where it is until the song catches up, then goes
+on with it; it never steps back. The safety clamp takes each jump (and stops the dance if it is too big).
 
 The same idea as the "media clock recovery" of audio/video players (e.g. GStreamer's
 clock slaving: skew estimation plus a bounded rate correction); written here for one
@@ -99,11 +99,13 @@ class MotionClock:
             self.t, self._err, self._held = song_s, 0.0, None     # then go on with it
             self.resyncs += 1
             return self.t
+        t_prev = self.t
         self.t += n * self.period_s * self.rate
         err = song_s - self.t
         if err < -self.resync_s:
-            # the song fell behind (it stopped, or stepped back): hold just ahead of it until it moves
-            self.t, self._held = song_s + self.resync_s, True
+            # the song fell behind (it stopped, or a sound device's output latency outlasted the
+            # pre-roll): hold where the clock is, never stepping back, until the song catches up
+            self.t, self._held = t_prev, True
             return self.t
         self._far = self._far + 1 if err > self.resync_s else 0
         if self._far >= self.resync_ticks:

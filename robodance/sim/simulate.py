@@ -551,7 +551,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     for k, chs in change_ticks:
         if k < n_dance0:
             continue
-        ts = t0 + (k - n_pre) * dt
+        ts = t0 + (k - n_dance0) * dt            # the trajectory time of the pose commanded
         for ch in chs:
             key = (ch.joint, _KIND.get(ch.kind, ch.kind))
             amount = abs(ch.goal_rad - ch.command_rad) if math.isfinite(ch.goal_rad) else math.inf
