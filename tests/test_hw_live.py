@@ -128,6 +128,27 @@ def _assert_log_whole(rig):
     return d
 
 
+def _play_with_player(rig, traj, player):
+    """play_on_port on ``rig`` with a custom song clock; (exit code, run log)."""
+    p = rig.profile
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
+    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock, player=player)
+    return code, _assert_log_whole(rig)
+
+
+def _dance_columns(d, traj, profile):
+    """Dance ticks of a run log: (song_s, motion_s, commanded, the plan at motion + lead)."""
+    from robodance.hardware.live import sample_trajectory
+
+    ph = np.array(d["ticks"]["phase"])
+    song = np.array(d["ticks"]["song_s"], dtype=float)[ph == 1]
+    motion = np.array(d["ticks"]["motion_s"], dtype=float)[ph == 1]
+    cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
+    want = np.array([sample_trajectory(traj, m + profile.bus.command_lead_s) for m in motion])   # poses lead the song
+    return song, motion, cmd, want
+
+
 FAULTS = [
     ("silent:id=5,after_writes=200", 3, "servo_silent", "servo 5 (r_el) stopped answering"),
     ("drop:id=3,after_writes=200,count=2", 3, "servo_silent", "servo 3 (r_sho_roll) stopped answering"),
@@ -350,13 +371,11 @@ def test_a_song_clock_that_never_starts_falls_back_without_a_jump(tmp_path):
     p = load_profile("op3")
     assert p.bus.command_lead_s > 0
     rig = Rig(p, tmp_path=tmp_path)
-    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
-    dance = SimpleNamespace(trajectory=wave(p, seconds=2.0), profile=p, audio_path=None)
-    assert play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
-                        player=_StallingPlayer(rig.clock, 0.0)) == 0
-    d = _assert_log_whole(rig)
+    traj = wave(p, seconds=2.0)
+    code, d = _play_with_player(rig, traj, _StallingPlayer(rig.clock, 0.0))
+    assert code == 0
     assert [f["kind"] for f in d["faults"]] == ["audio_stalled"]
-    motion = np.array([m for m, ph in zip(d["ticks"]["motion_s"], d["ticks"]["phase"]) if ph == 1], dtype=float)
+    _, motion, _, _ = _dance_columns(d, traj, p)
     assert np.all(np.diff(motion) >= 0) and np.diff(motion).max() <= 0.0101 and motion[-1] >= 1.99
 
 
@@ -369,13 +388,9 @@ def test_a_long_host_stall_is_slewed_not_sent_in_one_write(tmp_path):
     rig = Rig(p, tmp_path=tmp_path)
     player = _JitteryPlayer(rig.clock, stall_every=90)
     player.stall_s = 0.06
-    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
-    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
-    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock, player=player)
-    d = _assert_log_whole(rig)
+    code, d = _play_with_player(rig, traj, player)
     assert (code, d["summary"]["reason"]) in ((0, "completed"), (EXIT_SAFETY, "clamp_bound"))
-    ph = np.array(d["ticks"]["phase"])
-    cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
+    _, _, cmd, _ = _dance_columns(d, traj, p)
     vmax = np.array([j.max_velocity_rad_s for j in p.joints])
     assert d["summary"]["missed_deadlines"] >= 5
     assert np.all(np.abs(np.diff(cmd, axis=0)) <= 2 * vmax / RATE + 1e-5)
@@ -521,22 +536,13 @@ def test_after_a_song_clock_jump_the_commands_lock_back_onto_the_dance(tmp_path)
     """The ramp ends at rest but the dance starts moving, and at 1.5 s the song jumps 40 ms:
     both times the clamp slews, then (following the goal's motion: previous_goal_rad) it
     catches the dance, and the last second goes out exactly as the trajectory says."""
-    from robodance.hardware.live import sample_trajectory
 
     p = load_profile("op3")
     rig = Rig(p, tmp_path=tmp_path)
     traj = wave(p, seconds=4.0, amp_rad=0.25, freq_hz=0.8)
-    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
-    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
-    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
-                        player=_SongJump(rig.clock, 1.5, 0.04))
+    code, d = _play_with_player(rig, traj, _SongJump(rig.clock, 1.5, 0.04))
     assert code == 0
-    d = _assert_log_whole(rig)
-    ph = np.array(d["ticks"]["phase"])
-    song = np.array(d["ticks"]["song_s"], dtype=float)[ph == 1]
-    motion = np.array(d["ticks"]["motion_s"], dtype=float)[ph == 1]
-    cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
-    want = np.array([sample_trajectory(traj, s + p.bus.command_lead_s) for s in motion])   # poses lead the song
+    song, motion, cmd, want = _dance_columns(d, traj, p)
     dev = np.abs(cmd - want).max(axis=1)
     jump = int(np.argmax(song >= 1.5))
     assert np.abs(motion - song)[jump + 3:].max() < 1e-6     # the motion clock followed the jump
@@ -580,16 +586,9 @@ def test_a_dance_at_its_limits_streams_unchanged_through_an_uneven_song_clock(tm
     traj, rep = enforce_limits(wave(p, seconds=4.0, amp_rad=0.6, freq_hz=2.0), p, beats_s=beats, rate_hz=RATE)
     assert any(c.kind == "shrink" for c in rep.changes)       # the dance was cut down to the limits
     rig = Rig(p, tmp_path=tmp_path)
-    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
-    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
-    assert play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
-                        player=_JitteryPlayer(rig.clock)) == 0
-    d = _assert_log_whole(rig)
-    ph = np.array(d["ticks"]["phase"])
-    song = np.array(d["ticks"]["song_s"], dtype=float)[ph == 1]
-    motion = np.array(d["ticks"]["motion_s"], dtype=float)[ph == 1]
-    cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)[ph == 1]
-    want = np.array([sample_trajectory(traj, s + p.bus.command_lead_s) for s in motion])   # poses lead the song
+    code, d = _play_with_player(rig, traj, _JitteryPlayer(rig.clock))
+    assert code == 0
+    song, motion, cmd, want = _dance_columns(d, traj, p)
     assert np.abs(cmd - want).max() < 2e-6                    # every command as planned (log rounding)
     # the poses lead the song: the robot starts dancing (from its first pose) before the music
     assert p.bus.command_lead_s > 0 and motion[0] == pytest.approx(traj.t0_s - p.bus.command_lead_s, abs=1e-6)
