@@ -242,3 +242,12 @@ def test_cli_eval_sensitivity_controls_on_saved_dances(tmp_path, capsys):
     # the robot controls leave the human side alone
     assert js["rows"]["robot_delay"]["human"]["bas_bailando"] == js["rows"]["pipeline"]["human"]["bas_bailando"]
     assert "separation" in js and "foot_slide" in js["separation"]
+
+
+def test_a_spread_at_float_noise_level_counts_as_zero():
+    """A metric that never varies (foot skating 0 on every seed) has a spread of float noise;
+    a control that moves it is separated with ratio inf, not a ratio of 1e16."""
+    sep = E.separation({"foot_skating": 0.0, "fid_k": 100.0}, {"foot_skating": 0.9, "fid_k": 100.0},
+                       {"foot_skating": 3e-17, "fid_k": 1e-15}, {"foot_skating": 0.0, "fid_k": 0.0})
+    assert sep["foot_skating"]["ratio"] == math.inf and sep["foot_skating"]["separated"] is True
+    assert sep["fid_k"]["ratio"] == 0.0 and sep["fid_k"]["separated"] is False

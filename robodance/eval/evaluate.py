@@ -356,8 +356,9 @@ def separation(pipeline: dict[str, float], control: dict[str, float], spread_pip
 
     For each metric: delta = control - pipeline (full-set values), spread = the larger of
     the two rows' seed-to-seed spreads (:func:`set_spread`), ratio = |delta| / spread and
-    separated = |delta| > factor * spread. A zero spread with a nonzero delta counts as
-    separated (ratio inf); NaN values give separated None (not decidable).
+    separated = |delta| > factor * spread. A zero spread (or one at float-noise level) with
+    a nonzero delta counts as separated (ratio inf); NaN values give separated None (not
+    decidable).
     """
     out = {}
     for k in SPREAD_KEYS:
@@ -371,6 +372,8 @@ def separation(pipeline: dict[str, float], control: dict[str, float], spread_pip
                           "spread": s, "ratio": float("nan"), "separated": None}
             continue
         d = b - a
+        if s <= 1e-12 * max(1.0, abs(a), abs(b)):
+            s = 0.0                    # float noise of a metric that does not vary (e.g. skating 0)
         ratio = abs(d) / s if s > 0 else (float("inf") if d != 0 else 0.0)
         out[k] = {"delta": d, "spread": s, "ratio": ratio, "separated": bool(abs(d) > factor * s)}
     return out
