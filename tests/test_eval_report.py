@@ -251,3 +251,5 @@ def test_a_spread_at_float_noise_level_counts_as_zero():
                        {"foot_skating": 3e-17, "fid_k": 1e-15}, {"foot_skating": 0.0, "fid_k": 0.0})
     assert sep["foot_skating"]["ratio"] == math.inf and sep["foot_skating"]["separated"] is True
     assert sep["fid_k"]["ratio"] == 0.0 and sep["fid_k"]["separated"] is False
+    noisy = E.separation({"fid_k": 100.0}, {"fid_k": 100.0 + 1.4e-14}, {"fid_k": 1e-15}, {"fid_k": 0.0})
+    assert noisy["fid_k"]["separated"] is False and noisy["fid_k"]["delta"] == 0.0

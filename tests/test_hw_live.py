@@ -376,24 +376,57 @@ def test_a_song_clock_that_never_starts_falls_back_without_a_jump(tmp_path):
     assert code == 0
     assert [f["kind"] for f in d["faults"]] == ["audio_stalled"]
     _, motion, _, _ = _dance_columns(d, traj, p)
-    assert np.all(np.diff(motion) >= 0) and np.diff(motion).max() <= 0.0101 and motion[-1] >= 1.99
+    steps = np.diff(motion)
+    assert steps.min() > 0.0098 and steps.max() <= 0.0101 and motion[-1] >= 1.99    # never frozen, no jump
+
+
+def _limited_wave(p):
+    """A dance cut down to (the headroom below) the joint limits, as the pipeline plans them."""
+    from robodance.robot.limits import enforce_limits
+
+    traj, rep = enforce_limits(wave(p, seconds=4.0, amp_rad=0.6, freq_hz=2.0), p, beats_s=np.arange(0.5, 4.0, 0.5),
+                               rate_hz=RATE)
+    assert any(c.kind == "shrink" for c in rep.changes)
+    return traj
+
+
+def test_short_host_stalls_do_not_stop_a_dance_at_its_limits(tmp_path):
+    """40 ms stalls (4 periods, ordinary without real-time priority) in a dance at its limits:
+    the clamp's step covers the real time since the last command, so every command is the plan's."""
+    from robodance.hardware.live import MAX_STEP_PERIODS
+
+    p = load_profile("sts_kit")
+    traj = _limited_wave(p)
+    rig = Rig(p, tmp_path=tmp_path)
+    player = _JitteryPlayer(rig.clock, stall_every=60)
+    player.stall_s = 0.04
+    assert 0.04 * RATE < MAX_STEP_PERIODS
+    code, d = _play_with_player(rig, traj, player)
+    assert code == 0 and d["summary"]["missed_deadlines"] >= 5
+    _, _, cmd, want = _dance_columns(d, traj, p)
+    assert np.abs(cmd - want).max() < 2e-6
 
 
 def test_a_long_host_stall_is_slewed_not_sent_in_one_write(tmp_path):
-    """After a 60 ms stall (6 periods) the servos have stopped at their last goal: one write may
-    carry at most two periods' worth of motion; the rest is slewed, and where the slew would
-    leave the dance too far behind the run ends in the safe stop (clamp_bound), by design."""
+    """After a 100 ms stall (10 periods) the servos have stopped at their last goal: one write
+    carries at most MAX_STEP_PERIODS periods of motion; the rest is slewed, and where the slew
+    leaves the dance too far behind the run ends in the safe stop (clamp_bound), by design."""
+    from robodance.hardware.live import MAX_STEP_PERIODS
+
     p = load_profile("sts_kit")
-    traj = wave(p, seconds=4.0, amp_rad=0.2, freq_hz=1.0)        # up to 1.26 rad/s: a stall jumps 4 deg
+    traj = _limited_wave(p)
     rig = Rig(p, tmp_path=tmp_path)
     player = _JitteryPlayer(rig.clock, stall_every=90)
-    player.stall_s = 0.06
+    player.stall_s = 0.10
     code, d = _play_with_player(rig, traj, player)
     assert (code, d["summary"]["reason"]) in ((0, "completed"), (EXIT_SAFETY, "clamp_bound"))
     _, _, cmd, _ = _dance_columns(d, traj, p)
     vmax = np.array([j.max_velocity_rad_s for j in p.joints])
-    assert d["summary"]["missed_deadlines"] >= 5
-    assert np.all(np.abs(np.diff(cmd, axis=0)) <= 2 * vmax / RATE + 1e-5)
+    assert d["summary"]["missed_deadlines"] >= 9
+    step = np.abs(np.diff(cmd, axis=0))
+    v_plan = np.abs(np.diff(traj.positions_rad, axis=0)).max(axis=0) * RATE
+    # a write carries at most MAX_STEP_PERIODS periods of the dance's motion, or a slew's step
+    assert np.all(step <= np.maximum(MAX_STEP_PERIODS * v_plan, vmax) / RATE * 1.02 + 1e-5)
 
 
 def test_an_unexpected_error_still_ends_in_the_safe_stop(tmp_path, capsys):

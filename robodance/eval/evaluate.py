@@ -372,8 +372,11 @@ def separation(pipeline: dict[str, float], control: dict[str, float], spread_pip
                           "spread": s, "ratio": float("nan"), "separated": None}
             continue
         d = b - a
-        if s <= 1e-12 * max(1.0, abs(a), abs(b)):
+        noise = 1e-12 * max(1.0, abs(a), abs(b))
+        if s <= noise:
             s = 0.0                    # float noise of a metric that does not vary (e.g. skating 0)
+        if abs(d) <= noise:
+            d = 0.0
         ratio = abs(d) / s if s > 0 else (float("inf") if d != 0 else 0.0)
         out[k] = {"delta": d, "spread": s, "ratio": ratio, "separated": bool(abs(d) > factor * s)}
     return out

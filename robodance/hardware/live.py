@@ -62,8 +62,9 @@ PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
 # does not follow (jammed, overloaded, browned out, or its bus watchdog tripped).
 TRACKING_ERROR_RAD = math.radians(20.0)
 TRACKING_TICKS = 3
-# The clamp's step after missed deadlines covers at most this many periods (see LiveRun.tick).
-MAX_STEP_PERIODS = 2
+# The clamp's step after missed deadlines covers at most this many periods (see LiveRun.tick):
+# a 50 ms host stall (ordinary without real-time priority) is absorbed; a longer one is slewed.
+MAX_STEP_PERIODS = 5
 # Slack around a status read on the wire (the USB adapter's frame scheduling, servo jitter).
 STATUS_MARGIN_S = 0.0005
 
@@ -635,12 +636,14 @@ class LiveRun:
         bus_s = time.perf_counter() - b0
         if goal_fn is not None:
             song_s, motion_s, goal_rad = goal_fn()
-        # after a missed deadline the servos have had two periods since the last command: the
-        # clamp's limits apply over that time (and the velocity change over the time between
-        # the middles of the two steps), so a dance that skipped ahead with the song stays
-        # within them instead of being slewed (and falling behind). Not over longer gaps: a
-        # servo that reached its last goal has stopped, and one write must not carry a
-        # stall's worth of motion (MAX_STEP_PERIODS), so those are slewed as usual.
+        # after missed deadlines the servos have had several periods since the last command:
+        # the clamp's limits apply over that time (and the velocity change over the time
+        # between the middles of the two steps), so a dance that skipped ahead with the song
+        # stays within them instead of being slewed (at its limits it could not catch up, and
+        # a 30 ms stall stopped it). A servo that reached its last goal has stopped, so it
+        # makes that step at up to its own speed cap (1.5 x the limit, configure_for_streaming)
+        # for a few ticks. Over at most MAX_STEP_PERIODS: one write never carries a long
+        # stall's motion; those are slewed as usual.
         step_s = self.dt * min(self.tick_periods, MAX_STEP_PERIODS)
         sc = safe_command(goal_rad, previous_rad=self.prev, previous_velocity_rad_s=self.prev_v, dt_s=step_s,
                           limits=self.limits, previous_goal_rad=self.prev_goal, previous_dt_s=self.prev_step_s)
@@ -744,7 +747,7 @@ class LiveRun:
                 elif now - st["moved"] > 0.5 and song < t_end:
                     # (clock time, song time) of the switch; a song that never started goes on from
                     # where the motion is (the pre-roll ran on meanwhile), not from its start
-                    st["fallback"] = (now, max(song, st["motion"]))
+                    st["fallback"] = (now, max(song, st["motion"] + self.dt))
                     self._fault("audio_stalled", "the song clock stopped advancing; the dance goes on "
                                 "clocked by the system clock")
             if st["fallback"] is not None:
@@ -770,6 +773,7 @@ class LiveRun:
         """Bring every joint to rest within its acceleration limit (commands through the clamp)."""
         v = self.prev_v
         a = self.limits.max_acceleration_rad_s2
+        self.prev_goal = None                 # the stop pose is a still goal, not the dance's motion
         stop_at = np.clip(self.prev + v * np.abs(v) / (2 * a), self.limits.min_rad, self.limits.max_rad)
         for _ in range(int(2 * self.rate_hz)):
             self.tick(stop_at, phase=PHASE_STOP, read=False)

@@ -63,7 +63,7 @@ class MotionClock:
         self._held: bool | None = None      # the clock holds for a stopped song
         self._err = 0.0                      # low-passed (song - motion), s
         self.resyncs = 0
-        self.max_abs_error_s = 0.0           # largest |song - motion| seen after the song started
+        self.max_abs_error_s = 0.0           # largest |song - motion| after the song started (holds too; not jumps)
 
     @property
     def rate(self) -> float:
@@ -95,6 +95,7 @@ class MotionClock:
             self._moving = True
         if self._held is not None:
             if song_s <= self.t:
+                self.max_abs_error_s = max(self.max_abs_error_s, self.t - song_s)
                 return self.t                    # the song stopped: hold until it catches up
             self.t, self._err, self._held = song_s, 0.0, None     # then go on with it
             self.resyncs += 1
@@ -106,6 +107,7 @@ class MotionClock:
             # the song fell behind (it stopped, or a sound device's output latency outlasted the
             # pre-roll): hold where the clock is, never stepping back, until the song catches up
             self.t, self._held = t_prev, True
+            self.max_abs_error_s = max(self.max_abs_error_s, self.t - song_s)
             return self.t
         self._far = self._far + 1 if err > self.resync_s else 0
         if self._far >= self.resync_ticks:
