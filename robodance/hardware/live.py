@@ -41,9 +41,9 @@ from robodance.hardware import tables
 from robodance.hardware.bus import (PortLostError, SdkBus, ServoFaultError, ServoInfo, ServoSilentError)
 from robodance.hardware.files import atomic_write_text
 from robodance.hardware.joint_map import JointMap
-from robodance.robot.profile import RobotProfile
 from robodance.hardware.motion_clock import MotionClock
 from robodance.hardware.servo_lag import servo_lag_s
+from robodance.robot.profile import RobotProfile
 from robodance.robot.safety import JointLimits, safe_command
 from robodance.robot.safety import warm_up as safety_warm_up
 from robodance.types import JointTrajectory
@@ -453,12 +453,6 @@ class LiveRun:
         self.tick_starts: list[float] = []
 
     # -- helpers
-    def motion_clock_stats(self) -> dict:
-        mc = self.motion_clock
-        if mc is None:
-            return {}
-        return {"max_error_s": mc.max_abs_error_s, "resyncs": mc.resyncs}
-
     def now(self) -> float:
         return self.clock.now_s() - self.t_run0
 
@@ -944,16 +938,13 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
         # (only when every servo is read every tick: a round-robin read leaves stale positions)
         if runlog is not None and run.dance_ticks and run.group >= run.n:
             dance = np.asarray(runlog.rows_phase) == PHASE_DANCE
-            try:
-                lag, _ = servo_lag_s(np.asarray(runlog.rows_cmd)[dance], np.asarray(runlog.rows_present)[dance],
-                                     rate_hz=run.rate_hz)
-            except ValueError:
-                lag = None
+            lag, _ = servo_lag_s(np.asarray(runlog.rows_cmd)[dance], np.asarray(runlog.rows_present)[dance],
+                                 rate_hz=run.rate_hz)
         result = LiveResult(exit_code=code, reason=reason, message=message, ticks=run.tick_index,
                             dance_ticks=run.dance_ticks, missed_deadlines=run.missed, stop_t_s=run.stop_t,
                             detect_t_s=run.detect_t, torque=torque, t0_clock_s=run.t_run0,
                             warnings=tuple(warnings), period_jitter_s=jit, health_polls=run.status_sent,
-                            health_missed=run.status_missed, realtime=sched, motion_clock=run.motion_clock_stats(),
+                            health_missed=run.status_missed, realtime=sched, motion_clock=run.motion_clock.stats() if run.motion_clock else {},
                             servo_lag_s=lag)
         return result
     finally:
@@ -969,8 +960,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                                       "torque": result.torque, "period_jitter_s": result.period_jitter_s,
                                       "t0_clock_s": result.t0_clock_s, "health_polls": result.health_polls,
                                       "health_missed": result.health_missed, "realtime": result.realtime,
-                                      "motion_clock": result.motion_clock, "servo_lag_s": result.servo_lag_s,
-                                      "command_lead_s": profile.bus.command_lead_s}
+                                      "motion_clock": result.motion_clock, "servo_lag_s": result.servo_lag_s}
                 else:
                     runlog.summary = {"exit_code": EXIT_HARDWARE, "reason": "setup_failed",
                                       "message": "the run ended before or while starting (see the error)"}

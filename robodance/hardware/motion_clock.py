@@ -60,10 +60,14 @@ class MotionClock:
         self._start = start_s
         self._song0: float | None = None
         self._moving = False
-        self._held: bool | None = None      # the clock holds for a stopped song
+        self._held = False                   # the clock holds for a stopped song
         self._err = 0.0                      # low-passed (song - motion), s
         self.resyncs = 0
         self.max_abs_error_s = 0.0           # largest |song - motion| after the song started (holds too; not jumps)
+
+    def stats(self) -> dict:
+        """For the run log: the largest |song - motion| (s) and the number of jumps onto the song."""
+        return {"max_error_s": self.max_abs_error_s, "resyncs": self.resyncs}
 
     @property
     def rate(self) -> float:
@@ -93,11 +97,11 @@ class MotionClock:
                 self.t += n * self.period_s
                 return self.t
             self._moving = True
-        if self._held is not None:
+        if self._held:
             if song_s <= self.t:
                 self.max_abs_error_s = max(self.max_abs_error_s, self.t - song_s)
                 return self.t                    # the song stopped: hold until it catches up
-            self.t, self._err, self._held = song_s, 0.0, None     # then go on with it
+            self.t, self._err, self._held = song_s, 0.0, False    # then go on with it
             self.resyncs += 1
             return self.t
         t_prev = self.t

@@ -207,8 +207,7 @@ def safe_command(
 
 
 def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: float,
-               limits: JointLimits, previous_goal_rad: np.ndarray | None = None,
-               accel_dt_s: float | None = None) -> SafeCommand:
+               limits: JointLimits, previous_goal_rad: np.ndarray | None, accel_dt_s: float) -> SafeCommand:
     """safe_command for goals the fast path does not pass (see its docstring)."""
     changes: list[CommandChange] = []
     bad = ~np.isfinite(goal)
@@ -222,7 +221,7 @@ def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: flo
     # 2. pass: a goal reachable this tick within the speed and acceleration limits is
     #    sent as it is (a feasible streamed trajectory goes through untouched).
     vmax, amax = limits.max_velocity_rad_s, limits.max_acceleration_rad_s2
-    dv_max = amax * (dt_s if accel_dt_s is None else accel_dt_s)     # velocity change allowed this tick
+    dv_max = amax * accel_dt_s                   # velocity change allowed this tick
     dist = clipped - prev
     v_want = dist / dt_s
     tol = 1e-9
