@@ -17,6 +17,10 @@ Sets scored separately, every tracker in the same run:
   blues, boogie, 5/4 and 6/4 with phrase structure, melodies, pickups, tempo steps
   between sections, drumless pieces, endings with a ritardando and a held final
   chord), the styles in turn, seeds 3000.. (training uses seeds 200000..).
+* **devr** (tuning set too): real compositions from the music21 corpus (string quartets, a rag,
+  polonaises, songs, chorales, madrigals) rendered at their metronome marks, beats from the score
+  (:mod:`real_scores`); out of the learned network's training distribution. Needs ``pip install
+  music21`` (dev only: some corpus encodings restrict commercial use, so it is never training data).
 * **openmsx** (held-out test set, never used for tuning or training): the
   OpenMSX renders in ../shared/data/music/openmsx (first 120 s of each song).
 
@@ -27,7 +31,7 @@ default beat_track): mir_eval F-measure (+-70 ms) and AMLt, whether the tempo
 is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat F-measure
 (robodance only), and analysis time per minute of audio.
 
-    python benchmarks/bench_beats.py [--sets dev,devx,devs,openmsx] [--limit N] [--seconds 120] [--dev-n 40] [--quiet]
+    python benchmarks/bench_beats.py [--sets dev,devx,devs,devr,openmsx] [--limit N] [--seconds 120] [--dev-n 40] [--quiet]
 
 Both trackers get the same 22.05 kHz mono samples. robodance's time is the full
 ``analyze`` (all features); librosa's is ``beat_track(y=...)`` alone (its onset
@@ -157,7 +161,9 @@ def _trackers(names: list[str]):
     return {n: table[n] for n in names}
 
 
-def run_set(label: str, songs, *, trackers: dict, quiet: bool) -> dict:
+def run_set(label: str, songs, *, trackers: dict, quiet: bool, save: dict | None = None) -> dict:
+    """Score every tracker on ``songs``; with ``save``, keep each song's reference and tracker beats
+    in it (``save[set label][song] = {"ref": ..., tracker: beats}``) for offline study."""
     import mir_eval
 
     names = list(trackers)
@@ -172,10 +178,12 @@ def run_set(label: str, songs, *, trackers: dict, quiet: bool) -> dict:
         total_s += y.size / SR
         ref_bpm = float(60.0 / np.median(np.diff(ref)))
         cells = []
+        kept = {"ref": ref, "ref_db": ref_db}
         for n, fn in trackers.items():
             t0 = time.perf_counter()
             beats, downs = fn(y)
             t[n] += time.perf_counter() - t0
+            kept[n] = np.asarray(beats, dtype=np.float64)
             f, amlt = _scores(ref, beats)
             db_f = (float(mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref_db), mir_eval.beat.trim_beats(downs)))
                     if downs is not None else float("nan"))
@@ -183,6 +191,8 @@ def run_set(label: str, songs, *, trackers: dict, quiet: bool) -> dict:
             c = _tempo_class(bpm, ref_bpm)
             res[n].append((f, amlt, c, db_f))
             cells.append(f"{'':10s} {bpm:6.1f} {f:5.3f} {amlt:5.3f} {c:>6s} {db_f:5.3f}")
+        if save is not None:
+            save.setdefault(label.split()[0], {})[name] = kept
         if not quiet:
             print(f"{name[:30]:30s} {ref_bpm:5.0f} | " + " | ".join(cells), flush=True)
     n_songs = len(next(iter(res.values())))
@@ -287,7 +297,8 @@ def plot_recordings(out: Path, *, seconds: float, trackers: list[str]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sets", default="dev,devx,devs,openmsx", help="comma-separated: dev, devx, devs, openmsx")
+    ap.add_argument("--sets", default="dev,devx,devs,devr,openmsx",
+                    help="comma-separated: dev, devx, devs, devr, openmsx")
     ap.add_argument("--limit", type=int, default=0, help="only the first N OpenMSX songs (quick run)")
     ap.add_argument("--seconds", type=float, default=120.0, help="analyse the first S seconds of each OpenMSX song")
     ap.add_argument("--dev-n", type=int, default=40, help="number of composed dev songs")
@@ -295,7 +306,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--devx-n", type=int, default=20, help="number of composed dev songs with the training extras")
     ap.add_argument("--devs-n", type=int, default=40, help="number of styled composed dev pieces")
     ap.add_argument("--beatless-n", type=int, default=12, help="number of beatless dev sounds")
+    ap.add_argument("--devr-n", type=int, default=0, help="only the first N real scores of dev-r (0: all)")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
+    ap.add_argument("--save", type=Path, default=None, metavar="FILE.pkl",
+                    help="also save every song's reference and tracker beats (pickle) for offline study")
     ap.add_argument("--trackers", default="robodance,rd-dsp,librosa",
                     help="comma-separated from: robodance (default analysis), rd-learned, rd-dsp, librosa")
     ap.add_argument("--plot-recordings", type=Path, default=None, metavar="DIR",
@@ -331,12 +345,32 @@ def main(argv: list[str] | None = None) -> int:
                 run_set("dev-s (styled composed pieces: march, waltz, ragtime, swing, blues, boogie, 5/4, 6/4; "
                         "tuning set)", devs_songs(args.devs_n, args.dev_seconds), trackers=trackers,
                         quiet=args.quiet)
+    save = {} if args.save is not None else None
+    if "devr" in sets:
+        try:
+            import music21  # noqa: F401
+            import tinysoundfont  # noqa: F401
+        except ImportError:
+            print("skipped dev-r: music21/tinysoundfont not installed (pip install music21 pretty_midi; "
+                  "pip install --no-deps tinysoundfont==0.3.7)")
+        else:
+            from real_scores import devr_songs
+
+            run_set("dev-r (real compositions from the music21 corpus, rendered; tuning set)",
+                    devr_songs(args.dev_seconds, SR, args.devr_n), trackers=trackers, quiet=args.quiet, save=save)
     if "openmsx" in sets:
         if not DATA.is_dir():
             print(f"skipped openmsx: beat benchmark data folder {DATA} is absent")
         else:
             run_set("openmsx (held-out test set)", openmsx_songs(args.seconds, args.limit), trackers=trackers,
-                    quiet=args.quiet)
+                    quiet=args.quiet, save=save)
+    if save is not None:
+        import pickle
+
+        tmp = args.save.with_name(args.save.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            pickle.dump(save, fh)
+        tmp.replace(args.save)
     if args.plot_recordings is not None:
         if not RECORDINGS.is_dir():
             print(f"skipped recordings: {RECORDINGS} is absent")

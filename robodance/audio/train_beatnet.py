@@ -118,7 +118,8 @@ def targets(times_s: np.ndarray, *, n_frames: int, frame_rate_hz: float) -> np.n
 
 
 def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, negative_every: int = NEGATIVE_EVERY,
-                 extras: bool = False, styled_every: int = 0):
+                 extras: bool = False, styled_every: int = 0, human: Path | None = None, human_every: int = 0,
+                 mma_songs: int = 0):
     """Render, augment and featurise ``n_songs`` composed songs. Returns a list of (x, y, mask).
 
     Every ``negative_every``-th item is beatless; ``extras``: songs drawn with
@@ -126,6 +127,10 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
     ``styled_every`` > 0: every such item (k % styled_every == 0) that is not beatless is a
     styled piece (:func:`robodance.audio.synth_midi.compose_styled`, seed STYLED_SEED0 + k,
     one in 4 of them with synthetic drums).
+    ``human`` (an unpacked freedoom + mma folder, :mod:`robodance.audio.human_midi`) and ``human_every``
+    > 0: every item with k % human_every == 1 that is not beatless is the next window of MIDI written
+    by people (Freedoom's tracks on the beat grid and ``mma_songs`` MMA charts, interleaved) while
+    they last.
     """
     from robodance.audio.analysis import (
         ANALYSIS_HOP_LENGTH,
@@ -133,18 +138,33 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
         log_mel_spectrogram,
     )
     from robodance.audio.beatnet import net_input
-    from robodance.audio.synth_midi import make_beatless, make_song
+    from robodance.audio.synth_midi import RenderedSong, make_beatless, make_song
 
     sr = ANALYSIS_SAMPLE_RATE_HZ
     fr = sr / ANALYSIS_HOP_LENGTH
+    people = None
+    if human is not None and human_every:
+        from robodance.audio.human_midi import training_windows
+
+        people = training_windows(human, seconds=seconds, sample_rate_hz=sr, n_mma=mma_songs)
     data = []
+    n_human = 0
     for k in range(n_songs):
+        s = None
         if k % negative_every == negative_every - 1:
             s = make_beatless(seed0 + k, duration_s=seconds, sample_rate_hz=sr)
-        elif styled_every and k % styled_every == 0:
+        elif people is not None and k % human_every == 1:
+            item = next(people, None)
+            if item is None:
+                people = None                   # all used: the composed songs take over
+            else:
+                s = RenderedSong(samples=item[1], sample_rate_hz=sr, beats_s=item[2], downbeats_s=item[3],
+                                 spec=None)
+                n_human += 1
+        if s is None and styled_every and k % styled_every == 0:
             s = make_song(STYLED_SEED0 + k, duration_s=seconds, sample_rate_hz=sr, styled=True,
                           synth_drums=(k % (4 * styled_every) == 0))
-        else:
+        if s is None:
             s = make_song(seed0 + k, duration_s=seconds, sample_rate_hz=sr,
                           synth_drums=(k % SYNTH_DRUMS_EVERY == 1), extras=extras)
         rng = np.random.default_rng(seed0 + k + 7_000_000)
@@ -159,7 +179,7 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
         mask = np.ones(n, dtype=np.float32)
         data.append((x, np.stack([tb, td]), mask))
         if (k + 1) % 50 == 0:
-            log.info("rendered %d/%d training songs", k + 1, n_songs)
+            log.info("rendered %d/%d training songs (%d of them MIDI written by people)", k + 1, n_songs, n_human)
     return data
 
 
@@ -261,6 +281,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--extras", action="store_true", help="songs with synth_midi.draw_extras (rubato, jitter)")
     ap.add_argument("--styled-every", type=int, default=0,
                     help="every N-th item (if not beatless) is a styled piece (synth_midi.compose_styled)")
+    ap.add_argument("--human", type=Path, default=None, metavar="FOLDER",
+                    help="unpacked freedoom + mma .debs: train on MIDI written by people too (human_midi)")
+    ap.add_argument("--human-every", type=int, default=3,
+                    help="with --human: every N-th item (k %% N == 1, if not beatless) is such a window")
+    ap.add_argument("--mma-songs", type=int, default=260, help="with --human: number of MMA charts")
     ap.add_argument("--pack", type=Path, nargs="+", default=None, metavar="NPZ",
                     help="no training: pack these exported networks into one ensemble file --out")
     args = ap.parse_args(argv)
@@ -279,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
             data = [(z[f"x{i}"], z[f"y{i}"], z[f"m{i}"]) for i in range(n)]
     else:
         data = make_dataset(args.songs, seconds=args.seconds, negative_every=args.negative_every, extras=args.extras,
-                            styled_every=args.styled_every)
+                            styled_every=args.styled_every, human=args.human,
+                            human_every=args.human_every if args.human else 0, mma_songs=args.mma_songs)
         if args.cache is not None:
             arrays = {"n": np.array(len(data))}
             for i, (x, y, m) in enumerate(data):
@@ -292,7 +318,9 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"dilations": list(DILATIONS), "channels": CHANNELS, "train_songs": len(data),
             "train_seconds_each": args.seconds, "train_seed0": TRAIN_SEED0, "minutes": args.minutes,
             "negative_every": args.negative_every, "extras": bool(args.extras), "styled_every": args.styled_every,
-            "styled_seed0": STYLED_SEED0, "lr": args.lr, "seed": args.seed,
+            "styled_seed0": STYLED_SEED0, "human": bool(args.human),
+            "human_every": args.human_every if args.human else 0, "mma_songs": args.mma_songs if args.human else 0,
+            "lr": args.lr, "seed": args.seed,
             "init": str(args.init) if args.init else None, **info}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     export(model, args.out, meta=meta)

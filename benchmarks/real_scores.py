@@ -1,0 +1,172 @@
+"""dev-r: a beat-tracking dev set of real compositions (not composed by this project).
+
+The composed dev sets (dev, devx, devs) are in-distribution for the learned beat network,
+so they cannot tell which tracker (or committee of trackers) transfers to music written by
+people. This set renders scores from the music21 corpus (pip ``music21``; string
+quartets by Haydn, Mozart and Beethoven, a Joplin rag, polonaises, a mazurka, songs,
+arias, trio sonatas, Bach chorales, Monteverdi madrigals) through the same General MIDI
+soundfont, at the tempo of each score's metronome marks, and takes the exact beats and
+downbeats from the score: one beat per beat unit of the time signature (the dotted
+quarter in 6/8), pickup bars counted back from their bar line. Repeats are played once.
+A piece is left out when fewer than 80 % of its note onsets sit on its beat grid
+(:func:`robodance.audio.human_midi.on_grid_share`, the rule for the Freedoom training
+windows): there the encoding's bar lengths do not match its notes (ornaments written with
+real durations push the bar's notes off its beats), so its beats cannot be trusted.
+
+It is a dev set (for choosing among trackers and decoder rules), never training data: some
+corpus encodings restrict commercial use (music21/corpus/license.txt), so nothing of it is
+redistributed; it is rebuilt from the installed music21 package and cached in /tmp.
+The OpenMSX test set is not part of it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+# every file of these works (multi-part music with its own accompaniment; no melody-only tunes)
+WORKS = [
+    "joplin/maple_leaf_rag.mxl",
+    "haydn/opus1no1/movement1.mxl", "haydn/opus1no1/movement2.mxl", "haydn/opus1no1/movement3.mxl",
+    "haydn/opus1no1/movement4.mxl", "haydn/opus1no1/movement5.mxl",
+    "haydn/opus74no1/movement1.mxl", "haydn/opus74no1/movement2.mxl", "haydn/opus74no1/movement3.mxl",
+    "haydn/opus74no1/movement4.mxl",
+    "mozart/k155/movement1.mxl", "mozart/k155/movement2.mxl", "mozart/k155/movement3.mxl",
+    "mozart/k156/movement1.mxl", "mozart/k156/movement2.mxl", "mozart/k156/movement3.mxl",
+    "mozart/k156/movement4.mxl",
+    "mozart/k458/movement1.mxl", "mozart/k458/movement2.mxl", "mozart/k458/movement3.mxl",
+    "mozart/k458/movement4.mxl",
+    "mozart/k545/movement1_exposition.mxl",
+    "mozart/k80/movement1.mxl", "mozart/k80/movement2.mxl", "mozart/k80/movement3.mxl", "mozart/k80/movement4.mxl",
+    "beethoven/opus18no1/movement1.mxl", "beethoven/opus18no1/movement2.mxl", "beethoven/opus18no1/movement3.mxl",
+    "beethoven/opus18no1/movement4.mxl",
+    "beethoven/opus18no3.mxl", "beethoven/opus18no4.mxl", "beethoven/opus18no5.mxl", "beethoven/opus74.mxl",
+    "schumann_clara/polonaise_op1n1.mxl", "schumann_clara/polonaise_op1n2.mxl",
+    "schumann_clara/polonaise_op1n3.mxl", "schumann_clara/polonaise_op1n4.mxl",
+    "schumann_robert/opus41no1/movement1.mxl", "schumann_robert/opus41no1/movement2.mxl",
+    "schumann_robert/opus41no1/movement3.mxl", "schumann_robert/opus41no1/movement4.mxl",
+    "chopin/mazurka06-2.krn", "schubert/Lindenbaum.xml", "verdi/laDonnaEMobile.mxl",
+    "weber/concertino_clarinet.mxl", "handel/rinaldo/Lascia_chio_pianga.mxl", "corelli/opus3no1/1grave.xml",
+    "cpebach/h186.mxl", "beach/prayer_of_a_tired_child.musicxml", "liliuokalani/aloha_oe.mxl",
+    "johnson_j_r/lift_every_voice.mxl",
+    "bach/bwv1.6.mxl", "bach/bwv10.7.mxl", "bach/bwv101.7.mxl", "bach/bwv102.7.mxl", "bach/bwv103.6.mxl",
+    "monteverdi/madrigal.3.1.mxl", "monteverdi/madrigal.3.10.mxl", "monteverdi/madrigal.3.11.mxl",
+]
+
+# GM programs by the part's name (string quartet parts as strings, else piano or a wind)
+_PROGRAMS = (("violin", 40), ("viola", 41), ("violoncello", 42), ("cello", 42), ("bass", 43), ("clarinet", 71),
+             ("flute", 73), ("oboe", 68), ("horn", 60), ("soprano", 52), ("alto", 52), ("tenor", 52),
+             ("canto", 52), ("quinto", 52), ("voice", 52), ("piano", 0))
+CACHE = Path("/tmp/robodance_devr_cache")
+
+
+def _program(part, k: int) -> int:
+    name = (part.partName or "").lower()
+    for key, prog in _PROGRAMS:
+        if key in name:
+            return prog
+    return 0
+
+
+def _seconds_map(score):
+    """Quarter lengths -> seconds, from the score's metronome marks (piecewise constant tempo)."""
+    segs = []
+    t = 0.0
+    for start, end, mm in score.metronomeMarkBoundaries():
+        spq = mm.secondsPerQuarter()
+        segs.append((start, end, t, spq))
+        t += (end - start) * spq
+    starts = np.array([s[0] for s in segs])
+
+    def to_s(ql):
+        ql = np.asarray(ql, dtype=np.float64)
+        i = np.clip(np.searchsorted(starts, ql, side="right") - 1, 0, len(segs) - 1)
+        s0 = starts[i]
+        t0 = np.array([segs[j][2] for j in np.atleast_1d(i)]).reshape(i.shape)
+        spq = np.array([segs[j][3] for j in np.atleast_1d(i)]).reshape(i.shape)
+        return t0 + (ql - s0) * spq
+    return to_s
+
+
+def _beats_ql(part):
+    """(beats, downbeats) in quarter lengths from the part's bars and time signatures."""
+    beats, downs = [], []
+    ts = None
+    for m in part.getElementsByClass("Measure"):
+        # the bar's own signature, else the last one seen (getContextByClass misses one set in bar 1)
+        ts = m.timeSignature or ts or m.getContextByClass("TimeSignature")
+        if ts is None:
+            continue
+        unit = float(ts.beatDuration.quarterLength)
+        bar = float(ts.barDuration.quarterLength)
+        actual = float(m.duration.quarterLength)
+        start = float(m.offset)
+        if actual < bar - 1e-6 and m.paddingLeft > 0 or (actual < bar - 1e-6 and not beats):
+            # a pickup bar: its beats count back from the next bar line
+            p = start + actual - unit
+            while p >= start - 1e-6:
+                beats.append(p)
+                p -= unit
+            continue
+        downs.append(start)
+        n = int(round(actual / unit))
+        beats.extend(start + j * unit for j in range(n))
+    return np.unique(np.round(beats, 6)), np.unique(np.round(downs, 6))
+
+
+def score_to_midi(path: str):
+    """(pretty_midi.PrettyMIDI, beats_s, downbeats_s) of one corpus score."""
+    import pretty_midi
+    from music21 import corpus
+
+    score = corpus.parse(path)
+    to_s = _seconds_map(score)
+    pm = pretty_midi.PrettyMIDI(resolution=960, initial_tempo=120.0)
+    for k, part in enumerate(score.parts):
+        inst = pretty_midi.Instrument(program=_program(part, k))
+        for n in part.flatten().stripTies().notes:
+            if n.duration.quarterLength <= 0:
+                continue                              # grace notes and chord symbols
+            on = float(n.offset)
+            t0, t1 = (float(x) for x in to_s([on, on + float(n.duration.quarterLength)]))
+            vel = int(n.volume.velocity) if n.volume.velocity else 80
+            for p in n.pitches:
+                inst.notes.append(pretty_midi.Note(velocity=vel, pitch=int(p.midi), start=t0, end=max(t1, t0 + 0.03)))
+        if inst.notes:
+            pm.instruments.append(inst)
+    b, d = _beats_ql(score.parts[0])
+    return pm, to_s(b), to_s(d)
+
+
+def devr_songs(seconds: float, sample_rate_hz: int = 22050, limit: int = 0):
+    """Yield (name, samples, beats_s, downbeats_s) of the rendered scores (first ``seconds`` s).
+    Ground truth only where notes sound (as make_song: from half a beat before the first note)."""
+    from robodance.audio.human_midi import MIN_ON_GRID, on_grid_share
+    from robodance.audio.synth_midi import render
+
+    CACHE.mkdir(parents=True, exist_ok=True)
+    works = WORKS[:limit] if limit else WORKS
+    for path in works:
+        name = path.replace("/", "_").rsplit(".", 1)[0]
+        key = hashlib.sha1(f"{path}|{seconds}|{sample_rate_hz}|v2".encode()).hexdigest()[:12]
+        f = CACHE / f"{name}_{key}.npz"
+        if f.exists():
+            z = np.load(f)
+            yield name, z["y"], z["beats"], z["downs"]
+            continue
+        pm, beats, downs = score_to_midi(path)
+        if on_grid_share(pm, beats, 0.0, seconds) < MIN_ON_GRID:
+            continue
+        dur = min(seconds, pm.get_end_time())
+        y = render(pm, sample_rate_hz=sample_rate_hz, duration_s=dur)
+        first = min(n.start for i in pm.instruments for n in i.notes)
+        period = float(np.median(np.diff(beats))) if beats.size > 1 else 0.5
+        last = max(n.end for i in pm.instruments for n in i.notes)
+        keep = (beats >= first - 0.5 * period) & (beats < min(dur, last))
+        keep_d = (downs >= first - 0.5 * period) & (downs < min(dur, last))
+        tmp = f.with_suffix(".tmp.npz")
+        np.savez(tmp, y=y, beats=beats[keep], downs=downs[keep_d])
+        tmp.replace(f)
+        yield name, y, beats[keep], downs[keep_d]
