@@ -119,7 +119,7 @@ def targets(times_s: np.ndarray, *, n_frames: int, frame_rate_hz: float) -> np.n
 
 def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, negative_every: int = NEGATIVE_EVERY,
                  extras: bool = False, styled_every: int = 0, human: Path | None = None, human_every: int = 0,
-                 mma_songs: int = 0):
+                 mma_songs: int = 0, human_extra: int = 0):
     """Render, augment and featurise ``n_songs`` composed songs. Returns a list of (x, y, mask).
 
     Every ``negative_every``-th item is beatless; ``extras``: songs drawn with
@@ -130,7 +130,8 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
     ``human`` (an unpacked freedoom + mma folder, :mod:`robodance.audio.human_midi`) and ``human_every``
     > 0: every item with k % human_every == 1 that is not beatless is the next window of MIDI written
     by people (Freedoom's tracks on the beat grid and ``mma_songs`` MMA charts, interleaved) while
-    they last.
+    they last. ``human`` and ``human_extra`` > 0 instead: the ``n_songs`` composed items stay as they
+    are and up to ``human_extra`` such windows are added after them.
     """
     from robodance.audio.analysis import (
         ANALYSIS_HOP_LENGTH,
@@ -142,16 +143,26 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
 
     sr = ANALYSIS_SAMPLE_RATE_HZ
     fr = sr / ANALYSIS_HOP_LENGTH
-    people = None
-    if human is not None and human_every:
+    people = extra = None
+    if human is not None and (human_every or human_extra):
         from robodance.audio.human_midi import training_windows
 
-        people = training_windows(human, seconds=seconds, sample_rate_hz=sr, n_mma=mma_songs)
+        windows = training_windows(human, seconds=seconds, sample_rate_hz=sr, n_mma=mma_songs)
+        if human_every:
+            people = windows                    # in place of some composed items
+        else:
+            extra = windows                     # after all the composed items
     data = []
     n_human = 0
-    for k in range(n_songs):
+    for k in range(n_songs + (human_extra if extra is not None else 0)):
         s = None
-        if k % negative_every == negative_every - 1:
+        if k >= n_songs:
+            item = next(extra, None) if extra is not None and n_human < human_extra else None
+            if item is None:
+                break
+            s = RenderedSong(samples=item[1], sample_rate_hz=sr, beats_s=item[2], downbeats_s=item[3], spec=None)
+            n_human += 1
+        elif k % negative_every == negative_every - 1:
             s = make_beatless(seed0 + k, duration_s=seconds, sample_rate_hz=sr)
         elif people is not None and k % human_every == 1:
             item = next(people, None)
@@ -286,6 +297,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--human-every", type=int, default=3,
                     help="with --human: every N-th item (k %% N == 1, if not beatless) is such a window")
     ap.add_argument("--mma-songs", type=int, default=260, help="with --human: number of MMA charts")
+    ap.add_argument("--human-extra", type=int, default=0,
+                    help="with --human and --human-every 0: add up to N such windows after the composed items")
     ap.add_argument("--pack", type=Path, nargs="+", default=None, metavar="NPZ",
                     help="no training: pack these exported networks into one ensemble file --out")
     args = ap.parse_args(argv)
@@ -305,7 +318,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         data = make_dataset(args.songs, seconds=args.seconds, negative_every=args.negative_every, extras=args.extras,
                             styled_every=args.styled_every, human=args.human,
-                            human_every=args.human_every if args.human else 0, mma_songs=args.mma_songs)
+                            human_every=args.human_every if args.human else 0, mma_songs=args.mma_songs,
+                            human_extra=args.human_extra if args.human else 0)
         if args.cache is not None:
             arrays = {"n": np.array(len(data))}
             for i, (x, y, m) in enumerate(data):
@@ -319,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
             "train_seconds_each": args.seconds, "train_seed0": TRAIN_SEED0, "minutes": args.minutes,
             "negative_every": args.negative_every, "extras": bool(args.extras), "styled_every": args.styled_every,
             "styled_seed0": STYLED_SEED0, "human": bool(args.human),
-            "human_every": args.human_every if args.human else 0, "mma_songs": args.mma_songs if args.human else 0,
+            "human_every": args.human_every if args.human else 0, "human_extra": args.human_extra if args.human else 0, "mma_songs": args.mma_songs if args.human else 0,
             "lr": args.lr, "seed": args.seed,
             "init": str(args.init) if args.init else None, **info}
     args.out.parent.mkdir(parents=True, exist_ok=True)
