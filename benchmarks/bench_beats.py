@@ -31,7 +31,8 @@ default beat_track): mir_eval F-measure (+-70 ms) and AMLt, whether the tempo
 is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat F-measure
 (robodance only), and analysis time per minute of audio.
 
-    python benchmarks/bench_beats.py [--sets dev,devx,devs,devr,openmsx] [--limit N] [--seconds 120] [--dev-n 40] [--quiet]
+    python benchmarks/bench_beats.py [--sets dev,devx,devs,devr,openmsx] [--limit N] [--seconds 120] [--dev-n 40]
+        [--devr-n N] [--quiet] [--save FILE.pkl]
 
 Both trackers get the same 22.05 kHz mono samples. robodance's time is the full
 ``analyze`` (all features); librosa's is ``beat_track(y=...)`` alone (its onset
@@ -309,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--devr-n", type=int, default=0, help="only the first N real scores of dev-r (0: all)")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
     ap.add_argument("--save", type=Path, default=None, metavar="FILE.pkl",
-                    help="also save every song's reference and tracker beats (pickle) for offline study")
+                    help="also save the reference and tracker beats of every dev-r and OpenMSX song (pickle)")
     ap.add_argument("--trackers", default="robodance,rd-dsp,librosa",
                     help="comma-separated from: robodance (default analysis), rd-learned, rd-dsp, librosa")
     ap.add_argument("--plot-recordings", type=Path, default=None, metavar="DIR",
@@ -349,6 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     if "devr" in sets:
         try:
             import music21  # noqa: F401
+            import pretty_midi  # noqa: F401
             import tinysoundfont  # noqa: F401
         except ImportError:
             print("skipped dev-r: music21/tinysoundfont not installed (pip install music21 pretty_midi; "
@@ -367,10 +369,9 @@ def main(argv: list[str] | None = None) -> int:
     if save is not None:
         import pickle
 
-        tmp = args.save.with_name(args.save.name + ".tmp")
-        with open(tmp, "wb") as fh:
-            pickle.dump(save, fh)
-        tmp.replace(args.save)
+        from robodance.fileio import atomic_write_bytes
+
+        atomic_write_bytes(args.save, pickle.dumps(save))
     if args.plot_recordings is not None:
         if not RECORDINGS.is_dir():
             print(f"skipped recordings: {RECORDINGS} is absent")

@@ -5,13 +5,18 @@ so they cannot tell which tracker (or committee of trackers) transfers to music 
 people. This set renders scores from the music21 corpus (pip ``music21``; string
 quartets by Haydn, Mozart and Beethoven, a Joplin rag, polonaises, a mazurka, songs,
 arias, trio sonatas, Bach chorales, Monteverdi madrigals) through the same General MIDI
-soundfont, at the tempo of each score's metronome marks, and takes the exact beats and
+soundfont, at the tempo of each score's metronome marks (a seeded random beat tempo of
+60-180 bpm for the scores that have none: music21 would play them all at 120 quarters per
+minute), repeats played once (expanding them costs minutes per quartet movement; the labels
+follow the notes either way), and takes the exact beats and
 downbeats from the score: one beat per beat unit of the time signature (the dotted
-quarter in 6/8), pickup bars counted back from their bar line. Repeats are played once.
-A piece is left out when fewer than 80 % of its note onsets sit on its beat grid
+quarter in 6/8), pickup bars and bars split by a bar line counted as one bar
+(:func:`robodance.audio.human_midi.bar_grid`). A piece is left out when fewer than 80 % of
+its note onsets sit on the 16th or triplet-8th positions of its beats
 (:func:`robodance.audio.human_midi.on_grid_share`, the rule for the Freedoom training
-windows): there the encoding's bar lengths do not match its notes (ornaments written with
-real durations push the bar's notes off its beats), so its beats cannot be trusted.
+windows): where the encoding's bar lengths do not match its notes (ornaments written with
+real durations push a bar's notes off its beats) its beats cannot be trusted; the check
+also drops a few pieces it cannot judge (32nd-note figures, sextuplets).
 
 It is a dev set (for choosing among trackers and decoder rules), never training data: some
 corpus encodings restrict commercial use (music21/corpus/license.txt), so nothing of it is
@@ -22,6 +27,7 @@ The OpenMSX test set is not part of it.
 from __future__ import annotations
 
 import hashlib
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -58,11 +64,13 @@ WORKS = [
 # GM programs by the part's name (string quartet parts as strings, else piano or a wind)
 _PROGRAMS = (("violin", 40), ("viola", 41), ("violoncello", 42), ("cello", 42), ("bass", 43), ("clarinet", 71),
              ("flute", 73), ("oboe", 68), ("horn", 60), ("soprano", 52), ("alto", 52), ("tenor", 52),
-             ("canto", 52), ("quinto", 52), ("voice", 52), ("piano", 0))
+             ("canto", 52), ("quinto", 52), ("voice", 52), ("bass", 52), ("piano", 0))
 CACHE = Path("/tmp/robodance_devr_cache")
+#: Part of the cache key: bump it when the beat derivation or the rendering changes.
+CACHE_VERSION = 3
 
 
-def _program(part, k: int) -> int:
+def _program(part) -> int:
     name = (part.partName or "").lower()
     for key, prog in _PROGRAMS:
         if key in name:
@@ -70,12 +78,33 @@ def _program(part, k: int) -> int:
     return 0
 
 
-def _seconds_map(score):
-    """Quarter lengths -> seconds, from the score's metronome marks (piecewise constant tempo)."""
+#: Scores without any metronome mark play at a beat tempo drawn log-uniformly from this range (seeded by
+#: the path), not at music21's default of 120 quarters per minute for all of them.
+UNMARKED_BEAT_BPM = (60.0, 180.0)
+
+
+def unmarked_seconds_per_quarter(path: str, beat_unit_ql: float) -> float:
+    """Seconds per quarter note of an unmarked score: a beat tempo drawn from UNMARKED_BEAT_BPM."""
+    rng = np.random.default_rng(zlib.crc32(path.encode()))
+    bpm = float(np.exp(rng.uniform(*np.log(UNMARKED_BEAT_BPM))))
+    return 60.0 / (bpm * beat_unit_ql)
+
+
+def _seconds_map(score, path: str):
+    """Quarter lengths -> seconds, from the score's metronome marks (piecewise constant tempo), or at
+    :func:`unmarked_seconds_per_quarter` when it has none."""
     segs = []
     t = 0.0
-    for start, end, mm in score.metronomeMarkBoundaries():
-        spq = mm.secondsPerQuarter()
+    if not list(score.recurse().getElementsByClass("MetronomeMark")):
+        ts = next(iter(score.parts[0].recurse().getElementsByClass("TimeSignature")), None)
+        unit = float(ts.beatDuration.quarterLength) if ts is not None else 1.0
+        bounds = [(0.0, float(score.highestTime), None)]
+        spq_fixed = unmarked_seconds_per_quarter(path, unit)
+    else:
+        bounds = score.metronomeMarkBoundaries()
+        spq_fixed = None
+    for start, end, mm in bounds:
+        spq = spq_fixed if spq_fixed is not None else mm.secondsPerQuarter()
         segs.append((start, end, t, spq))
         t += (end - start) * spq
     starts = np.array([s[0] for s in segs])
@@ -91,29 +120,19 @@ def _seconds_map(score):
 
 
 def _beats_ql(part):
-    """(beats, downbeats) in quarter lengths from the part's bars and time signatures."""
-    beats, downs = [], []
+    """(beats, downbeats) in quarter lengths from the part's bars and time signatures (human_midi.bar_grid)."""
+    from robodance.audio.human_midi import bar_grid
+
+    bars = []
     ts = None
     for m in part.getElementsByClass("Measure"):
         # the bar's own signature, else the last one seen (getContextByClass misses one set in bar 1)
         ts = m.timeSignature or ts or m.getContextByClass("TimeSignature")
         if ts is None:
             continue
-        unit = float(ts.beatDuration.quarterLength)
-        bar = float(ts.barDuration.quarterLength)
-        actual = float(m.duration.quarterLength)
-        start = float(m.offset)
-        if actual < bar - 1e-6 and m.paddingLeft > 0 or (actual < bar - 1e-6 and not beats):
-            # a pickup bar: its beats count back from the next bar line
-            p = start + actual - unit
-            while p >= start - 1e-6:
-                beats.append(p)
-                p -= unit
-            continue
-        downs.append(start)
-        n = int(round(actual / unit))
-        beats.extend(start + j * unit for j in range(n))
-    return np.unique(np.round(beats, 6)), np.unique(np.round(downs, 6))
+        bars.append((float(m.offset), float(m.duration.quarterLength), float(ts.beatDuration.quarterLength),
+                     float(ts.barDuration.quarterLength), float(m.paddingLeft)))
+    return bar_grid(bars)
 
 
 def score_to_midi(path: str):
@@ -122,10 +141,10 @@ def score_to_midi(path: str):
     from music21 import corpus
 
     score = corpus.parse(path)
-    to_s = _seconds_map(score)
+    to_s = _seconds_map(score, path)
     pm = pretty_midi.PrettyMIDI(resolution=960, initial_tempo=120.0)
-    for k, part in enumerate(score.parts):
-        inst = pretty_midi.Instrument(program=_program(part, k))
+    for part in score.parts:
+        inst = pretty_midi.Instrument(program=_program(part))
         for n in part.flatten().stripTies().notes:
             if n.duration.quarterLength <= 0:
                 continue                              # grace notes and chord symbols
@@ -140,24 +159,28 @@ def score_to_midi(path: str):
     return pm, to_s(b), to_s(d)
 
 
-def devr_songs(seconds: float, sample_rate_hz: int = 22050, limit: int = 0):
+def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0):
     """Yield (name, samples, beats_s, downbeats_s) of the rendered scores (first ``seconds`` s).
-    Ground truth only where notes sound (as make_song: from half a beat before the first note)."""
-    from robodance.audio.human_midi import MIN_ON_GRID, on_grid_share
+    Ground truth only where notes sound (as make_song: from half a beat before the first note).
+    Rendered pieces and the grid check's verdict are cached in CACHE (keyed by the settings)."""
+    from robodance.audio.human_midi import GRID_TOLERANCE_S, MIN_ON_GRID, on_grid_share
     from robodance.audio.synth_midi import render
+    from robodance.fileio import atomic_write_npz
 
     CACHE.mkdir(parents=True, exist_ok=True)
     works = WORKS[:limit] if limit else WORKS
     for path in works:
         name = path.replace("/", "_").rsplit(".", 1)[0]
-        key = hashlib.sha1(f"{path}|{seconds}|{sample_rate_hz}|v2".encode()).hexdigest()[:12]
-        f = CACHE / f"{name}_{key}.npz"
+        settings = f"{path}|{seconds}|{sample_rate_hz}|{MIN_ON_GRID}|{GRID_TOLERANCE_S}|{CACHE_VERSION}"
+        f = CACHE / f"{name}_{hashlib.sha1(settings.encode()).hexdigest()[:12]}.npz"
         if f.exists():
-            z = np.load(f)
-            yield name, z["y"], z["beats"], z["downs"]
+            with np.load(f) as z:
+                if bool(z["kept"]):
+                    yield name, z["y"], z["beats"], z["downs"]
             continue
         pm, beats, downs = score_to_midi(path)
         if on_grid_share(pm, beats, 0.0, seconds) < MIN_ON_GRID:
+            atomic_write_npz(f, kept=np.array(False))
             continue
         dur = min(seconds, pm.get_end_time())
         y = render(pm, sample_rate_hz=sample_rate_hz, duration_s=dur)
@@ -166,7 +189,5 @@ def devr_songs(seconds: float, sample_rate_hz: int = 22050, limit: int = 0):
         last = max(n.end for i in pm.instruments for n in i.notes)
         keep = (beats >= first - 0.5 * period) & (beats < min(dur, last))
         keep_d = (downs >= first - 0.5 * period) & (downs < min(dur, last))
-        tmp = f.with_suffix(".tmp.npz")
-        np.savez(tmp, y=y, beats=beats[keep], downs=downs[keep_d])
-        tmp.replace(f)
+        atomic_write_npz(f, kept=np.array(True), y=y, beats=beats[keep], downs=downs[keep_d])
         yield name, y, beats[keep], downs[keep_d]

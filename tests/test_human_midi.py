@@ -82,14 +82,19 @@ def test_chords_follow_the_key_and_mode():
 
 
 def test_mma_chart_is_deterministic_and_numbers_every_bar():
-    grooves = ["Swing", "Swing1", "SwingSus", "Waltz", "Polka"]
+    grooves = {"Swing": 4, "Swing1": 4, "SwingSus": 4, "Swing68": 2, "Waltz": 3, "Polka": 2}
     a = hm.mma_chart(5, grooves, bars=24)
     assert a == hm.mma_chart(5, grooves, bars=24)
     lines = a.splitlines()
-    assert lines[0].startswith("Tempo ") and lines[1].split()[1] in grooves
+    assert lines[0] == "RndSeed 5"                      # MMA's own random choices repeat too
+    assert lines[1].startswith("Tempo ") and lines[2].split()[1] in grooves
     bars = [int(ln.split()[0]) for ln in lines if ln[:1].isdigit()]
     assert bars == list(range(1, 25))
     assert any(hm.mma_chart(s, grooves) != a for s in range(6, 10))
+    # a section may switch to a variation of the groove, never to one with another bar length
+    for seed in range(40):
+        used = [ln.split()[1] for ln in hm.mma_chart(seed, grooves, bars=40).splitlines() if ln.startswith("Groove")]
+        assert len({grooves[g] for g in used}) == 1, used
 
 
 def test_mma_beats_are_quarter_notes_whatever_the_time_signature():
@@ -102,14 +107,14 @@ def test_mma_beats_are_quarter_notes_whatever_the_time_signature():
     assert np.median(np.diff(pm.get_beats())) == pytest.approx(0.9)
 
 
-def test_beats_per_bar_read_from_the_groove_library(tmp_path):
+def test_groove_table_reads_beats_per_bar_and_leaves_out_compound_and_fill_grooves(tmp_path):
     lib = tmp_path / "lib" / "stdlib"
     lib.mkdir(parents=True)
-    (lib / "march.mma").write_text("Time 2\nTimesig 6 8\nDefGroove 68March A march\nTime 4\nDefGroove Rock x\n")
-    assert hm._beats_per_bar("Tempo 100\nGroove 68March\n1 C\n", tmp_path) == 2
-    assert hm._beats_per_bar("Tempo 100\nGroove Rock\n1 C\n", tmp_path) == 4
-    assert hm._beats_per_bar("Tempo 100\nGroove Unknown\n1 C\n", tmp_path) == 4
-    assert hm.mma_grooves(tmp_path) == ["68March", "Rock"]
+    (lib / "waltz.mma").write_text("Time 3\nDefGroove Waltz   A waltz\nDefGroove   WaltzSus  with strings\n"
+                                   "DefGroove WaltzFill a fill\nDefGroove WaltzEnd an ending\n")
+    (lib / "march.mma").write_text("Time 2\nTimesig 6 8\nDefGroove 68March A march\n")
+    (lib / "rock.mma").write_text("Time 4\nDefGroove Rock x\nTime 3\nDefGroove RockWaltz y\n")
+    assert hm.mma_grooves(tmp_path) == {"Rock": 4, "RockWaltz": 3, "Waltz": 3, "WaltzSus": 3}
 
 
 def test_render_windows_keep_the_beats_inside_each_window():
@@ -118,7 +123,7 @@ def test_render_windows_keep_the_beats_inside_each_window():
     song = hm.load_midi("grid", _midi_bytes(_song(onsets)))
     out = hm.render_windows(song, seconds=8.0, n_windows=2, sample_rate_hz=22050, seed=1)
     assert len(out) == 2
-    for y, b, d in out:
+    for y, b, d, _ in out:
         assert y.dtype == np.float32 and y.size == 8 * 22050
         assert b.size >= 14 and b.min() >= 0 and b.max() < 8.0
         assert np.diff(b) == pytest.approx(np.full(b.size - 1, 0.5))
@@ -126,3 +131,52 @@ def test_render_windows_keep_the_beats_inside_each_window():
     free = np.sort(np.random.default_rng(2).uniform(0, 24, 100))
     assert hm.render_windows(hm.load_midi("free", _midi_bytes(_song(free))), seconds=8.0, n_windows=2,
                              sample_rate_hz=22050, seed=1) == []
+
+
+def test_bar_grid_counts_pickups_split_bars_and_metre_changes():
+    # 4/4: an eighth-note pickup, two full bars; beats count back from the bar line
+    b, d = hm.bar_grid([(0.0, 0.5, 1.0, 4.0, 0.0), (0.5, 4.0, 1.0, 4.0, 0.0), (4.5, 4.0, 1.0, 4.0, 0.0)])
+    assert b.tolist() == pytest.approx([0.5 + k for k in range(8)])
+    assert d.tolist() == pytest.approx([0.5, 4.5])
+    # a quarter pickup: its one beat sits on the pickup's start
+    b, d = hm.bar_grid([(0.0, 1.0, 1.0, 4.0, 0.0), (1.0, 4.0, 1.0, 4.0, 0.0)])
+    assert b.tolist() == pytest.approx([0, 1, 2, 3, 4]) and d.tolist() == pytest.approx([1.0])
+    # a 3/4 bar split by a bar line (2 + 1 beats): one downbeat, beats continue
+    b, d = hm.bar_grid([(0.0, 3.0, 1.0, 3.0, 0.0), (3.0, 2.0, 1.0, 3.0, 0.0), (5.0, 1.0, 1.0, 3.0, 0.0),
+                        (6.0, 3.0, 1.0, 3.0, 0.0)])
+    assert b.tolist() == pytest.approx(list(range(9))) and d.tolist() == pytest.approx([0, 3, 6])
+    # a 2.5-beat final bar keeps its third beat; 6/8 beats on dotted quarters; a change to 2/2
+    b, _ = hm.bar_grid([(0.0, 4.0, 1.0, 4.0, 0.0), (4.0, 2.5, 1.0, 4.0, 0.0)])
+    assert b.tolist() == pytest.approx([0, 1, 2, 3, 4, 5, 6])
+    b, d = hm.bar_grid([(0.0, 3.0, 1.5, 3.0, 0.0), (3.0, 4.0, 2.0, 4.0, 0.0)])
+    assert b.tolist() == pytest.approx([0, 1.5, 3, 5]) and d.tolist() == pytest.approx([0, 3])
+    # tuplet-rounding padding is no pickup; real left padding is
+    b, d = hm.bar_grid([(0.0, 4.0, 1.0, 4.0, 0.0), (4.0, 3.99, 1.0, 4.0, 0.01)])
+    assert d.tolist() == pytest.approx([0, 4]) and 4.0 in b.tolist()
+    b, d = hm.bar_grid([(0.0, 2.0, 1.0, 4.0, 2.0), (2.0, 4.0, 1.0, 4.0, 0.0)])
+    assert b.tolist() == pytest.approx([0, 1, 2, 3, 4, 5]) and d.tolist() == pytest.approx([2.0])
+    # an overfull bar (ornaments with real durations) ends its bar: the next starts a new one
+    b, d = hm.bar_grid([(0.0, 4.25, 1.0, 4.0, 0.0), (4.25, 4.0, 1.0, 4.0, 0.0)])
+    assert d.tolist() == pytest.approx([0, 4.25]) and b.tolist() == pytest.approx([0, 1, 2, 3, 4, 4.25, 5.25,
+                                                                                   6.25, 7.25])
+
+
+def test_render_windows_cut_the_audio_where_their_beats_say():
+    pytest.importorskip("tinysoundfont")
+    # notes every quarter beat except a silent gap at 10-12 s of the song: a window that starts
+    # at s must be quiet over [10 - s, 12 - s) (after the last note's release) and its beats are
+    # the song's beats moved by -s
+    onsets = np.concatenate([np.arange(0.0, 10.0, 0.25), np.arange(12.0, 24.0, 0.25)])
+    song = hm.load_midi("gap", _midi_bytes(_song(onsets)))
+    out = hm.render_windows(song, seconds=8.0, n_windows=8, sample_rate_hz=22050, seed=3)
+    checked = 0
+    for y, b, _, s in out:
+        assert b + s == pytest.approx(song.beats_s[(song.beats_s >= s) & (song.beats_s < s + 8.0)][:b.size])
+        env = np.sqrt(np.convolve(y.astype(np.float64) ** 2, np.ones(441) / 441, mode="same"))
+        t = np.arange(y.size) / 22050
+        gap = (t >= 10.0 - s + 0.6) & (t < 12.0 - s - 0.05)
+        sound = ((t > 0.1) & (t < 10.0 - s - 0.1)) | ((t >= 12.0 - s + 0.1) & (t < 7.9))
+        if gap.sum() > 22050 // 2 and sound.sum() > 22050:
+            checked += 1
+            assert env[gap].mean() < 0.05 * env[sound].mean()
+    assert checked >= 1

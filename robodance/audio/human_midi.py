@@ -6,15 +6,19 @@ Debian packages carry MIDI written by people, under licences that allow redistri
 
 * **Freedoom** (``freedoom`` 0.12, BSD-3-Clause): the game's 67 music tracks (``D_*`` lumps
   of freedoom1.wad and freedoom2.wad, standard MIDI files), rock, metal, funk, ambient, by
-  many composers. Beats are the MIDI tempo map's quarter notes (pretty_midi's rule, dotted
-  quarters in compound metres); a window is used only if its notes sit on the beat grid
-  (:func:`on_grid_share`), which drops free-time ambient passages.
+  many composers. Beats are pretty_midi's (quarter notes through the tempo map, dotted
+  quarters in compound x/8; pretty_midi reads the tempo events of track 0 only, and the
+  rendering follows the same map, so labels and audio agree); tracks under a 6/4-like
+  signature are left out (pretty_midi would put their beats on dotted halves). A window is
+  used only if its notes sit on the beat grid (:func:`on_grid_share`), which drops
+  free-time ambient passages.
 * **MMA** (Musical MIDI Accompaniment, ``mma`` 21.09, GPL-2+): about 2,000 accompaniment
   grooves (drums, bass, chords, arpeggios) written by hand for styles from polka and
   march to bossa, swing, boogie and metal. :func:`mma_song` writes a chord chart (random
   key, progression, tempo, groove and its variations by 8-bar sections, sometimes a tempo
-  step), runs MMA on it and takes the beats from MMA's beat grid: MMA writes every beat as
-  one MIDI quarter note whatever its time signature says (a 6/8 groove is ``Time 2``).
+  step), runs MMA on it and takes the beats from MMA's beat grid: one MIDI quarter note per
+  beat, ``Time`` beats per bar. Grooves under an x/8 time signature are left out: their
+  ``Time`` counts eighths in some files and dotted quarters in others.
 
 Get them without installing: ``apt-get download freedoom mma`` and ``dpkg-deb -x`` each .deb
 into one folder (``FOLDER/usr/share/games/doom/*.wad``, ``FOLDER/usr/bin/mma``); then
@@ -25,6 +29,7 @@ groove index. Rendering uses the same soundfont as every other training song.
 from __future__ import annotations
 
 import io
+import logging
 import os
 import re
 import struct
@@ -36,9 +41,12 @@ from pathlib import Path
 
 import numpy as np
 
-#: A note onset counts as on the grid within this distance of a 16th or a triplet-8th position, s.
+log = logging.getLogger(__name__)
+
+#: A note onset counts as on the grid within this distance (and 3 % of a beat) of a 16th or triplet-8th, s.
 GRID_TOLERANCE_S = 0.015
-#: A window is kept when at least this share of its note onsets sits on the grid (random onsets: ~0.35).
+#: A window is kept when at least this share of its note onsets sits on the grid (random onsets: at most
+#: about 0.36, at 120 bpm and faster; fewer at slower tempi).
 MIN_ON_GRID = 0.8
 
 
@@ -88,7 +96,39 @@ def on_grid_share(pm, beats_s: np.ndarray, t0: float, t1: float) -> float:
     frac = np.mod((on - b[k]) / period, 1.0)            # onsets past the last beat: its period continues
     grid = np.array([0, 1 / 4, 1 / 3, 1 / 2, 2 / 3, 3 / 4, 1])
     dist = np.min(np.abs(frac[:, None] - grid[None, :]), axis=1) * period
-    return float(np.mean(dist <= GRID_TOLERANCE_S))
+    # at most 3 % of a beat, so random onsets pass about as often at fast tempi as at 120 bpm
+    return float(np.mean(dist <= np.minimum(GRID_TOLERANCE_S, 0.03 * period)))
+
+
+def bar_grid(bars, *, min_padding_ql: float = 0.125) -> tuple[np.ndarray, np.ndarray]:
+    """(beats, downbeats) in quarter lengths of a score's bars, in order.
+
+    bars: iterable of (start_ql, length_ql, beat_unit_ql, bar_ql, padding_left_ql) per notated bar
+    (a bar shorter than its time signature is a pickup when it opens the piece or is padded on the
+    left, else the first part of a bar split by a bar line, continued by the next). Beats lie on
+    the bar's own beat positions counted from where the full bar would start; a downbeat only where
+    a full bar starts. Padding below ``min_padding_ql`` (tuplet rounding in an encoding) counts as
+    none. An overfull bar (ornaments written with real durations) ends its bar.
+    """
+    eps = 1e-6
+    beats: list[float] = []
+    downs: list[float] = []
+    carry = None                           # quarter lengths of the current bar already played
+    for start, length, unit, bar, pad in bars:
+        if carry is None:                  # the first bar: a pickup if short
+            carry = bar - length if length < bar - eps else 0.0
+        if pad >= min_padding_ql:
+            carry = pad
+        v = start - carry                  # where this bar's full bar starts
+        if carry <= eps:
+            downs.append(start)
+        j = int(np.ceil((start - v) / unit - eps))
+        while v + j * unit < start + length - eps:
+            beats.append(v + j * unit)
+            j += 1
+        played = carry + length
+        carry = played if played < bar - eps else 0.0
+    return np.unique(np.round(beats, 6)), np.unique(np.round(downs, 6))
 
 
 # ---------------------------------------------------------------- MMA chord charts
@@ -115,16 +155,24 @@ def _chord(roman: str, key: int, minor: bool) -> str:
     return root + quality + suffix
 
 
-def mma_grooves(mma_home: str | Path) -> list[str]:
-    """Every groove MMA's libraries define (``DefGroove`` names), without intros, endings and fills."""
-    names = set()
+def mma_grooves(mma_home: str | Path) -> dict[str, int]:
+    """Grooves MMA's libraries define (``DefGroove`` names) -> beats per bar (the ``Time`` in force),
+    without intros, endings, fills and breaks, and without the grooves under an x/8 time signature
+    (their ``Time`` counts eighths or dotted quarters depending on the file, so their beat level is
+    not the notated one)."""
+    table: dict[str, int] = {}
     for f in sorted(Path(mma_home, "lib").rglob("*.mma")):
+        time_n, denominator = 4, 4
         for line in f.read_text(errors="replace").splitlines():
-            if line.startswith("DefGroove "):
-                parts = line.split()
-                if len(parts) > 1 and not re.search(r"(?i)(intro|end|fill|break)", parts[1]):
-                    names.add(parts[1])
-    return sorted(names)
+            parts = line.split()
+            if len(parts) >= 2 and parts[0].lower() == "time" and parts[1].split("/")[0].isdigit():
+                time_n = int(parts[1].split("/")[0])
+            elif len(parts) >= 3 and parts[0].lower() == "timesig" and parts[2].isdigit():
+                denominator = int(parts[2])
+            elif len(parts) >= 2 and parts[0] == "DefGroove":
+                if not re.search(r"(?i)(intro|end|fill|break)", parts[1]) and denominator != 8:
+                    table[parts[1]] = time_n
+    return dict(sorted(table.items()))
 
 
 def _tempo_for(groove: str, rng: np.random.Generator) -> float:
@@ -138,16 +186,21 @@ def _tempo_for(groove: str, rng: np.random.Generator) -> float:
     return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
 
 
-def mma_chart(seed: int, grooves: list[str], *, bars: int = 24) -> str:
-    """An MMA chord chart: a groove and its variations by 8-bar sections, a key, a progression, a tempo."""
+def _stem(groove: str) -> str:
+    return re.sub(r"(\d+)?(sus|plus)*$", "", groove, flags=re.I).lower() or groove.lower()
+
+
+def mma_chart(seed: int, grooves: dict[str, int], *, bars: int = 24) -> str:
+    """An MMA chord chart: a groove and its variations (same stem, same beats per bar) by 8-bar
+    sections, a key, a progression, a tempo; MMA's own random choices seeded too (``RndSeed``)."""
     rng = np.random.default_rng(seed)
-    base = grooves[int(rng.integers(len(grooves)))]
-    stem = re.sub(r"(\d+)?(sus|plus)*$", "", base, flags=re.I) or base
-    family = [g for g in grooves if re.sub(r"(\d+)?(sus|plus)*$", "", g, flags=re.I).lower() == stem.lower()]
+    names = list(grooves)
+    base = names[int(rng.integers(len(names)))]
+    family = [g for g in names if _stem(g) == _stem(base) and grooves[g] == grooves[base]]
     tempo = _tempo_for(base, rng)
     key = int(rng.integers(12))
     minor = rng.random() < 0.3
-    lines = [f"Tempo {tempo:.1f}", f"Groove {base}"]
+    lines = [f"RndSeed {seed}", f"Tempo {tempo:.1f}", f"Groove {base}"]
     blues = not minor and rng.random() < 0.2
     bar = 1
     while bar <= bars:
@@ -171,7 +224,7 @@ def mma_chart(seed: int, grooves: list[str], *, bars: int = 24) -> str:
     return "\n".join(lines) + "\n"
 
 
-def mma_song(seed: int, *, mma: str | Path, grooves: list[str], bars: int = 24) -> HumanMidi:
+def mma_song(seed: int, *, mma: str | Path, grooves: dict[str, int], bars: int = 24) -> HumanMidi:
     """Run MMA (its ``usr/bin/mma`` script; MMA_HOME its ``usr/share/mma``) on :func:`mma_chart`.
 
     Beats are MMA's: one per MIDI quarter note from the start (MMA's ``Time`` counts quarter-note
@@ -191,7 +244,9 @@ def mma_song(seed: int, *, mma: str | Path, grooves: list[str], bars: int = 24) 
         if r.returncode != 0 or not os.path.exists(mid):
             raise RuntimeError(f"MMA failed on seed {seed}: {r.stdout[-300:]} {r.stderr[-300:]}")
         pm = pretty_midi.PrettyMIDI(mid)
-    beats, downbeats = quarter_beats(pm, _beats_per_bar(chart, home))
+    first = re.search(r"^Groove (\S+)", chart, flags=re.M)
+    assert first is not None                       # mma_chart always writes one
+    beats, downbeats = quarter_beats(pm, grooves[first.group(1)])
     return HumanMidi(name=f"mma_{seed}", pm=pm, beats_s=beats, downbeats_s=downbeats)
 
 
@@ -205,29 +260,12 @@ def quarter_beats(pm, beats_per_bar: int) -> tuple[np.ndarray, np.ndarray]:
     return beats, beats[::beats_per_bar]
 
 
-def _beats_per_bar(chart: str, home: Path) -> int:
-    """The first groove's ``Time`` (beats per bar) from its library file (default 4)."""
-    groove = re.search(r"^Groove (\S+)", chart, flags=re.M)
-    assert groove is not None
-    want = groove.group(1).lower()
-    for f in sorted(home.joinpath("lib").rglob("*.mma")):
-        text = f.read_text(errors="replace")
-        if re.search(rf"(?im)^DefGroove {re.escape(want)}\b", text):
-            t = None
-            for line in text.splitlines():
-                m = re.match(r"(?i)^\s*Time\s+(\d+)", line)
-                if m:
-                    t = int(m.group(1))
-                if re.match(rf"(?i)^DefGroove {re.escape(want)}\b", line):
-                    return t or 4
-    return 4
-
-
 def render_windows(song: HumanMidi, *, seconds: float, n_windows: int, sample_rate_hz: int, seed: int,
                    max_song_s: float = 300.0):
     """Up to ``n_windows`` windows of ``seconds`` s (random starts) whose notes sit on the beat grid.
 
-    Returns a list of (samples (N,) float32, beats_s, downbeats_s), times relative to the window,
+    Returns a list of (samples (N,) float32, beats_s, downbeats_s, start_s), times relative to the window
+    that starts at start_s of the song,
     beats only where notes sound (from half a beat before the window's first onset to its last note end).
     """
     from robodance.audio.synth_midi import render
@@ -258,7 +296,7 @@ def render_windows(song: HumanMidi, *, seconds: float, n_windows: int, sample_ra
         lo, hi = min(on) - s - 0.5 * period, min(seconds, last - s)
         peak = float(np.max(np.abs(w)))
         out.append(((0.9 * w / peak).astype(np.float32), b[(b >= max(lo, 0.0)) & (b < hi)],
-                    d[(d >= max(lo, 0.0)) & (d < hi)]))
+                    d[(d >= max(lo, 0.0)) & (d < hi)], float(s)))
     return out
 
 
@@ -286,7 +324,10 @@ def training_windows(folder: str | Path, *, seconds: float, sample_rate_hz: int,
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")      # pretty_midi: tempo events on non-zero tracks
                 song = load_midi(name, data)
-            for w, (y, b, d) in enumerate(render_windows(song, seconds=seconds, n_windows=windows_per_track,
+            if any(ts.denominator == 4 and ts.numerator % 3 == 0 and ts.numerator > 3
+                   for ts in song.pm.time_signature_changes):
+                continue                             # pretty_midi puts 6/4's beats on dotted halves
+            for w, (y, b, d, _) in enumerate(render_windows(song, seconds=seconds, n_windows=windows_per_track,
                                                          sample_rate_hz=sample_rate_hz, seed=t)):
                 yield f"{name}_w{w}", y, b, d
 
@@ -296,7 +337,11 @@ def training_windows(folder: str | Path, *, seconds: float, sample_rate_hz: int,
         for k in range(n_mma):
             seed = MMA_SEED0 + k
             rng = np.random.default_rng(seed)
-            s = mma_song(seed, mma=mma, grooves=grooves, bars=int(rng.integers(16, 41)))
+            try:
+                s = mma_song(seed, mma=mma, grooves=grooves, bars=int(rng.integers(16, 41)))
+            except (RuntimeError, subprocess.TimeoutExpired) as err:
+                log.warning("skipped MMA chart %d: %s", seed, err)
+                continue
             dur = min(seconds, s.pm.get_end_time())
             y = render(s.pm, sample_rate_hz=sample_rate_hz, duration_s=dur)
             yield s.name, y, s.beats_s[s.beats_s < dur], s.downbeats_s[s.downbeats_s < dur]

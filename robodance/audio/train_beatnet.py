@@ -154,7 +154,8 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
             extra = windows                     # after all the composed items
     data = []
     n_human = 0
-    for k in range(n_songs + (human_extra if extra is not None else 0)):
+    total = n_songs + (human_extra if extra is not None else 0)
+    for k in range(total):
         s = None
         if k >= n_songs:
             item = next(extra, None) if extra is not None and n_human < human_extra else None
@@ -190,7 +191,7 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
         mask = np.ones(n, dtype=np.float32)
         data.append((x, np.stack([tb, td]), mask))
         if (k + 1) % 50 == 0:
-            log.info("rendered %d/%d training songs (%d of them MIDI written by people)", k + 1, n_songs, n_human)
+            log.info("rendered %d/%d training songs (%d of them MIDI written by people)", k + 1, total, n_human)
     return data
 
 
@@ -307,12 +308,26 @@ def main(argv: list[str] | None = None) -> int:
         export_ensemble(args.pack, args.out, meta={"ensemble_of": [p.name for p in args.pack]})
         log.info("wrote ensemble %s of %d networks", args.out, len(args.pack))
         return 0
+    if args.human is not None and args.human_every and args.human_extra:
+        ap.error("--human-extra adds windows after the composed items; it needs --human-every 0")
+    if args.human is not None and args.human_every == 1:
+        ap.error("--human-every must be 0 (off) or at least 2 (item k with k % N == 1)")
     import torch
 
     torch.set_num_threads(args.threads)
     t0 = time.time()
+    # what the dataset is made of: a cache built with other options must not be reused
+    recipe = json.dumps({"songs": args.songs, "seconds": args.seconds, "negative_every": args.negative_every,
+                         "extras": bool(args.extras), "styled_every": args.styled_every,
+                         "human": str(args.human) if args.human else None,
+                         "human_every": args.human_every if args.human else 0,
+                         "human_extra": args.human_extra if args.human else 0,
+                         "mma_songs": args.mma_songs if args.human else 0}, sort_keys=True)
     if args.cache is not None and args.cache.is_file():
         with np.load(str(args.cache)) as z:
+            if "recipe" in z.files and str(z["recipe"]) != recipe:
+                ap.error(f"the cache {args.cache} was built with other dataset options ({z['recipe']}); "
+                         "remove it or pass another --cache")
             n = int(z["n"])
             data = [(z[f"x{i}"], z[f"y{i}"], z[f"m{i}"]) for i in range(n)]
     else:
@@ -321,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
                             human_every=args.human_every if args.human else 0, mma_songs=args.mma_songs,
                             human_extra=args.human_extra if args.human else 0)
         if args.cache is not None:
-            arrays = {"n": np.array(len(data))}
+            arrays = {"n": np.array(len(data)), "recipe": np.array(recipe)}
             for i, (x, y, m) in enumerate(data):
                 arrays[f"x{i}"], arrays[f"y{i}"], arrays[f"m{i}"] = x.astype(np.float16), y, m
             np.savez(str(args.cache), **arrays)
