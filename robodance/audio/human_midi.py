@@ -227,8 +227,8 @@ def mma_chart(seed: int, grooves: dict[str, int], *, bars: int = 24) -> str:
 def mma_song(seed: int, *, mma: str | Path, grooves: dict[str, int], bars: int = 24) -> HumanMidi:
     """Run MMA (its ``usr/bin/mma`` script; MMA_HOME its ``usr/share/mma``) on :func:`mma_chart`.
 
-    Beats are MMA's: one per MIDI quarter note from the start (MMA's ``Time`` counts quarter-note
-    beats, also under a 6/8 time signature); downbeats every bar of the groove's ``Time``.
+    Beats are MMA's: one per MIDI quarter note from the start; downbeats every ``grooves[name]``
+    (the groove's ``Time``) beats. Raises RuntimeError when MMA fails.
     """
     import pretty_midi
 
@@ -245,7 +245,8 @@ def mma_song(seed: int, *, mma: str | Path, grooves: dict[str, int], bars: int =
             raise RuntimeError(f"MMA failed on seed {seed}: {r.stdout[-300:]} {r.stderr[-300:]}")
         pm = pretty_midi.PrettyMIDI(mid)
     first = re.search(r"^Groove (\S+)", chart, flags=re.M)
-    assert first is not None                       # mma_chart always writes one
+    if first is None or first.group(1) not in grooves:
+        raise RuntimeError(f"MMA chart {seed} names no known groove")
     beats, downbeats = quarter_beats(pm, grooves[first.group(1)])
     return HumanMidi(name=f"mma_{seed}", pm=pm, beats_s=beats, downbeats_s=downbeats)
 
