@@ -163,7 +163,7 @@ def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0):
     """Yield (name, samples, beats_s, downbeats_s) of the rendered scores (first ``seconds`` s).
     Ground truth only where notes sound (as make_song: from half a beat before the first note).
     Rendered pieces and the grid check's verdict are cached in CACHE (keyed by the settings)."""
-    from robodance.audio.human_midi import GRID_TOLERANCE_S, MIN_ON_GRID, on_grid_share
+    from robodance.audio.human_midi import GRID_TOLERANCE_S, MIN_ON_GRID, on_grid_share, sounding_beats
     from robodance.audio.synth_midi import render
     from robodance.fileio import atomic_write_npz
 
@@ -184,10 +184,6 @@ def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0):
             continue
         dur = min(seconds, pm.get_end_time())
         y = render(pm, sample_rate_hz=sample_rate_hz, duration_s=dur)
-        first = min(n.start for i in pm.instruments for n in i.notes)
-        period = float(np.median(np.diff(beats))) if beats.size > 1 else 0.5
-        last = max(n.end for i in pm.instruments for n in i.notes)
-        keep = (beats >= first - 0.5 * period) & (beats < min(dur, last))
-        keep_d = (downs >= first - 0.5 * period) & (downs < min(dur, last))
-        atomic_write_npz(f, kept=np.array(True), y=y, beats=beats[keep], downs=downs[keep_d])
-        yield name, y, beats[keep], downs[keep_d]
+        b, d = sounding_beats(beats, downs, [n for i in pm.instruments for n in i.notes], 0.0, dur)
+        atomic_write_npz(f, kept=np.array(True), y=y, beats=b, downs=d)
+        yield name, y, b, d

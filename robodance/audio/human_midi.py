@@ -36,6 +36,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -261,6 +262,18 @@ def quarter_beats(pm, beats_per_bar: int) -> tuple[np.ndarray, np.ndarray]:
     return beats, beats[::beats_per_bar]
 
 
+def sounding_beats(beats_s: np.ndarray, downbeats_s: np.ndarray, notes, t0: float, t1: float):
+    """(beats, downbeats) of [t0, t1) relative to t0, only where notes sound: from half a beat (the
+    median beat period) before the first onset in the span to the end of the last note starting in it.
+    notes: objects with ``start`` and ``end`` (s), e.g. pretty_midi notes; at least one starts in the span."""
+    first = min(n.start for n in notes if t0 <= n.start < t1)
+    last = max((n.end for n in notes if n.start < t1), default=t0)
+    period = float(np.median(np.diff(beats_s))) if beats_s.size > 1 else 0.5
+    lo, hi = max(first - t0 - 0.5 * period, 0.0), min(t1 - t0, last - t0)
+    b, d = beats_s - t0, downbeats_s - t0
+    return b[(b >= lo) & (b < hi)], d[(d >= lo) & (d < hi)]
+
+
 def render_windows(song: HumanMidi, *, seconds: float, n_windows: int, sample_rate_hz: int, seed: int,
                    max_song_s: float = 300.0):
     """Up to ``n_windows`` windows of ``seconds`` s (random starts) whose notes sit on the beat grid.
@@ -290,14 +303,9 @@ def render_windows(song: HumanMidi, *, seconds: float, n_windows: int, sample_ra
         w = y[a:a + int(seconds * sample_rate_hz)]
         if w.size < sample_rate_hz * 5 or float(np.max(np.abs(w))) < 1e-4:
             continue
-        on = [n.start for n in notes if s <= n.start < s + seconds]
-        last = max((n.end for n in notes if n.start < s + seconds), default=s)
-        b, d = song.beats_s - s, song.downbeats_s - s
-        period = float(np.median(np.diff(song.beats_s)))
-        lo, hi = min(on) - s - 0.5 * period, min(seconds, last - s)
+        b, d = sounding_beats(song.beats_s, song.downbeats_s, notes, s, s + seconds)
         peak = float(np.max(np.abs(w)))
-        out.append(((0.9 * w / peak).astype(np.float32), b[(b >= max(lo, 0.0)) & (b < hi)],
-                    d[(d >= max(lo, 0.0)) & (d < hi)], float(s)))
+        out.append(((0.9 * w / peak).astype(np.float32), b, d, float(s)))
     return out
 
 
@@ -320,8 +328,6 @@ def training_windows(folder: str | Path, *, seconds: float, sample_rate_hz: int,
 
     def freedoom():
         for t, (name, data) in enumerate(tracks):
-            import warnings
-
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")      # pretty_midi: tempo events on non-zero tracks
                 song = load_midi(name, data)

@@ -152,26 +152,30 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
             people = windows                    # in place of some composed items
         else:
             extra = windows                     # after all the composed items
+    def next_window(it):
+        """The next window of MIDI written by people as a RenderedSong, or None when they are used up."""
+        item = next(it, None)
+        if item is None:
+            return None
+        return RenderedSong(samples=item[1], sample_rate_hz=sr, beats_s=item[2], downbeats_s=item[3], spec=None)
+
     data = []
     n_human = 0
     total = n_songs + (human_extra if extra is not None else 0)
     for k in range(total):
         s = None
         if k >= n_songs:
-            item = next(extra, None) if extra is not None and n_human < human_extra else None
-            if item is None:
+            s = next_window(extra) if extra is not None and n_human < human_extra else None
+            if s is None:
                 break
-            s = RenderedSong(samples=item[1], sample_rate_hz=sr, beats_s=item[2], downbeats_s=item[3], spec=None)
             n_human += 1
         elif k % negative_every == negative_every - 1:
             s = make_beatless(seed0 + k, duration_s=seconds, sample_rate_hz=sr)
         elif people is not None and k % human_every == 1:
-            item = next(people, None)
-            if item is None:
+            s = next_window(people)
+            if s is None:
                 people = None                   # all used: the composed songs take over
             else:
-                s = RenderedSong(samples=item[1], sample_rate_hz=sr, beats_s=item[2], downbeats_s=item[3],
-                                 spec=None)
                 n_human += 1
         if s is None and styled_every and k % styled_every == 0:
             s = make_song(STYLED_SEED0 + k, duration_s=seconds, sample_rate_hz=sr, styled=True,
@@ -316,13 +320,14 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(args.threads)
     t0 = time.time()
+    # the human-MIDI options count only with --human
+    human_every, human_extra, mma_songs = ((args.human_every, args.human_extra, args.mma_songs) if args.human
+                                           else (0, 0, 0))
     # what the dataset is made of: a cache built with other options must not be reused
     recipe = json.dumps({"songs": args.songs, "seconds": args.seconds, "negative_every": args.negative_every,
                          "extras": bool(args.extras), "styled_every": args.styled_every,
-                         "human": str(args.human) if args.human else None,
-                         "human_every": args.human_every if args.human else 0,
-                         "human_extra": args.human_extra if args.human else 0,
-                         "mma_songs": args.mma_songs if args.human else 0}, sort_keys=True)
+                         "human": str(args.human) if args.human else None, "human_every": human_every,
+                         "human_extra": human_extra, "mma_songs": mma_songs}, sort_keys=True)
     if args.cache is not None and args.cache.is_file():
         with np.load(str(args.cache)) as z:
             if "recipe" in z.files and str(z["recipe"]) != recipe:
@@ -332,9 +337,8 @@ def main(argv: list[str] | None = None) -> int:
             data = [(z[f"x{i}"], z[f"y{i}"], z[f"m{i}"]) for i in range(n)]
     else:
         data = make_dataset(args.songs, seconds=args.seconds, negative_every=args.negative_every, extras=args.extras,
-                            styled_every=args.styled_every, human=args.human,
-                            human_every=args.human_every if args.human else 0, mma_songs=args.mma_songs,
-                            human_extra=args.human_extra if args.human else 0)
+                            styled_every=args.styled_every, human=args.human, human_every=human_every,
+                            mma_songs=mma_songs, human_extra=human_extra)
         if args.cache is not None:
             arrays = {"n": np.array(len(data)), "recipe": np.array(recipe)}
             for i, (x, y, m) in enumerate(data):
@@ -347,8 +351,8 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"dilations": list(DILATIONS), "channels": CHANNELS, "train_songs": len(data),
             "train_seconds_each": args.seconds, "train_seed0": TRAIN_SEED0, "minutes": args.minutes,
             "negative_every": args.negative_every, "extras": bool(args.extras), "styled_every": args.styled_every,
-            "styled_seed0": STYLED_SEED0, "human": bool(args.human),
-            "human_every": args.human_every if args.human else 0, "human_extra": args.human_extra if args.human else 0, "mma_songs": args.mma_songs if args.human else 0,
+            "styled_seed0": STYLED_SEED0, "human": bool(args.human), "human_every": human_every,
+            "human_extra": human_extra, "mma_songs": mma_songs,
             "lr": args.lr, "seed": args.seed,
             "init": str(args.init) if args.init else None, **info}
     args.out.parent.mkdir(parents=True, exist_ok=True)
