@@ -32,7 +32,7 @@ is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat F-measure
 (robodance only), and analysis time per minute of audio.
 
     python benchmarks/bench_beats.py [--sets dev,devx,devs,devr,openmsx] [--limit N] [--seconds 120] [--dev-n 40]
-        [--devr-n N] [--quiet] [--save FILE.pkl]
+        [--devr-n N] [--devr-soundfont SF2] [--quiet] [--save FILE.pkl]
 
 Both trackers get the same 22.05 kHz mono samples. robodance's time is the full
 ``analyze`` (all features); librosa's is ``beat_track(y=...)`` alone (its onset
@@ -308,6 +308,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--devs-n", type=int, default=40, help="number of styled composed dev pieces")
     ap.add_argument("--beatless-n", type=int, default=12, help="number of beatless dev sounds")
     ap.add_argument("--devr-n", type=int, default=0, help="only the first N real scores of dev-r (0: all)")
+    ap.add_argument("--devr-soundfont", type=Path, default=None, metavar="SF2",
+                    help="render dev-r through this General MIDI font instead of TimGM6mb (other timbres)")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
     ap.add_argument("--save", type=Path, default=None, metavar="FILE.pkl",
                     help="also save the reference and tracker beats of every dev-r and OpenMSX song (pickle)")
@@ -316,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plot-recordings", type=Path, default=None, metavar="DIR",
                     help="also plot learned and DSP beats over the onset envelope of the real recordings into DIR")
     args = ap.parse_args(argv)
+    if args.devr_soundfont is not None and not args.devr_soundfont.is_file():
+        ap.error(f"--devr-soundfont {args.devr_soundfont}: no such file")
     import librosa
 
     from robodance.audio.analysis import analyze
@@ -358,8 +362,10 @@ def main(argv: list[str] | None = None) -> int:
         else:
             from real_scores import devr_songs
 
-            run_set("dev-r (real compositions from the music21 corpus, rendered; tuning set)",
-                    devr_songs(args.dev_seconds, SR, args.devr_n), trackers=trackers, quiet=args.quiet, save=save)
+            font = f", through {args.devr_soundfont.name}" if args.devr_soundfont else ""
+            run_set(f"dev-r (real compositions from the music21 corpus, rendered{font}; tuning set)",
+                    devr_songs(args.dev_seconds, SR, args.devr_n, soundfont=args.devr_soundfont),
+                    trackers=trackers, quiet=args.quiet, save=save)
     if "openmsx" in sets:
         if not DATA.is_dir():
             print(f"skipped openmsx: beat benchmark data folder {DATA} is absent")

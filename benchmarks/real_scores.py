@@ -159,12 +159,14 @@ def score_to_midi(path: str):
     return pm, to_s(b), to_s(d)
 
 
-def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0):
+def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0, soundfont: str | None = None):
     """Yield (name, samples, beats_s, downbeats_s) of the rendered scores (first ``seconds`` s).
     Ground truth only where notes sound (as make_song: from half a beat before the first note).
-    Rendered pieces and the grid check's verdict are cached in CACHE (keyed by the settings)."""
+    ``soundfont``: an .sf2 General MIDI font to render through instead of TimGM6mb (the same
+    pieces and labels with other timbres). Rendered pieces and the grid check's verdict are
+    cached in CACHE (keyed by the settings)."""
     from robodance.audio.human_midi import GRID_TOLERANCE_S, MIN_ON_GRID, on_grid_share, sounding_beats
-    from robodance.audio.synth_midi import render
+    from robodance.audio.synth_midi import render, use_soundfont
     from robodance.fileio import atomic_write_npz
 
     CACHE.mkdir(parents=True, exist_ok=True)
@@ -172,6 +174,8 @@ def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0):
     for path in works:
         name = path.replace("/", "_").rsplit(".", 1)[0]
         settings = f"{path}|{seconds}|{sample_rate_hz}|{MIN_ON_GRID}|{GRID_TOLERANCE_S}|{CACHE_VERSION}"
+        if soundfont is not None:            # (TimGM6mb keeps its old keys)
+            settings += f"|{Path(soundfont).name}|{Path(soundfont).stat().st_size}"
         f = CACHE / f"{name}_{hashlib.sha1(settings.encode()).hexdigest()[:12]}.npz"
         if f.exists():
             with np.load(f) as z:
@@ -183,7 +187,8 @@ def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0):
             atomic_write_npz(f, kept=np.array(False))
             continue
         dur = min(seconds, pm.get_end_time())
-        y = render(pm, sample_rate_hz=sample_rate_hz, duration_s=dur)
+        with use_soundfont(soundfont):
+            y = render(pm, sample_rate_hz=sample_rate_hz, duration_s=dur)
         b, d = sounding_beats(beats, downs, [n for i in pm.instruments for n in i.notes], 0.0, dur)
         atomic_write_npz(f, kept=np.array(True), y=y, beats=b, downs=d)
         yield name, y, b, d

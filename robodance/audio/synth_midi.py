@@ -24,6 +24,8 @@ Command line (writes NAME.wav, NAME.beats.txt, NAME.downbeats.txt, NAME.json)::
 from __future__ import annotations
 
 import argparse
+import contextlib
+import contextvars
 import json
 import logging
 import os
@@ -1075,11 +1077,34 @@ class RenderedSong:
     spec: SongSpec
 
 
+#: The soundfont :func:`render` uses when not TimGM6mb (set with :func:`use_soundfont`).
+_SOUNDFONT: contextvars.ContextVar[str | None] = contextvars.ContextVar("soundfont", default=None)
+
+
 def soundfont_path() -> str:
-    """Path of the TimGM6mb.sf2 General MIDI font inside the pretty_midi package."""
+    """Path of the font :func:`render` uses: TimGM6mb.sf2 inside the pretty_midi package, unless
+    :func:`use_soundfont` chose another."""
+    chosen = _SOUNDFONT.get()
+    if chosen is not None:
+        return chosen
     import pretty_midi
 
     return os.path.join(os.path.dirname(pretty_midi.__file__), "TimGM6mb.sf2")
+
+
+@contextlib.contextmanager
+def use_soundfont(path: str | os.PathLike | None):
+    """Within the block every :func:`render` (so every song, beatless sound and MIDI window) goes
+    through the General MIDI font ``path`` (an .sf2 file; None: TimGM6mb). The timbre is a property
+    of the font, not of the music: training on more than one font keeps the beat network from
+    tying beats to one set of samples."""
+    if path is not None and not os.path.isfile(path):
+        raise FileNotFoundError(f"soundfont {path} not found")
+    token = _SOUNDFONT.set(None if path is None else os.fspath(path))
+    try:
+        yield
+    finally:
+        _SOUNDFONT.reset(token)
 
 
 def render(pm, *, sample_rate_hz: int, duration_s: float) -> np.ndarray:

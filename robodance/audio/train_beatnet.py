@@ -119,7 +119,8 @@ def targets(times_s: np.ndarray, *, n_frames: int, frame_rate_hz: float) -> np.n
 
 def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, negative_every: int = NEGATIVE_EVERY,
                  extras: bool = False, styled_every: int = 0, human: Path | None = None, human_every: int = 0,
-                 mma_songs: int = 0, human_extra: int = 0):
+                 mma_songs: int = 0, human_extra: int = 0, extra_soundfont: Path | None = None,
+                 extra_soundfont_share: float = 0.0):
     """Render, augment and featurise ``n_songs`` composed songs. Returns a list of (x, y, mask).
 
     Every ``negative_every``-th item is beatless; ``extras``: songs drawn with
@@ -132,6 +133,10 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
     by people (Freedoom's tracks on the beat grid and ``mma_songs`` MMA charts, interleaved) while
     they last. ``human`` and ``human_extra`` > 0 instead: the ``n_songs`` composed items stay as they
     are and up to ``human_extra`` such windows are added after them.
+    ``extra_soundfont`` (an .sf2 file) and ``extra_soundfont_share`` in (0, 1]: each item, beatless
+    sounds included (so the font itself says nothing about beats), is rendered through that font
+    instead of TimGM6mb with this probability (drawn from the item's seed; a Freedoom track's
+    windows are rendered together, through the font drawn for the first of them).
     """
     from robodance.audio.analysis import (
         ANALYSIS_HOP_LENGTH,
@@ -139,7 +144,7 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
         log_mel_spectrogram,
     )
     from robodance.audio.beatnet import net_input
-    from robodance.audio.synth_midi import RenderedSong, make_beatless, make_song
+    from robodance.audio.synth_midi import RenderedSong, make_beatless, make_song, use_soundfont
 
     sr = ANALYSIS_SAMPLE_RATE_HZ
     fr = sr / ANALYSIS_HOP_LENGTH
@@ -159,15 +164,14 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
             return None
         return RenderedSong(samples=item[1], sample_rate_hz=sr, beats_s=item[2], downbeats_s=item[3], spec=None)
 
-    data = []
-    n_human = 0
-    total = n_songs + (human_extra if extra is not None else 0)
-    for k in range(total):
+    def _item(k):
+        """Item k as a RenderedSong (None: the windows for the items after n_songs are used up)."""
+        nonlocal people, n_human
         s = None
         if k >= n_songs:
             s = next_window(extra) if extra is not None and n_human < human_extra else None
             if s is None:
-                break
+                return None
             n_human += 1
         elif k % negative_every == negative_every - 1:
             s = make_beatless(seed0 + k, duration_s=seconds, sample_rate_hz=sr)
@@ -183,6 +187,21 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
         if s is None:
             s = make_song(seed0 + k, duration_s=seconds, sample_rate_hz=sr,
                           synth_drums=(k % SYNTH_DRUMS_EVERY == 1), extras=extras)
+        return s
+
+    data = []
+    n_human = n_font = 0
+    total = n_songs + (human_extra if extra is not None else 0)
+    for k in range(total):
+        font = None
+        if extra_soundfont is not None and np.random.default_rng(seed0 + k + 9_000_000).random() < extra_soundfont_share:
+            font = extra_soundfont
+        with use_soundfont(font):
+            s = _item(k)
+        if s is None:
+            break
+        if font is not None:
+            n_font += 1
         rng = np.random.default_rng(seed0 + k + 7_000_000)
         y = augment(s.samples, rng=rng, sample_rate_hz=sr) if rng.random() < 0.8 else s.samples
         _, mel_db = log_mel_spectrogram(y)
@@ -195,7 +214,8 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
         mask = np.ones(n, dtype=np.float32)
         data.append((x, np.stack([tb, td]), mask))
         if (k + 1) % 50 == 0:
-            log.info("rendered %d/%d training songs (%d of them MIDI written by people)", k + 1, total, n_human)
+            log.info("rendered %d/%d training songs (%d of them MIDI written by people, %d through %s)", k + 1, total,
+                     n_human, n_font, extra_soundfont.name if extra_soundfont else "no other font")
     return data
 
 
@@ -304,6 +324,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mma-songs", type=int, default=260, help="with --human: number of MMA charts")
     ap.add_argument("--human-extra", type=int, default=0,
                     help="with --human and --human-every 0: add up to N such windows after the composed items")
+    ap.add_argument("--extra-soundfont", type=Path, default=None, metavar="SF2",
+                    help="a second General MIDI font (e.g. FluidR3_GM.sf2 of Debian's fluid-soundfont-gm): "
+                         "render a share of the items through it")
+    ap.add_argument("--extra-soundfont-share", type=float, default=0.5,
+                    help="with --extra-soundfont: the share of items rendered through it (0-1)")
     ap.add_argument("--pack", type=Path, nargs="+", default=None, metavar="NPZ",
                     help="no training: pack these exported networks into one ensemble file --out")
     args = ap.parse_args(argv)
@@ -316,6 +341,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--human-extra adds windows after the composed items; it needs --human-every 0")
     if args.human is not None and args.human_every == 1:
         ap.error("--human-every must be 0 (off) or at least 2 (item k with k % N == 1)")
+    if args.extra_soundfont is not None:
+        if not args.extra_soundfont.is_file():
+            ap.error(f"--extra-soundfont {args.extra_soundfont}: no such file")
+        if not 0.0 < args.extra_soundfont_share <= 1.0:
+            ap.error(f"--extra-soundfont-share must be in (0, 1], got {args.extra_soundfont_share}")
+    font_share = args.extra_soundfont_share if args.extra_soundfont is not None else 0.0
     import torch
 
     torch.set_num_threads(args.threads)
@@ -324,10 +355,13 @@ def main(argv: list[str] | None = None) -> int:
     human_every, human_extra, mma_songs = ((args.human_every, args.human_extra, args.mma_songs) if args.human
                                            else (0, 0, 0))
     # what the dataset is made of: a cache built with other options must not be reused
-    recipe = json.dumps({"songs": args.songs, "seconds": args.seconds, "negative_every": args.negative_every,
-                         "extras": bool(args.extras), "styled_every": args.styled_every,
-                         "human": str(args.human) if args.human else None, "human_every": human_every,
-                         "human_extra": human_extra, "mma_songs": mma_songs}, sort_keys=True)
+    recipe = {"songs": args.songs, "seconds": args.seconds, "negative_every": args.negative_every,
+              "extras": bool(args.extras), "styled_every": args.styled_every,
+              "human": str(args.human) if args.human else None, "human_every": human_every,
+              "human_extra": human_extra, "mma_songs": mma_songs}
+    if args.extra_soundfont is not None:          # (absent otherwise: older caches stay valid)
+        recipe.update(extra_soundfont=str(args.extra_soundfont.resolve()), extra_soundfont_share=font_share)
+    recipe = json.dumps(recipe, sort_keys=True)
     if args.cache is not None and args.cache.is_file():
         with np.load(str(args.cache)) as z:
             if "recipe" in z.files and str(z["recipe"]) != recipe:
@@ -338,7 +372,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         data = make_dataset(args.songs, seconds=args.seconds, negative_every=args.negative_every, extras=args.extras,
                             styled_every=args.styled_every, human=args.human, human_every=human_every,
-                            mma_songs=mma_songs, human_extra=human_extra)
+                            mma_songs=mma_songs, human_extra=human_extra, extra_soundfont=args.extra_soundfont,
+                            extra_soundfont_share=font_share)
         if args.cache is not None:
             arrays = {"n": np.array(len(data)), "recipe": np.array(recipe)}
             for i, (x, y, m) in enumerate(data):
@@ -353,7 +388,8 @@ def main(argv: list[str] | None = None) -> int:
             "negative_every": args.negative_every, "extras": bool(args.extras), "styled_every": args.styled_every,
             "styled_seed0": STYLED_SEED0, "human": bool(args.human), "human_every": human_every,
             "human_extra": human_extra, "mma_songs": mma_songs,
-            "lr": args.lr, "seed": args.seed,
+            "extra_soundfont": args.extra_soundfont.name if args.extra_soundfont else None,
+            "extra_soundfont_share": font_share, "lr": args.lr, "seed": args.seed,
             "init": str(args.init) if args.init else None, **info}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     export(model, args.out, meta=meta)
