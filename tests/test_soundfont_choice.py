@@ -52,7 +52,7 @@ def test_every_item_beatless_sounds_included_goes_through_the_extra_font(tmp_pat
     default = sm.soundfont_path()
     assert set(_fonts_used(monkeypatch)) == {default}
     # share 1: every render, the beatless "free" sounds too, uses the other font
-    all_other = _fonts_used(monkeypatch, extra_soundfont=other, extra_soundfont_share=1.0)
+    all_other = _fonts_used(monkeypatch, extra_soundfonts=(other,), extra_soundfont_share=1.0)
     assert all_other and set(all_other) == {str(other)}
     assert sm.soundfont_path() == default
 
@@ -64,6 +64,20 @@ def test_extra_font_share_is_drawn_per_item_from_its_seed(tmp_path, monkeypatch)
     shutil.copy(sm.soundfont_path(), other)
     picks = [np.random.default_rng(tb.TRAIN_SEED0 + k + 9_000_000).random() < 0.5 for k in range(5)]
     assert any(picks) and not all(picks), "the seeds chosen for the test should mix both fonts"
-    first = _fonts_used(monkeypatch, extra_soundfont=other, extra_soundfont_share=0.5)
-    again = _fonts_used(monkeypatch, extra_soundfont=other, extra_soundfont_share=0.5)
+    first = _fonts_used(monkeypatch, extra_soundfonts=(other,), extra_soundfont_share=0.5)
+    again = _fonts_used(monkeypatch, extra_soundfonts=(other,), extra_soundfont_share=0.5)
     assert first == again and set(first) == {str(other), sm.soundfont_path()}
+
+
+def test_two_extra_fonts_share_the_items_drawn_for_other_fonts(tmp_path, monkeypatch):
+    from robodance.audio import train_beatnet as tb
+
+    a, b = tmp_path / "a.sf2", tmp_path / "b.sf2"
+    shutil.copy(sm.soundfont_path(), a)
+    shutil.copy(sm.soundfont_path(), b)
+    one = _fonts_used(monkeypatch, extra_soundfonts=(a,), extra_soundfont_share=1.0)
+    two = _fonts_used(monkeypatch, extra_soundfonts=(a, b), extra_soundfont_share=1.0)
+    assert len(one) == len(two) and set(two) == {str(a), str(b)}
+    # an item goes through the 1st of n fonts when its draw u < share / n
+    picks = [np.random.default_rng(tb.TRAIN_SEED0 + k + 9_000_000).random() < 0.5 for k in range(5)]
+    assert any(picks) and not all(picks)

@@ -119,7 +119,7 @@ def targets(times_s: np.ndarray, *, n_frames: int, frame_rate_hz: float) -> np.n
 
 def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, negative_every: int = NEGATIVE_EVERY,
                  extras: bool = False, styled_every: int = 0, human: Path | None = None, human_every: int = 0,
-                 mma_songs: int = 0, human_extra: int = 0, extra_soundfont: Path | None = None,
+                 mma_songs: int = 0, human_extra: int = 0, extra_soundfonts: tuple[Path, ...] = (),
                  extra_soundfont_share: float = 0.0):
     """Render, augment and featurise ``n_songs`` composed songs. Returns a list of (x, y, mask).
 
@@ -133,10 +133,11 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
     by people (Freedoom's tracks on the beat grid and ``mma_songs`` MMA charts, interleaved) while
     they last. ``human`` and ``human_extra`` > 0 instead: the ``n_songs`` composed items stay as they
     are and up to ``human_extra`` such windows are added after them.
-    ``extra_soundfont`` (an .sf2 file) and ``extra_soundfont_share`` in (0, 1]: each item, beatless
-    sounds included (so the font itself says nothing about beats), is rendered through that font
-    instead of TimGM6mb with this probability (drawn from the item's seed; a Freedoom track's
-    windows are rendered together, through the font drawn for the first of them).
+    ``extra_soundfonts`` (.sf2 files) and ``extra_soundfont_share`` in (0, 1]: each item, beatless
+    sounds included (so a font itself says nothing about beats), is rendered through one of those
+    fonts instead of TimGM6mb with this probability, the share split evenly among them (drawn from
+    the item's seed; a Freedoom track's windows are rendered together, through the font drawn for
+    the first of them).
     """
     from robodance.audio.analysis import (
         ANALYSIS_HOP_LENGTH,
@@ -190,18 +191,19 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
         return s
 
     data = []
-    n_human = n_font = 0
+    n_human, n_font = 0, [0] * len(extra_soundfonts)
     total = n_songs + (human_extra if extra is not None else 0)
     for k in range(total):
         font = None
-        if extra_soundfont is not None and np.random.default_rng(seed0 + k + 9_000_000).random() < extra_soundfont_share:
-            font = extra_soundfont
-        with use_soundfont(font):
+        u = np.random.default_rng(seed0 + k + 9_000_000).random()
+        if extra_soundfonts and u < extra_soundfont_share:
+            font = int(u / extra_soundfont_share * len(extra_soundfonts))
+        with use_soundfont(None if font is None else extra_soundfonts[font]):
             s = _item(k)
         if s is None:
             break
         if font is not None:
-            n_font += 1
+            n_font[font] += 1
         rng = np.random.default_rng(seed0 + k + 7_000_000)
         y = augment(s.samples, rng=rng, sample_rate_hz=sr) if rng.random() < 0.8 else s.samples
         _, mel_db = log_mel_spectrogram(y)
@@ -214,8 +216,8 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
         mask = np.ones(n, dtype=np.float32)
         data.append((x, np.stack([tb, td]), mask))
         if (k + 1) % 50 == 0:
-            log.info("rendered %d/%d training songs (%d of them MIDI written by people, %d through %s)", k + 1, total,
-                     n_human, n_font, extra_soundfont.name if extra_soundfont else "no other font")
+            log.info("rendered %d/%d training songs (%d of them MIDI written by people%s)", k + 1, total, n_human,
+                     "".join(f", {c} through {f.name}" for c, f in zip(n_font, extra_soundfonts)))
     return data
 
 
@@ -324,11 +326,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mma-songs", type=int, default=260, help="with --human: number of MMA charts")
     ap.add_argument("--human-extra", type=int, default=0,
                     help="with --human and --human-every 0: add up to N such windows after the composed items")
-    ap.add_argument("--extra-soundfont", type=Path, default=None, metavar="SF2",
-                    help="a second General MIDI font (e.g. FluidR3_GM.sf2 of Debian's fluid-soundfont-gm): "
-                         "render a share of the items through it")
+    ap.add_argument("--extra-soundfont", type=Path, nargs="+", default=[], metavar="SF2",
+                    help="other General MIDI fonts (e.g. FluidR3_GM.sf2 of Debian's fluid-soundfont-gm): "
+                         "render a share of the items through them")
     ap.add_argument("--extra-soundfont-share", type=float, default=0.5,
-                    help="with --extra-soundfont: the share of items rendered through it (0-1)")
+                    help="with --extra-soundfont: the share of items rendered through them, split evenly (0-1)")
     ap.add_argument("--pack", type=Path, nargs="+", default=None, metavar="NPZ",
                     help="no training: pack these exported networks into one ensemble file --out")
     args = ap.parse_args(argv)
@@ -341,12 +343,13 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--human-extra adds windows after the composed items; it needs --human-every 0")
     if args.human is not None and args.human_every == 1:
         ap.error("--human-every must be 0 (off) or at least 2 (item k with k % N == 1)")
-    if args.extra_soundfont is not None:
-        if not args.extra_soundfont.is_file():
-            ap.error(f"--extra-soundfont {args.extra_soundfont}: no such file")
-        if not 0.0 < args.extra_soundfont_share <= 1.0:
-            ap.error(f"--extra-soundfont-share must be in (0, 1], got {args.extra_soundfont_share}")
-    font_share = args.extra_soundfont_share if args.extra_soundfont is not None else 0.0
+    fonts = tuple(args.extra_soundfont)
+    for f in fonts:
+        if not f.is_file():
+            ap.error(f"--extra-soundfont {f}: no such file")
+    if fonts and not 0.0 < args.extra_soundfont_share <= 1.0:
+        ap.error(f"--extra-soundfont-share must be in (0, 1], got {args.extra_soundfont_share}")
+    font_share = args.extra_soundfont_share if fonts else 0.0
     import torch
 
     torch.set_num_threads(args.threads)
@@ -359,8 +362,8 @@ def main(argv: list[str] | None = None) -> int:
               "extras": bool(args.extras), "styled_every": args.styled_every,
               "human": str(args.human) if args.human else None, "human_every": human_every,
               "human_extra": human_extra, "mma_songs": mma_songs}
-    if args.extra_soundfont is not None:          # (absent otherwise: older caches stay valid)
-        recipe.update(extra_soundfont=str(args.extra_soundfont.resolve()), extra_soundfont_share=font_share)
+    if fonts:                                     # (absent otherwise: older caches stay valid)
+        recipe.update(extra_soundfonts=[str(f.resolve()) for f in fonts], extra_soundfont_share=font_share)
     recipe = json.dumps(recipe, sort_keys=True)
     if args.cache is not None and args.cache.is_file():
         with np.load(str(args.cache)) as z:
@@ -372,7 +375,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         data = make_dataset(args.songs, seconds=args.seconds, negative_every=args.negative_every, extras=args.extras,
                             styled_every=args.styled_every, human=args.human, human_every=human_every,
-                            mma_songs=mma_songs, human_extra=human_extra, extra_soundfont=args.extra_soundfont,
+                            mma_songs=mma_songs, human_extra=human_extra, extra_soundfonts=fonts,
                             extra_soundfont_share=font_share)
         if args.cache is not None:
             arrays = {"n": np.array(len(data)), "recipe": np.array(recipe)}
@@ -388,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
             "negative_every": args.negative_every, "extras": bool(args.extras), "styled_every": args.styled_every,
             "styled_seed0": STYLED_SEED0, "human": bool(args.human), "human_every": human_every,
             "human_extra": human_extra, "mma_songs": mma_songs,
-            "extra_soundfont": args.extra_soundfont.name if args.extra_soundfont else None,
+            "extra_soundfonts": [f.name for f in fonts],
             "extra_soundfont_share": font_share, "lr": args.lr, "seed": args.seed,
             "init": str(args.init) if args.init else None, **info}
     args.out.parent.mkdir(parents=True, exist_ok=True)
