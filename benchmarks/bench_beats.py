@@ -309,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--beatless-n", type=int, default=12, help="number of beatless dev sounds")
     ap.add_argument("--devr-n", type=int, default=0, help="only the first N real scores of dev-r (0: all)")
     ap.add_argument("--devr-soundfont", type=Path, default=None, metavar="SF2",
-                    help="render dev-r through this General MIDI font instead of TimGM6mb (other timbres)")
+                    help="render dev-r through this General MIDI font (.sf2 or .sf3) instead of TimGM6mb (other timbres)")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
     ap.add_argument("--save", type=Path, default=None, metavar="FILE.pkl",
                     help="also save the reference and tracker beats of every dev-r and OpenMSX song (pickle)")
@@ -320,6 +320,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.devr_soundfont is not None and not args.devr_soundfont.is_file():
         ap.error(f"--devr-soundfont {args.devr_soundfont}: no such file")
+    if args.devr_soundfont is not None and "devr" not in args.sets.split(","):
+        ap.error("--devr-soundfont renders dev-r: add devr to --sets")
     import librosa
 
     from robodance.audio.analysis import analyze

@@ -171,11 +171,18 @@ def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0, soundfont: s
 
     CACHE.mkdir(parents=True, exist_ok=True)
     works = WORKS[:limit] if limit else WORKS
+    font_key = None
+    if soundfont is not None:                # the font's content, not only its name
+        h = hashlib.sha1()
+        with open(soundfont, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+        font_key = f"{Path(soundfont).name}|{h.hexdigest()[:16]}"
     for path in works:
         name = path.replace("/", "_").rsplit(".", 1)[0]
         settings = f"{path}|{seconds}|{sample_rate_hz}|{MIN_ON_GRID}|{GRID_TOLERANCE_S}|{CACHE_VERSION}"
         if soundfont is not None:            # (TimGM6mb keeps its old keys)
-            settings += f"|{Path(soundfont).name}|{Path(soundfont).stat().st_size}"
+            settings += f"|{font_key}"
         f = CACHE / f"{name}_{hashlib.sha1(settings.encode()).hexdigest()[:12]}.npz"
         if f.exists():
             with np.load(f) as z:

@@ -57,27 +57,44 @@ def test_every_item_beatless_sounds_included_goes_through_the_extra_font(tmp_pat
     assert sm.soundfont_path() == default
 
 
-def test_extra_font_share_is_drawn_per_item_from_its_seed(tmp_path, monkeypatch):
+def _item_fonts(monkeypatch, n, **kw):
+    """The font in force when each of n items (4 s; every 5th beatless) was made, in item order."""
     from robodance.audio import train_beatnet as tb
 
-    other = tmp_path / "other.sf2"
-    shutil.copy(sm.soundfont_path(), other)
-    picks = [np.random.default_rng(tb.TRAIN_SEED0 + k + 9_000_000).random() < 0.5 for k in range(5)]
-    assert any(picks) and not all(picks), "the seeds chosen for the test should mix both fonts"
-    first = _fonts_used(monkeypatch, extra_soundfonts=(other,), extra_soundfont_share=0.5)
-    again = _fonts_used(monkeypatch, extra_soundfonts=(other,), extra_soundfont_share=0.5)
-    assert first == again and set(first) == {str(other), sm.soundfont_path()}
+    fonts = []
+    for name in ("make_song", "make_beatless"):
+        real = getattr(sm, name)
+
+        def spy(*a, _real=real, **k):
+            fonts.append(sm.soundfont_path())
+            return _real(*a, **k)
+
+        monkeypatch.setattr(sm, name, spy)
+    assert len(tb.make_dataset(n, seconds=4.0, negative_every=5, **kw)) == n
+    return fonts
 
 
-def test_two_extra_fonts_share_the_items_drawn_for_other_fonts(tmp_path, monkeypatch):
+def test_each_item_goes_through_the_font_its_seed_draws(tmp_path, monkeypatch):
     from robodance.audio import train_beatnet as tb
 
     a, b = tmp_path / "a.sf2", tmp_path / "b.sf2"
     shutil.copy(sm.soundfont_path(), a)
     shutil.copy(sm.soundfont_path(), b)
-    one = _fonts_used(monkeypatch, extra_soundfonts=(a,), extra_soundfont_share=1.0)
-    two = _fonts_used(monkeypatch, extra_soundfonts=(a, b), extra_soundfont_share=1.0)
-    assert len(one) == len(two) and set(two) == {str(a), str(b)}
-    # an item goes through the 1st of n fonts when its draw u < share / n
-    picks = [np.random.default_rng(tb.TRAIN_SEED0 + k + 9_000_000).random() < 0.5 for k in range(5)]
-    assert any(picks) and not all(picks)
+    default, n = sm.soundfont_path(), 10
+    u = [np.random.default_rng(tb.TRAIN_SEED0 + k + 9_000_000).random() for k in range(n)]
+    for fonts, share in (((a,), 0.5), ((a, b), 0.7)):
+        want = [str(fonts[min(int(x / share * len(fonts)), len(fonts) - 1)]) if x < share else default for x in u]
+        assert len(set(want)) == len(fonts) + 1, "the seeds chosen for the test should draw every font"
+        assert _item_fonts(monkeypatch, n, extra_soundfonts=fonts, extra_soundfont_share=share) == want
+
+
+def test_cli_refuses_a_missing_font_and_a_share_without_fonts(tmp_path, capsys):
+    from robodance.audio import train_beatnet as tb
+
+    for argv, msg in ((["--extra-soundfont", str(tmp_path / "none.sf2")], "no such file"),
+                      (["--extra-soundfont-share", "0.3"], "needs --extra-soundfont"),
+                      (["--extra-soundfont", sm.soundfont_path(), "--extra-soundfont-share", "0"], "must be in")):
+        with pytest.raises(SystemExit) as e:
+            tb.main(["--out", str(tmp_path / "x.npz"), *argv])
+        assert e.value.code == 2 and msg in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()

@@ -197,7 +197,7 @@ def make_dataset(n_songs: int, *, seconds: float, seed0: int = TRAIN_SEED0, nega
         font = None
         u = np.random.default_rng(seed0 + k + 9_000_000).random()
         if extra_soundfonts and u < extra_soundfont_share:
-            font = int(u / extra_soundfont_share * len(extra_soundfonts))
+            font = min(int(u / extra_soundfont_share * len(extra_soundfonts)), len(extra_soundfonts) - 1)
         with use_soundfont(None if font is None else extra_soundfonts[font]):
             s = _item(k)
         if s is None:
@@ -326,11 +326,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mma-songs", type=int, default=260, help="with --human: number of MMA charts")
     ap.add_argument("--human-extra", type=int, default=0,
                     help="with --human and --human-every 0: add up to N such windows after the composed items")
-    ap.add_argument("--extra-soundfont", type=Path, nargs="+", default=[], metavar="SF2",
+    ap.add_argument("--extra-soundfont", type=Path, nargs="+", action="extend", default=[], metavar="SF2",
                     help="other General MIDI fonts (e.g. FluidR3_GM.sf2 of Debian's fluid-soundfont-gm): "
                          "render a share of the items through them")
-    ap.add_argument("--extra-soundfont-share", type=float, default=0.5,
-                    help="with --extra-soundfont: the share of items rendered through them, split evenly (0-1)")
+    ap.add_argument("--extra-soundfont-share", type=float, default=None,
+                    help="with --extra-soundfont: the share of items rendered through them, split evenly (0-1; "
+                         "default 0.5)")
     ap.add_argument("--pack", type=Path, nargs="+", default=None, metavar="NPZ",
                     help="no training: pack these exported networks into one ensemble file --out")
     args = ap.parse_args(argv)
@@ -347,9 +348,11 @@ def main(argv: list[str] | None = None) -> int:
     for f in fonts:
         if not f.is_file():
             ap.error(f"--extra-soundfont {f}: no such file")
-    if fonts and not 0.0 < args.extra_soundfont_share <= 1.0:
-        ap.error(f"--extra-soundfont-share must be in (0, 1], got {args.extra_soundfont_share}")
-    font_share = args.extra_soundfont_share if fonts else 0.0
+    if args.extra_soundfont_share is not None and not fonts:
+        ap.error("--extra-soundfont-share needs --extra-soundfont")
+    font_share = (0.5 if args.extra_soundfont_share is None else args.extra_soundfont_share) if fonts else 0.0
+    if fonts and not 0.0 < font_share <= 1.0:
+        ap.error(f"--extra-soundfont-share must be in (0, 1], got {font_share}")
     import torch
 
     torch.set_num_threads(args.threads)
