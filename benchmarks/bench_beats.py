@@ -318,9 +318,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plot-recordings", type=Path, default=None, metavar="DIR",
                     help="also plot learned and DSP beats over the onset envelope of the real recordings into DIR")
     args = ap.parse_args(argv)
+    sets = [s.strip() for s in args.sets.split(",") if s.strip()]
     if args.devr_soundfont is not None and not args.devr_soundfont.is_file():
         ap.error(f"--devr-soundfont {args.devr_soundfont}: no such file")
-    if args.devr_soundfont is not None and "devr" not in args.sets.split(","):
+    if args.devr_soundfont is not None and "devr" not in sets:
         ap.error("--devr-soundfont renders dev-r: add devr to --sets")
     import librosa
 
@@ -331,7 +332,6 @@ def main(argv: list[str] | None = None) -> int:
     warm = np.random.default_rng(0).standard_normal(SR * 5).astype(np.float32) * 0.1
     librosa.beat.beat_track(y=warm, sr=SR)
     analyze(warm, sample_rate_hz=SR)
-    sets = [s.strip() for s in args.sets.split(",") if s.strip()]
     trackers = _trackers([t.strip() for t in args.trackers.split(",") if t.strip()])
     if "dev" in sets or "devx" in sets or "devs" in sets:
         try:

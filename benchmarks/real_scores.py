@@ -61,10 +61,11 @@ WORKS = [
     "monteverdi/madrigal.3.1.mxl", "monteverdi/madrigal.3.10.mxl", "monteverdi/madrigal.3.11.mxl",
 ]
 
-# GM programs by the part's name (string quartet parts as strings, else piano or a wind)
+# GM programs by the part's name, first match (string quartet parts as strings, a "Bass" part of any
+# kind as contrabass, voices as choir, else piano or a wind)
 _PROGRAMS = (("violin", 40), ("viola", 41), ("violoncello", 42), ("cello", 42), ("bass", 43), ("clarinet", 71),
              ("flute", 73), ("oboe", 68), ("horn", 60), ("soprano", 52), ("alto", 52), ("tenor", 52),
-             ("canto", 52), ("quinto", 52), ("voice", 52), ("bass", 52), ("piano", 0))
+             ("canto", 52), ("quinto", 52), ("voice", 52), ("piano", 0))
 CACHE = Path("/tmp/robodance_devr_cache")
 #: Part of the cache key: bump it when the beat derivation or the rendering changes.
 CACHE_VERSION = 3

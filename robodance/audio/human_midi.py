@@ -301,10 +301,10 @@ def render_windows(song: HumanMidi, *, seconds: float, n_windows: int, sample_ra
     for s in keep:
         a = int(s * sample_rate_hz)
         w = y[a:a + int(seconds * sample_rate_hz)]
-        if w.size < sample_rate_hz * 5 or float(np.max(np.abs(w))) < 1e-4:
+        peak = float(np.max(np.abs(w))) if w.size else 0.0
+        if w.size < sample_rate_hz * 5 or peak < 1e-4:
             continue
         b, d = sounding_beats(song.beats_s, song.downbeats_s, notes, s, s + seconds)
-        peak = float(np.max(np.abs(w)))
         out.append(((0.9 * w / peak).astype(np.float32), b, d, float(s)))
     return out
 
