@@ -309,7 +309,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--beatless-n", type=int, default=12, help="number of beatless dev sounds")
     ap.add_argument("--devr-n", type=int, default=0, help="only the first N real scores of dev-r (0: all)")
     ap.add_argument("--devr-soundfont", type=Path, default=None, metavar="SF2",
-                    help="render dev-r through this General MIDI font (.sf2 or .sf3) instead of TimGM6mb (other timbres)")
+                    help="render dev-r through this General MIDI font (.sf2 or .sf3), or 'chip' (the sound-chip "
+                         "renderer), instead of TimGM6mb (other timbres)")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
     ap.add_argument("--save", type=Path, default=None, metavar="FILE.pkl",
                     help="also save the reference and tracker beats of every dev-r and OpenMSX song (pickle)")
@@ -319,7 +320,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="also plot learned and DSP beats over the onset envelope of the real recordings into DIR")
     args = ap.parse_args(argv)
     sets = [s.strip() for s in args.sets.split(",") if s.strip()]
-    if args.devr_soundfont is not None and not args.devr_soundfont.is_file():
+    from robodance.audio.synth_midi import CHIP
+
+    if args.devr_soundfont is not None and str(args.devr_soundfont) != CHIP and not args.devr_soundfont.is_file():
         ap.error(f"--devr-soundfont {args.devr_soundfont}: no such file")
     if args.devr_soundfont is not None and "devr" not in sets:
         ap.error("--devr-soundfont renders dev-r: add devr to --sets")

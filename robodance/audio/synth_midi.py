@@ -1077,6 +1077,10 @@ class RenderedSong:
     spec: SongSpec
 
 
+#: The name that stands for the built-in sound-chip renderer (:mod:`robodance.audio.chip_synth`) where a
+#: font path is asked for (``use_soundfont(CHIP)``, ``train_beatnet --extra-soundfont chip``).
+CHIP = "chip"
+
 #: The soundfont :func:`render` uses when not TimGM6mb (set with :func:`use_soundfont`).
 _SOUNDFONT: contextvars.ContextVar[str | None] = contextvars.ContextVar("soundfont", default=None)
 
@@ -1097,8 +1101,8 @@ def use_soundfont(path: str | os.PathLike | None):
     """Within the block every :func:`render` (so every song, beatless sound and MIDI window) goes
     through the General MIDI font ``path`` (an .sf2 file; None: TimGM6mb). The timbre is a property
     of the font, not of the music: training on more than one font keeps the beat network from
-    tying beats to one set of samples."""
-    if path is not None and not os.path.isfile(path):
+    tying beats to one set of samples. ``CHIP`` instead of a path: the sound-chip renderer."""
+    if path is not None and os.fspath(path) != CHIP and not os.path.isfile(path):
         raise FileNotFoundError(f"soundfont {path} not found")
     token = _SOUNDFONT.set(None if path is None else os.fspath(path))
     try:
@@ -1108,7 +1112,12 @@ def use_soundfont(path: str | os.PathLike | None):
 
 
 def render(pm, *, sample_rate_hz: int, duration_s: float) -> np.ndarray:
-    """Render a PrettyMIDI to (N,) float32 mono with tinysoundfont (chunked; a huge generate() crashes)."""
+    """Render a PrettyMIDI to (N,) float32 mono with tinysoundfont (chunked; a huge generate() crashes),
+    or with the sound-chip renderer inside ``use_soundfont(CHIP)``."""
+    if soundfont_path() == CHIP:
+        from robodance.audio.chip_synth import render_chip
+
+        return render_chip(pm, sample_rate_hz=sample_rate_hz, duration_s=duration_s)
     import tinysoundfont
 
     with tempfile.TemporaryDirectory() as d:

@@ -24,6 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
+from robodance.audio.chip_synth import VERSION as CHIP_VERSION
+from robodance.audio.synth_midi import CHIP
+
 log = logging.getLogger(__name__)
 
 TRAIN_SEED0 = 100_000
@@ -327,8 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--human-extra", type=int, default=0,
                     help="with --human and --human-every 0: add up to N such windows after the composed items")
     ap.add_argument("--extra-soundfont", type=Path, nargs="+", action="extend", default=[], metavar="SF2",
-                    help="other General MIDI fonts (e.g. FluidR3_GM.sf2 of Debian's fluid-soundfont-gm): "
-                         "render a share of the items through them")
+                    help="other General MIDI fonts (e.g. FluidR3_GM.sf2 of Debian's fluid-soundfont-gm), or 'chip' "
+                         "for the built-in sound-chip renderer: render a share of the items through them")
     ap.add_argument("--extra-soundfont-share", type=float, default=None,
                     help="with --extra-soundfont: the share of items rendered through them, split evenly (0-1; "
                          "default 0.5)")
@@ -346,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--human-every must be 0 (off) or at least 2 (item k with k % N == 1)")
     fonts = tuple(args.extra_soundfont)
     for f in fonts:
-        if not f.is_file():
+        if str(f) != CHIP and not f.is_file():
             ap.error(f"--extra-soundfont {f}: no such file")
     if args.extra_soundfont_share is not None and not fonts:
         ap.error("--extra-soundfont-share needs --extra-soundfont")
@@ -366,7 +369,8 @@ def main(argv: list[str] | None = None) -> int:
               "human": str(args.human) if args.human else None, "human_every": human_every,
               "human_extra": human_extra, "mma_songs": mma_songs}
     if fonts:                                     # (absent otherwise: older caches stay valid)
-        recipe.update(extra_soundfonts=[str(f.resolve()) for f in fonts], extra_soundfont_share=font_share)
+        recipe.update(extra_soundfonts=[f"{CHIP}-v{CHIP_VERSION}" if str(f) == CHIP else str(f.resolve()) for f in fonts],
+                      extra_soundfont_share=font_share)
     recipe = json.dumps(recipe, sort_keys=True)
     if args.cache is not None and args.cache.is_file():
         with np.load(str(args.cache)) as z:
