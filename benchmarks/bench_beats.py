@@ -25,8 +25,8 @@ Sets scored separately, every tracker in the same run:
   OpenMSX renders in ../shared/data/music/openmsx (first 120 s of each song).
 
 Per song and on average, for each tracker (default: ``robodance`` = the default
-analysis (analysis.AUTO_TRACKER: the DSP tracker unless set to "learned"), ``rd-learned`` = the learned tracker,
-``rd-dsp`` = robodance's signal-processing tracker, ``librosa`` = librosa's
+analysis (analysis.AUTO_TRACKER: the DSP tracker unless set to "learned" or "committee"), ``rd-learned`` = the learned tracker,
+``rd-dsp`` = robodance's signal-processing tracker, ``rd-committee`` = the committee of both and librosa, ``librosa`` = librosa's
 default beat_track): mir_eval F-measure (+-70 ms) and AMLt, whether the tempo
 is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat F-measure
 (robodance only), and analysis time per minute of audio.
@@ -158,7 +158,8 @@ def _trackers(names: list[str]):
     def lr(y):
         return librosa.beat.beat_track(y=y, sr=SR, units="time")[1], None
 
-    table = {"robodance": rd("auto"), "rd-learned": rd("learned"), "rd-dsp": rd("dsp"), "librosa": lr}
+    table = {"robodance": rd("auto"), "rd-learned": rd("learned"), "rd-dsp": rd("dsp"), "rd-committee": rd("committee"),
+             "librosa": lr}
     return {n: table[n] for n in names}
 
 
@@ -315,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--save", type=Path, default=None, metavar="FILE.pkl",
                     help="also save the reference and tracker beats of every dev-r and OpenMSX song (pickle)")
     ap.add_argument("--trackers", default="robodance,rd-dsp,librosa",
-                    help="comma-separated from: robodance (default analysis), rd-learned, rd-dsp, librosa")
+                    help="comma-separated from: robodance (default analysis), rd-learned, rd-dsp, rd-committee, librosa")
     ap.add_argument("--plot-recordings", type=Path, default=None, metavar="DIR",
                     help="also plot learned and DSP beats over the onset envelope of the real recordings into DIR")
     args = ap.parse_args(argv)

@@ -57,7 +57,7 @@ class _Progress:
 
 
 def _add_tracker_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--tracker", choices=("auto", "dsp", "learned"), default="auto",
+    p.add_argument("--tracker", choices=("auto", "dsp", "learned", "committee"), default="auto",
                    help="beat tracker: auto (= dsp for now), dsp, or learned (the opt-in network in models/)")
 
 

@@ -82,7 +82,7 @@ def log_mel_spectrogram(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 #: Beat trackers :func:`analyze` can use.
-TRACKERS = ("auto", "learned", "dsp")
+TRACKERS = ("auto", "learned", "dsp", "committee")
 #: What "auto" means ("learned" or "dsp"). With "learned", "auto" falls back to the DSP tracker when the
 #: weights are missing or the network does not believe its own grid (beats.ACT_MIN_MEDIAN_BEAT).
 #: The DSP tracker stays the default: the learned tracker (with that fallback) is far ahead on the
@@ -107,7 +107,11 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     correction and bass-harmony downbeats, "auto" (default) AUTO_TRACKER, falling
     back to the DSP tracker when AUTO_TRACKER is "learned" and the weights are missing
     or the network's grid is not believed (median beat activation below
-    ``beats.ACT_MIN_MEDIAN_BEAT``; the explicit "learned" tracker then gives no beats).
+    ``beats.ACT_MIN_MEDIAN_BEAT``; the explicit "learned" tracker then gives no beats);
+    "committee" runs the learned tracker (with that fallback), the DSP tracker and librosa's default
+    ``beat_track`` and takes the beats of the one that agrees most with the other two
+    (:func:`robodance.audio.beats.committee_choice`), with that tracker's downbeats (librosa's: the DSP
+    downbeat estimate on its beats).
     """
     if tracker not in TRACKERS:
         raise AudioError(f"unknown beat tracker {tracker!r}; expected one of {', '.join(TRACKERS)}")
@@ -147,47 +151,63 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     has_bass = bass_power.sum(axis=0) > 0.01 * np.maximum(power.sum(axis=0), 1e-20)
     bass_chroma = bass_chroma * has_bass[None, :]
 
-    act = None
     if tracker == "auto":
-        tracker = "auto-learned" if AUTO_TRACKER == "learned" else "dsp"
-    if tracker != "dsp":
+        tracker = {"learned": "auto-learned", "committee": "committee"}.get(AUTO_TRACKER, "dsp")
+
+    def dsp_member():
+        res = bt.track_beats(onset_all, onset_low, rms, frame_rate_hz=frame_rate_hz)
+        return res, res.beat_frames.astype(np.float64) / frame_rate_hz, None
+
+    def learned_member(fallback: bool):
+        """(result, beats_s, beat activations) of the network; None with ``fallback`` when its weights are
+        missing or it does not believe its own grid (the caller then asks the DSP tracker)."""
         from robodance.audio import beatnet
 
         act = beatnet.beat_activations(mel_db)
-        if act is None and tracker == "learned":
+        if act is None:
+            if fallback:
+                return None
             raise AudioError(f"the learned beat tracker needs {beatnet.MODEL_FILE} in the models folder, which "
                              "is missing; reinstall robodance or use tracker='dsp'")
-    if act is not None:
-        result, refined = bt.track_beats_activation(act[0], rms, frame_rate_hz=frame_rate_hz, onset=onset_all)
-        confidence = bt.activation_confidence(result.beat_frames, act[0])
-        if result.beat_frames.size and confidence < bt.ACT_MIN_MEDIAN_BEAT:
+        res, refined = bt.track_beats_activation(act[0], rms, frame_rate_hz=frame_rate_hz, onset=onset_all)
+        confidence = bt.activation_confidence(res.beat_frames, act[0])
+        if res.beat_frames.size and confidence < bt.ACT_MIN_MEDIAN_BEAT:
             # The network does not believe its own grid (a sound without a steady beat, or music it
             # cannot read): the default tracker asks the DSP tracker, the explicit learned one gives none.
             log.info("learned beats not believed (median activation %.2f < %.2f): %s", confidence,
-                     bt.ACT_MIN_MEDIAN_BEAT, "using the DSP tracker" if tracker == "auto-learned" else "no beats")
-            if tracker == "auto-learned":
-                act = None
-            else:
-                result = bt.BeatResult(beat_frames=np.zeros(0, dtype=np.int64), tempo=result.tempo,
-                                       phase_correction="none")
-                refined = np.zeros(0)
-    if act is not None:
-        beat_frames = result.beat_frames
-        if beat_frames.size:
-            db_idx, beats_per_bar = bt.downbeats_from_activation(beat_frames, act[1])
-        else:
-            db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
-        beats_s = refined / frame_rate_hz
+                     bt.ACT_MIN_MEDIAN_BEAT, "using the DSP tracker" if fallback else "no beats")
+            if fallback:
+                return None
+            res = bt.BeatResult(beat_frames=np.zeros(0, dtype=np.int64), tempo=res.tempo, phase_correction="none")
+            refined = np.zeros(0)
+        return res, refined / frame_rate_hz, act
+
+    if tracker == "dsp":
+        result, beats_s, act = dsp_member()
+    elif tracker == "learned":
+        result, beats_s, act = learned_member(fallback=False)
+    elif tracker == "auto-learned":
+        result, beats_s, act = learned_member(fallback=True) or dsp_member()
     else:
-        result = bt.track_beats(onset_all, onset_low, rms, frame_rate_hz=frame_rate_hz)
-        beat_frames = result.beat_frames
-        if beat_frames.size:
-            db_idx, beats_per_bar = bt.estimate_downbeats(
-                beat_frames, bass_chroma=bass_chroma, onset_low=onset_low
-            )
-        else:
-            db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
-        beats_s = beat_frames.astype(np.float64) / frame_rate_hz
+        # committee: the learned tracker (with its DSP fallback), the DSP tracker and librosa's default
+        # beat_track; the one that agrees most with the other two is taken (beats.committee_choice)
+        dsp = dsp_member()
+        learned = learned_member(fallback=True) or dsp
+        lib_frames = librosa.beat.beat_track(y=y, sr=sr, hop_length=ANALYSIS_HOP_LENGTH, units="frames")[1]
+        lib_frames = np.asarray(lib_frames, dtype=np.int64)
+        lib = (bt.BeatResult(beat_frames=lib_frames, tempo=dsp[0].tempo, phase_correction="none"),
+               lib_frames.astype(np.float64) / frame_rate_hz, None)
+        pick, agreement = bt.committee_choice([learned[1], dsp[1], lib[1]])
+        log.info("committee: mean agreement learned %.2f, dsp %.2f, librosa %.2f: %s", *agreement,
+                 ("learned", "dsp", "librosa")[pick])
+        result, beats_s, act = (learned, dsp, lib)[pick]
+    beat_frames = result.beat_frames
+    if not beat_frames.size:
+        db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
+    elif act is not None:
+        db_idx, beats_per_bar = bt.downbeats_from_activation(beat_frames, act[1])
+    else:
+        db_idx, beats_per_bar = bt.estimate_downbeats(beat_frames, bass_chroma=bass_chroma, onset_low=onset_low)
     tempo_bpm = result.tempo.tempo_bpm
     if beats_s.size >= 2:
         # Mean beat rate over the tracked beats (not the frame-quantised median interval).

@@ -831,3 +831,57 @@ def dbn_beats(
     if phase[s] == 0:
         beats.append(0)
     return np.asarray(beats[::-1], dtype=np.float64) / upsample
+
+
+# --- A committee of trackers --------------------------------------------------------------------------
+# Holzapfel, Davies, Zapata, Oliveira & Gouyon, "Selective sampling for beat tracking evaluation" (IEEE TASLP
+# 2012) and Zapata, Davies & Gómez, "Multi-feature beat tracking" (IEEE/ACM TASLP 2014): several trackers
+# rarely fail on the same song in the same way, and the one that agrees most with the others is usually
+# right. Written here from the papers' description (no code of theirs).
+
+#: Tolerance of the agreement between two trackers' beats (mir_eval's F-measure window), s.
+AGREEMENT_WINDOW_S = 0.07
+#: Beats before this time are left out of the agreement (mir_eval.beat.trim_beats' default).
+AGREEMENT_SKIP_S = 5.0
+
+
+def beat_agreement(a_s: np.ndarray, b_s: np.ndarray, *, window_s: float = AGREEMENT_WINDOW_S,
+                   skip_s: float = AGREEMENT_SKIP_S) -> float:
+    """F-measure of beats ``b_s`` against beats ``a_s`` (symmetric): 2 x matched / (|a| + |b|), each beat
+    matched at most once within ``window_s``, beats before ``skip_s`` left out. Two trackers that both
+    report (almost) no beats agree (1.0); one that does and one that does not, do not (0.0)."""
+    a_full, b_full = np.asarray(a_s, dtype=np.float64), np.asarray(b_s, dtype=np.float64)
+    if a_full.size < 3 and b_full.size < 3:
+        return 1.0
+    if a_full.size < 3 or b_full.size < 3:
+        return 0.0
+    a, b = np.sort(a_full[a_full >= skip_s]), np.sort(b_full[b_full >= skip_s])
+    if a.size == 0 or b.size == 0:
+        return 0.0
+    # On a line with one tolerance window, matching each beat of a to the earliest unmatched beat of b
+    # within reach gives a maximum matching (the greedy choice never blocks a later pair).
+    i = j = matched = 0
+    while i < a.size and j < b.size:
+        if b[j] < a[i] - window_s:
+            j += 1
+        elif b[j] > a[i] + window_s:
+            i += 1
+        else:
+            matched += 1
+            i += 1
+            j += 1
+    return 2.0 * matched / (a.size + b.size)
+
+
+def committee_choice(members: list[np.ndarray]) -> tuple[int, np.ndarray]:
+    """Index of the member (beat times, s) with the highest mean agreement with the others (ties: the
+    earlier member), and each member's mean agreement."""
+    n = len(members)
+    if n < 2:
+        raise ValueError("a committee needs at least two members")
+    m = np.eye(n)
+    for i in range(n):
+        for j in range(i + 1, n):
+            m[i, j] = m[j, i] = beat_agreement(members[i], members[j])
+    mean = (m.sum(axis=1) - 1.0) / (n - 1)
+    return int(np.argmax(mean)), mean

@@ -1,0 +1,64 @@
+"""The committee of beat trackers: agreement between beat sequences and the choice among trackers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robodance.audio import beats as bt
+from robodance.audio.analysis import analyze
+from tests.conftest import click_song
+
+SR = 22050
+
+
+def test_agreement_is_the_f_measure_of_mir_eval():
+    mir_eval = pytest.importorskip("mir_eval")
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        a = np.sort(rng.uniform(0, 60, rng.integers(20, 120)))
+        kept = a[rng.random(a.size) < 0.7]
+        b = np.sort(np.concatenate([kept + rng.normal(0, 0.05, kept.size), rng.uniform(0, 60, rng.integers(0, 40))]))
+        want = mir_eval.beat.f_measure(mir_eval.beat.trim_beats(a), mir_eval.beat.trim_beats(b))
+        assert bt.beat_agreement(a, b) == pytest.approx(want, abs=1e-12)
+        assert bt.beat_agreement(b, a) == pytest.approx(want, abs=1e-12)
+
+
+def test_agreement_of_grids_on_and_off_the_beat_and_of_empty_results():
+    grid = np.arange(0.0, 60.0, 0.5)
+    assert bt.beat_agreement(grid, grid) == 1.0
+    assert bt.beat_agreement(grid, grid + 0.25) == 0.0             # the off-beats
+    assert bt.beat_agreement(grid, grid[::2]) == pytest.approx(2 * 55 / (110 + 55))  # half the tempo
+    assert bt.beat_agreement(np.zeros(0), np.zeros(0)) == 1.0       # both hear no beat: they agree
+    assert bt.beat_agreement(grid, np.zeros(0)) == 0.0
+    assert bt.beat_agreement(np.array([1.0, 2.0]), grid) == 0.0
+
+
+def test_the_committee_takes_the_member_the_others_back():
+    grid = np.arange(0.0, 60.0, 0.5)
+    off = grid + 0.25
+    near = grid + 0.02
+    pick, mean = bt.committee_choice([off, grid, near])
+    assert pick == 1 and np.allclose(mean, [0.0, 0.5, 0.5])
+    # all three disagree: the first member (the learned tracker in analyze) is kept
+    assert bt.committee_choice([grid, grid + 0.2, grid + 0.35])[0] == 0
+    # a tie between two that agree goes to the earlier one
+    assert bt.committee_choice([off, grid, grid])[0] == 1
+    with pytest.raises(ValueError):
+        bt.committee_choice([grid])
+
+
+def test_analyze_with_the_committee_finds_a_click_tracks_beats():
+    y, beats = click_song(30.0, tempo_bpm=120.0, sample_rate_hz=SR)
+    a = analyze(y[:, 0], sample_rate_hz=SR, tracker="committee")
+    assert a.tempo_bpm == pytest.approx(120.0, rel=0.02)
+    assert bt.beat_agreement(beats, a.beats_s) > 0.95
+    # its beats are one member's, unchanged
+    members = [analyze(y[:, 0], sample_rate_hz=SR, tracker=t).beats_s for t in ("learned", "dsp")]
+    assert any(m.shape == a.beats_s.shape and np.allclose(m, a.beats_s) for m in members)
+
+
+def test_analyze_with_the_committee_gives_no_beats_in_noise():
+    y = (np.random.default_rng(0).standard_normal(SR * 20) * 0.1).astype(np.float32)
+    a = analyze(y, sample_rate_hz=SR, tracker="committee")
+    assert a.beats_s.size == 0 and a.downbeats_s.size == 0
