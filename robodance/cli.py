@@ -58,7 +58,8 @@ class _Progress:
 
 def _add_tracker_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tracker", choices=("auto", "dsp", "learned", "committee"), default="auto",
-                   help="beat tracker: auto (= dsp for now), dsp, or learned (the opt-in network in models/)")
+                   help="beat tracker: auto (= dsp for now), dsp, learned (the opt-in network in models/), or committee "
+                        "(of learned, dsp and librosa: the one the other two back)")
 
 
 def _add_dance_options(p: argparse.ArgumentParser) -> None:

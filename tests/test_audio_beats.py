@@ -12,7 +12,7 @@ from robodance.audio.analysis import analyze
 
 SR = 22050
 HAVE_MODEL = beatnet.load_model() is not None
-TRACKERS = ["dsp"] + (["learned"] if HAVE_MODEL else [])
+TRACKERS = ["dsp"] + (["learned", "committee"] if HAVE_MODEL else [])
 
 
 def _synth():
@@ -70,7 +70,8 @@ def test_rendered_midi_swing_boogie(tracker):
 _METRE_CASES = [pytest.param((3, 4), 3, "dsp", marks=pytest.mark.xfail(strict=True, reason="DSP 3/4 bars")),
                 ((4, 4), 4, "dsp")]
 if HAVE_MODEL:
-    _METRE_CASES += [((3, 4), 3, "learned"), ((4, 4), 4, "learned")]
+    _METRE_CASES += [((3, 4), 3, "learned"), ((4, 4), 4, "learned"), ((3, 4), 3, "committee"),
+                     ((4, 4), 4, "committee")]
 
 
 @pytest.mark.parametrize("metre,bpb,tracker", _METRE_CASES)
