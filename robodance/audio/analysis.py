@@ -88,6 +88,8 @@ TRACKERS = ("auto", "learned", "dsp", "committee")
 #: The DSP tracker stays the default: the learned tracker (with that fallback) is far ahead on the
 #: composed dev sets (dev, dev-x and the styled dev-s) but behind on the held-out OpenMSX set (session 3:
 #: F 0.805 / AMLt 0.800 vs 0.839 / 0.857; session 2: 0.815 / 0.827; models/beatnet.md).
+#: "committee" (session 7) is ahead of both on the real-score dev set through four fonts, but with it as the
+#: default the network's downbeats fail an accented-click known-answer test; OpenMSX 0.828 / 0.870.
 AUTO_TRACKER = "dsp"
 
 
