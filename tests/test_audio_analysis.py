@@ -104,12 +104,22 @@ def test_straight_offbeat_hats_do_not_steal_the_beat():
     assert_beats_match(a.beats_s, beats, min_recall=0.9)
 
 
-@pytest.mark.parametrize("beats_per_bar,bpm", [(3, 120.0), (4, 110.0)])
-def test_accented_downbeats_found(beats_per_bar, bpm):
+_COMMITTEE_4_4 = pytest.mark.xfail(strict=True, reason="the committee takes the network when all agree; its "
+                                   "downbeats on these clicks are a beat late (why it is not the default)")
+
+
+@pytest.mark.parametrize("beats_per_bar,bpm,tracker", [(3, 120.0, "auto"), (4, 110.0, "auto"), (3, 120.0, "committee"),
+                                                       pytest.param(4, 110.0, "committee", marks=_COMMITTEE_4_4)])
+def test_accented_downbeats_found(beats_per_bar, bpm, tracker):
+    if tracker == "committee":
+        from robodance.audio import beatnet
+
+        if beatnet.load_model() is None:
+            pytest.skip("the committee needs models/beatnet.npz")
     truth = np.arange(0.3, 15.0, 60.0 / bpm)
     one = np.arange(truth.size) % beats_per_bar == 0
     y = render_clicks(truth, total_s=15.5, amps=np.where(one, 1.0, 0.4), freqs=np.where(one, 200.0, 1500.0))
-    a = analyze(y, sample_rate_hz=SR)
+    a = analyze(y, sample_rate_hz=SR, tracker=tracker)
     assert_beats_match(a.beats_s, truth)
     assert a.beats_per_bar == beats_per_bar
     assert_beats_match(a.downbeats_s, truth[one], min_recall=0.9)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 pretty_midi = pytest.importorskip("pretty_midi")
+pytest.importorskip("tinysoundfont")
 
 from robodance.audio import chip_synth as cs  # noqa: E402
 from robodance.audio import synth_midi as sm  # noqa: E402
@@ -37,7 +38,7 @@ def test_waves_have_the_period_of_their_phase():
     phase = np.arange(1280) / 128.0                # 10 cycles of 128 samples (exact in binary)
     for kind in ({"wave": "pulse", "duty": 0.25}, {"wave": "triangle"},
                  {"wave": "table", "table": np.sin(2 * np.pi * np.arange(32) / 32)},
-                 {"wave": "fm", "index": 2.0, "ratio": 2.0, "feedback": 0.3}):
+                 {"wave": "fm", "index": 2.0, "ratio": 2.0, "mod_phase": 0.3}):
         w = cs._wave(kind, phase)
         assert np.allclose(w[:-128], w[128:], atol=1e-9), kind["wave"]
         assert np.max(np.abs(w)) <= 1.0 + 1e-9
@@ -64,20 +65,27 @@ def test_the_same_notes_render_the_same_and_other_notes_differently():
     assert not np.allclose(a, c)
 
 
-def test_a_chord_on_one_channel_is_an_arpeggio_of_its_notes():
+@pytest.mark.parametrize("frame_hz,arp_frames", [(50, 2), (60, 1), (60, 3)])
+def test_a_chord_on_one_channel_is_an_arpeggio_of_its_notes_on_time(frame_hz, arp_frames):
+    """The chord's notes in turn, low to high, one per step, and still on the music's time a minute in
+    (at 60 Hz a step is not a whole number of samples)."""
     v = {"wave": "pulse", "duty": 0.5, "sustain": 1.0, "decay_s": 1.0, "steps": False, "psg_pitch": False,
-         "octave": 0, "arp_frames": 2}
-    frame = 1 / 50
-    notes = [pretty_midi.Note(velocity=127, pitch=p, start=0.0, end=1.0) for p in (64, 57, 60)]
-    y = cs._render_arpeggio(v, notes, SR, SR, frame)
-    step = int(2 * frame * SR)                    # 882 samples per arpeggio step
-    want = [57, 60, 64]                           # low to high, one per step
-    for j in range(6):
-        seg = y[j * step + 50:(j + 1) * step - 50]
-        spec = np.abs(np.fft.rfft(seg * np.hanning(seg.size), 1 << 15))
-        f0 = np.argmax(spec) * SR / (1 << 15)
-        hz = 440 * 2 ** ((want[j % 3] - 69) / 12)
-        assert abs(f0 - hz) < 6, (j, f0, hz)
+         "octave": 0, "arp_frames": arp_frames}
+    step_s = arp_frames / frame_hz
+    t0 = round(60.0 / step_s) * step_s                 # a chord that starts on a step, a minute in
+    notes = [pretty_midi.Note(velocity=127, pitch=p, start=t0, end=t0 + 1.0) for p in (64, 57, 60)]
+    n = int((t0 + 1.2) * SR)
+    y = cs._render_arpeggio(v, notes, SR, n, 1.0 / frame_hz)
+    first = int(np.flatnonzero(np.abs(y) > 0)[0])
+    assert abs(first / SR - t0) < 1.5 / SR             # it starts where it should, to the sample
+    order = [57, 60, 64]
+    j0 = round(t0 / step_s)                            # the step index decides which note sounds
+    for j in range(j0, j0 + 6):
+        seg = y[int(j * step_s * SR) + 20:int((j + 1) * step_s * SR) - 20]
+        spec = np.abs(np.fft.rfft(seg * np.hanning(seg.size), 1 << 16))
+        f0 = np.argmax(spec) * SR / (1 << 16)
+        hz = 440 * 2 ** ((order[j % 3] - 69) / 12)
+        assert abs(f0 - hz) < 8, (j, f0, hz)
 
 
 def test_drum_hits_sound_on_the_frame_grid_of_their_times():

@@ -48,17 +48,59 @@ def test_the_committee_takes_the_member_the_others_back():
         bt.committee_choice([grid])
 
 
+def _needs_model():
+    from robodance.audio import beatnet
+
+    if beatnet.load_model() is None:
+        pytest.skip("the committee needs the learned tracker's weights (models/beatnet.npz)")
+
+
 def test_analyze_with_the_committee_finds_a_click_tracks_beats():
+    import librosa
+
+    _needs_model()
     y, beats = click_song(30.0, tempo_bpm=120.0, sample_rate_hz=SR)
     a = analyze(y[:, 0], sample_rate_hz=SR, tracker="committee")
     assert a.tempo_bpm == pytest.approx(120.0, rel=0.02)
     assert bt.beat_agreement(beats, a.beats_s) > 0.95
     # its beats are one member's, unchanged
     members = [analyze(y[:, 0], sample_rate_hz=SR, tracker=t).beats_s for t in ("learned", "dsp")]
-    assert any(m.shape == a.beats_s.shape and np.allclose(m, a.beats_s) for m in members)
+    members.append(librosa.beat.beat_track(y=y[:, 0], sr=SR, units="time")[1])
+    assert any(m.shape == a.beats_s.shape and np.allclose(m, a.beats_s, atol=1e-9) for m in members)
+
+
+def test_a_short_clip_is_compared_too(monkeypatch):
+    """Under 25 s the first 20 % is left out of the agreement instead of 5 s, so a 4 s clip is voted on."""
+    from robodance.audio import analysis
+
+    _needs_model()
+    seen = []
+    real = bt.committee_choice
+
+    def spy(members, **kw):
+        pick, mean = real(members, **kw)
+        seen.append((kw["skip_s"], mean))
+        return pick, mean
+
+    monkeypatch.setattr(bt, "committee_choice", spy)
+    y, _ = click_song(4.0, tempo_bpm=120.0, sample_rate_hz=SR)
+    analysis.analyze(y[:, 0], sample_rate_hz=SR, tracker="committee")
+    (skip, mean), = seen
+    assert skip == pytest.approx(0.8, abs=0.01) and mean.max() > 0.5
+
+
+def test_the_committee_needs_the_networks_weights(monkeypatch):
+    from robodance.audio import beatnet
+    from robodance.errors import AudioError
+
+    monkeypatch.setattr(beatnet, "beat_activations", lambda mel_db, **kw: None)
+    y, _ = click_song(10.0, tempo_bpm=120.0, sample_rate_hz=SR)
+    with pytest.raises(AudioError, match="needs beatnet.npz"):
+        analyze(y[:, 0], sample_rate_hz=SR, tracker="committee")
 
 
 def test_analyze_with_the_committee_gives_no_beats_in_noise():
+    _needs_model()
     y = (np.random.default_rng(0).standard_normal(SR * 20) * 0.1).astype(np.float32)
     a = analyze(y, sample_rate_hz=SR, tracker="committee")
     assert a.beats_s.size == 0 and a.downbeats_s.size == 0

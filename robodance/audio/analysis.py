@@ -83,7 +83,7 @@ def log_mel_spectrogram(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 #: Beat trackers :func:`analyze` can use.
 TRACKERS = ("auto", "learned", "dsp", "committee")
-#: What "auto" means ("learned" or "dsp"). With "learned", "auto" falls back to the DSP tracker when the
+#: What "auto" means ("learned", "committee" or "dsp"). With "learned", "auto" falls back to the DSP tracker when the
 #: weights are missing or the network does not believe its own grid (beats.ACT_MIN_MEDIAN_BEAT).
 #: The DSP tracker stays the default: the learned tracker (with that fallback) is far ahead on the
 #: composed dev sets (dev, dev-x and the styled dev-s) but behind on the held-out OpenMSX set (session 3:
@@ -110,7 +110,8 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     back to the DSP tracker when AUTO_TRACKER is "learned" and the weights are missing
     or the network's grid is not believed (median beat activation below
     ``beats.ACT_MIN_MEDIAN_BEAT``; the explicit "learned" tracker then gives no beats);
-    "committee" runs the learned tracker (with that fallback), the DSP tracker and librosa's default
+    "committee" runs the learned tracker (with that fallback; AudioError without the weights), the DSP
+    tracker and librosa's default
     ``beat_track`` and takes the beats of the one that agrees most with the other two
     (:func:`robodance.audio.beats.committee_choice`), with that tracker's downbeats (librosa's: the DSP
     downbeat estimate on its beats).
@@ -160,14 +161,15 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
         res = bt.track_beats(onset_all, onset_low, rms, frame_rate_hz=frame_rate_hz)
         return res, res.beat_frames.astype(np.float64) / frame_rate_hz, None
 
-    def learned_member(fallback: bool):
-        """(result, beats_s, beat activations) of the network; None with ``fallback`` when its weights are
-        missing or it does not believe its own grid (the caller then asks the DSP tracker)."""
+    def learned_member(fallback: bool, missing_ok: bool):
+        """(result, beats_s, beat activations) of the network; None with ``fallback`` when it does not
+        believe its own grid, and with ``missing_ok`` when its weights are missing (the caller then asks
+        the DSP tracker)."""
         from robodance.audio import beatnet
 
         act = beatnet.beat_activations(mel_db)
         if act is None:
-            if fallback:
+            if missing_ok:
                 return None
             raise AudioError(f"the learned beat tracker needs {beatnet.MODEL_FILE} in the models folder, which "
                              "is missing; reinstall robodance or use tracker='dsp'")
@@ -187,21 +189,25 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     if tracker == "dsp":
         result, beats_s, act = dsp_member()
     elif tracker == "learned":
-        result, beats_s, act = learned_member(fallback=False)
+        result, beats_s, act = learned_member(fallback=False, missing_ok=False)
     elif tracker == "auto-learned":
-        result, beats_s, act = learned_member(fallback=True) or dsp_member()
+        result, beats_s, act = learned_member(fallback=True, missing_ok=True) or dsp_member()
     else:
-        # committee: the learned tracker (with its DSP fallback), the DSP tracker and librosa's default
-        # beat_track; the one that agrees most with the other two is taken (beats.committee_choice)
+        # committee: the learned tracker (with its DSP fallback; its weights must be there), the DSP
+        # tracker and librosa's default beat_track; the one that agrees most with the other two is taken
         dsp = dsp_member()
-        learned = learned_member(fallback=True) or dsp
+        learned = learned_member(fallback=True, missing_ok=False)
+        first = "learned" if learned is not None else "learned (not believed: dsp)"
+        learned = learned or dsp
         lib_frames = librosa.beat.beat_track(y=y, sr=sr, hop_length=ANALYSIS_HOP_LENGTH, units="frames")[1]
         lib_frames = np.asarray(lib_frames, dtype=np.int64)
         lib = (bt.BeatResult(beat_frames=lib_frames, tempo=dsp[0].tempo, phase_correction="none"),
                lib_frames.astype(np.float64) / frame_rate_hz, None)
-        pick, agreement = bt.committee_choice([learned[1], dsp[1], lib[1]])
+        # mir_eval leaves the first 5 s out; a short clip keeps its last 80 % (else nothing is compared)
+        skip_s = min(bt.AGREEMENT_SKIP_S, 0.2 * duration_s)
+        pick, agreement = bt.committee_choice([learned[1], dsp[1], lib[1]], skip_s=skip_s)
         log.info("committee: mean agreement learned %.2f, dsp %.2f, librosa %.2f: %s", *agreement,
-                 ("learned", "dsp", "librosa")[pick])
+                 (first, "dsp", "librosa")[pick])
         result, beats_s, act = (learned, dsp, lib)[pick]
     beat_frames = result.beat_frames
     if not beat_frames.size:

@@ -873,15 +873,15 @@ def beat_agreement(a_s: np.ndarray, b_s: np.ndarray, *, window_s: float = AGREEM
     return 2.0 * matched / (a.size + b.size)
 
 
-def committee_choice(members: list[np.ndarray]) -> tuple[int, np.ndarray]:
+def committee_choice(members: list[np.ndarray], *, skip_s: float = AGREEMENT_SKIP_S) -> tuple[int, np.ndarray]:
     """Index of the member (beat times, s) with the highest mean agreement with the others (ties: the
-    earlier member), and each member's mean agreement."""
+    earlier member), and each member's mean agreement (beats before ``skip_s`` left out)."""
     n = len(members)
     if n < 2:
         raise ValueError("a committee needs at least two members")
     m = np.eye(n)
     for i in range(n):
         for j in range(i + 1, n):
-            m[i, j] = m[j, i] = beat_agreement(members[i], members[j])
+            m[i, j] = m[j, i] = beat_agreement(members[i], members[j], skip_s=skip_s)
     mean = (m.sum(axis=1) - 1.0) / (n - 1)
     return int(np.argmax(mean)), mean

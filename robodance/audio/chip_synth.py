@@ -16,7 +16,7 @@ tune; 16 logarithmic volume steps; a noise generator whose sample-and-hold rate 
 a voice that has fewer channels than notes played as fast arpeggios at the 50 or 60 Hz frame rate;
 note starts on the frame grid; drums from noise and pitch-swept tones.
 
-Written for this project (no code of an emulator was used); numpy only.
+Written for this project (no code of an emulator was used); numpy and scipy (the low-pass).
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ import numpy as np
 
 #: AY-3-8910 clock on a home computer (Hz); a tone's pitch is CLOCK / (16 * divider).
 PSG_CLOCK_HZ = 1_789_772.5
-#: Version of the sound: part of the training cache's recipe, so a change here re-renders.
-VERSION = 1
+#: Version of the sound: part of the training cache's recipe, so a change here re-renders
+#: (2: arpeggios keep the music's time at 60 Hz frames; the output low-pass stays below Nyquist).
+VERSION = 2
 
 _KICKS = {35, 36}
 _SNARES = {37, 38, 39, 40}
@@ -37,7 +38,7 @@ _CYMBALS = {49, 51, 52, 53, 55, 57, 59}
 
 
 def _seed_of(pm) -> int:
-    """A seed from the notes (start, pitch, velocity of every note, in order)."""
+    """A seed from the notes (start, end, pitch, velocity, program and drum flag of every note, in order)."""
     rows = [(n.start, n.end, n.pitch, n.velocity, float(i.program), float(i.is_drum))
             for i in pm.instruments for n in i.notes]
     return zlib.crc32(np.asarray(rows, dtype=np.float64).tobytes()) if rows else 0
@@ -50,7 +51,8 @@ def _psg_pitch(hz: np.ndarray) -> np.ndarray:
 
 
 def _wave(kind: dict, phase: np.ndarray, env_mod: np.ndarray | None = None) -> np.ndarray:
-    """One period-1 waveform evaluated at ``phase`` (in cycles)."""
+    """A waveform at ``phase`` (in cycles of the note's frequency): period 1, or 1 / ratio for FM with a
+    modulator below the carrier."""
     frac = phase % 1.0
     k = kind["wave"]
     if k == "pulse":
@@ -62,9 +64,9 @@ def _wave(kind: dict, phase: np.ndarray, env_mod: np.ndarray | None = None) -> n
     if k == "table":
         table = kind["table"]
         return table[(frac * table.size).astype(int) % table.size]
-    # two-operator FM: sin(2 pi (phase + index * mod)), mod at ratio * phase
+    # two-operator FM: sin(2 pi phase + index * sin(2 pi ratio phase + mod_phase))
     index = kind["index"] * (env_mod if env_mod is not None else 1.0)
-    return np.sin(2 * np.pi * phase + index * np.sin(2 * np.pi * kind["ratio"] * phase + kind["feedback"]))
+    return np.sin(2 * np.pi * phase + index * np.sin(2 * np.pi * kind["ratio"] * phase + kind["mod_phase"]))
 
 
 def _voice(rng: np.random.Generator, palette: str, program: int) -> dict:
@@ -99,7 +101,7 @@ def _voice(rng: np.random.Generator, palette: str, program: int) -> dict:
         v["table"] = np.round(table / max(np.max(np.abs(table)), 1e-9) * 127) / 127  # 8-bit samples
     if wave == "fm":
         v.update(ratio=float(rng.choice([0.5, 1, 1, 2, 2, 3, 4, 7])), index=float(rng.uniform(0.3, 4.0)),
-                 mod_decay_s=float(rng.uniform(0.03, 1.0)), feedback=float(rng.uniform(0, np.pi)))
+                 mod_decay_s=float(rng.uniform(0.03, 1.0)), mod_phase=float(rng.uniform(0, np.pi)))
     return v
 
 
@@ -164,21 +166,18 @@ def _render_arpeggio(v: dict, notes: list, sr: int, n: int, frame_s: float) -> n
         since[j] = t - starts[held].max()
     if v["psg_pitch"]:
         hz = np.where(on, _psg_pitch(np.maximum(hz, 1.0)), 0.0)
-    per = int(round(step * sr))
-    f = np.repeat(hz, per)[:n]
-    a = np.repeat(np.where(on, vel / 127.0, 0.0), per)[:n]
-    age = (np.repeat(since, per) + np.tile(np.arange(per) / sr, n_steps))[:n]
+    # each sample takes the step its own time falls in (a step is not a whole number of samples at
+    # 60 Hz: repeating steps of round(step * sr) samples would drift off the music's time)
+    t = np.arange(n) / sr
+    idx = np.minimum((t / step).astype(np.int64), n_steps - 1)
+    f, a = hz[idx], np.where(on, vel / 127.0, 0.0)[idx]
+    age = since[idx] + (t - idx * step)
     e = v["sustain"] + (1 - v["sustain"]) * np.exp(-age / v["decay_s"])
     if v["steps"]:
         lvl = np.clip(np.round(15 + 20 * np.log10(np.maximum(e, 1e-6)) / 3.0), 0, 15)
         e = np.where(lvl > 0, 10 ** ((lvl - 15) * 3.0 / 20), 0.0)
-    if f.size < n:
-        pad = n - f.size
-        f, a, e = np.pad(f, (0, pad)), np.pad(a, (0, pad)), np.pad(e, (0, pad))
     phase = np.cumsum(f) / sr
     mod = np.exp(-age / v["mod_decay_s"]) if v["wave"] == "fm" else None
-    if mod is not None and mod.size < n:
-        mod = np.pad(mod, (0, n - mod.size))
     return _wave(v, phase, mod) * e * a
 
 
@@ -266,7 +265,7 @@ def render_chip(pm, *, sample_rate_hz: int, duration_s: float) -> np.ndarray:
             part = _render_notes(v, notes, sr, n, frame_s)
         y += part * v["gain"]
     # the output stage: a one-pole low-pass
-    fc = rng.uniform(3000, 12000)
+    fc = min(rng.uniform(3000, 12000), 0.45 * sr)
     a = float(np.exp(-2 * np.pi * fc / sr))
     from scipy.signal import lfilter
 

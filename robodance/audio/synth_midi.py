@@ -1078,7 +1078,8 @@ class RenderedSong:
 
 
 #: The name that stands for the built-in sound-chip renderer (:mod:`robodance.audio.chip_synth`) where a
-#: font path is asked for (``use_soundfont(CHIP)``, ``train_beatnet --extra-soundfont chip``).
+#: font path is asked for (``use_soundfont(CHIP)``, ``train_beatnet --extra-soundfont chip``); a font file
+#: called "chip" in the working directory is reached by its absolute path instead.
 CHIP = "chip"
 
 #: The soundfont :func:`render` uses when not TimGM6mb (set with :func:`use_soundfont`).
@@ -1087,7 +1088,7 @@ _SOUNDFONT: contextvars.ContextVar[str | None] = contextvars.ContextVar("soundfo
 
 def soundfont_path() -> str:
     """Path of the font :func:`render` uses: TimGM6mb.sf2 inside the pretty_midi package, unless
-    :func:`use_soundfont` chose another."""
+    :func:`use_soundfont` chose another (or ``CHIP``, the sound-chip renderer)."""
     chosen = _SOUNDFONT.get()
     if chosen is not None:
         return chosen
