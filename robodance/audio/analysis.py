@@ -111,10 +111,9 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     or the network's grid is not believed (median beat activation below
     ``beats.ACT_MIN_MEDIAN_BEAT``; the explicit "learned" tracker then gives no beats);
     "committee" runs the learned tracker (with that fallback; AudioError without the weights), the DSP
-    tracker and librosa's default
-    ``beat_track`` and takes the beats of the one that agrees most with the other two
-    (:func:`robodance.audio.beats.committee_choice`), with that tracker's downbeats (librosa's: the DSP
-    downbeat estimate on its beats).
+    tracker and librosa's default ``beat_track`` and takes the beats of the one that agrees most with the
+    other two (:func:`robodance.audio.beats.committee_choice`), with that tracker's downbeats (librosa's:
+    the DSP downbeat estimate on its beats).
     """
     if tracker not in TRACKERS:
         raise AudioError(f"unknown beat tracker {tracker!r}; expected one of {', '.join(TRACKERS)}")
