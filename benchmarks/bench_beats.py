@@ -321,9 +321,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="also plot learned and DSP beats over the onset envelope of the real recordings into DIR")
     args = ap.parse_args(argv)
     sets = [s.strip() for s in args.sets.split(",") if s.strip()]
-    from robodance.audio.synth_midi import CHIP
+    from robodance.audio.synth_midi import soundfont_available
 
-    if args.devr_soundfont is not None and str(args.devr_soundfont) != CHIP and not args.devr_soundfont.is_file():
+    if args.devr_soundfont is not None and not soundfont_available(args.devr_soundfont):
         ap.error(f"--devr-soundfont {args.devr_soundfont}: no such file")
     if args.devr_soundfont is not None and "devr" not in sets:
         ap.error("--devr-soundfont renders dev-r: add devr to --sets")

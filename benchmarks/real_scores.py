@@ -167,15 +167,14 @@ def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0, soundfont: s
     pieces and labels with other timbres). Rendered pieces and the grid check's verdict are
     cached in CACHE (keyed by the settings)."""
     from robodance.audio.human_midi import GRID_TOLERANCE_S, MIN_ON_GRID, on_grid_share, sounding_beats
-    from robodance.audio.chip_synth import VERSION as CHIP_VERSION
-    from robodance.audio.synth_midi import CHIP, render, use_soundfont
+    from robodance.audio.synth_midi import CHIP, CHIP_KEY, render, use_soundfont
     from robodance.fileio import atomic_write_npz
 
     CACHE.mkdir(parents=True, exist_ok=True)
     works = WORKS[:limit] if limit else WORKS
     font_key = None
     if soundfont is not None and str(soundfont) == CHIP:    # the built-in sound-chip renderer
-        font_key = f"{CHIP}-v{CHIP_VERSION}"
+        font_key = CHIP_KEY
     elif soundfont is not None:              # the font's content, not only its name
         h = hashlib.sha1()
         with open(soundfont, "rb") as fh:

@@ -44,6 +44,17 @@ def _seed_of(pm) -> int:
     return zlib.crc32(np.asarray(rows, dtype=np.float64).tobytes()) if rows else 0
 
 
+def _hz(pitch) -> float | np.ndarray:
+    """Equal-tempered frequency of a MIDI pitch (A4 = 69 = 440 Hz)."""
+    return 440.0 * 2.0 ** ((np.asarray(pitch, dtype=np.float64) - 69) / 12.0)
+
+
+def _stepped(e: np.ndarray) -> np.ndarray:
+    """An envelope on 16 levels about 3 dB apart (AY-3-8910 style); level 0 is silence."""
+    lvl = np.clip(np.round(15 + 20 * np.log10(np.maximum(e, 1e-6)) / 3.0), 0, 15)
+    return np.where(lvl > 0, 10 ** ((lvl - 15) * 3.0 / 20), 0.0)
+
+
 def _psg_pitch(hz: np.ndarray) -> np.ndarray:
     """The frequency a 12-bit tone divider actually gives for the wanted one."""
     div = np.clip(np.round(PSG_CLOCK_HZ / (16.0 * hz)), 1, 4095)
@@ -113,11 +124,7 @@ def _envelope(v: dict, n_on: int, n_rel: int, sr: int) -> np.ndarray:
     if n_rel:
         held = e[n_on - 1] if n_on else 0.0
         e[n_on:] = held * np.exp(-np.arange(n_rel) / (v["release_s"] * sr))
-    if v["steps"]:
-        # 16 levels, about 3 dB apart (AY-3-8910 style); level 0 is silence
-        lvl = np.clip(np.round(15 + 20 * np.log10(np.maximum(e, 1e-6)) / 3.0), 0, 15)
-        e = np.where(lvl > 0, 10 ** ((lvl - 15) * 3.0 / 20), 0.0)
-    return e
+    return _stepped(e) if v["steps"] else e
 
 
 def _render_notes(v: dict, notes: list, sr: int, n: int, frame_s: float) -> np.ndarray:
@@ -130,7 +137,7 @@ def _render_notes(v: dict, notes: list, sr: int, n: int, frame_s: float) -> np.n
         n_on = max(1, int((note.end - note.start) * sr))
         n_rel = int(4 * v["release_s"] * sr)
         m = min(n_on + n_rel, n - k0)
-        hz = 440.0 * 2.0 ** ((note.pitch + 12 * v["octave"] - 69) / 12.0)
+        hz = float(_hz(note.pitch + 12 * v["octave"]))
         if v["psg_pitch"]:
             hz = float(_psg_pitch(np.asarray([hz]))[0])
         t = np.arange(m) / sr
@@ -162,7 +169,7 @@ def _render_arpeggio(v: dict, notes: list, sr: int, n: int, frame_s: float) -> n
             continue
         held = held[np.argsort(pitches[held], kind="stable")]
         i = held[j % held.size]
-        on[j], hz[j], vel[j] = True, 440.0 * 2.0 ** ((pitches[i] - 69) / 12.0), vels[held].max()
+        on[j], hz[j], vel[j] = True, _hz(pitches[i]), vels[held].max()
         since[j] = t - starts[held].max()
     if v["psg_pitch"]:
         hz = np.where(on, _psg_pitch(np.maximum(hz, 1.0)), 0.0)
@@ -174,8 +181,7 @@ def _render_arpeggio(v: dict, notes: list, sr: int, n: int, frame_s: float) -> n
     age = since[idx] + (t - idx * step)
     e = v["sustain"] + (1 - v["sustain"]) * np.exp(-age / v["decay_s"])
     if v["steps"]:
-        lvl = np.clip(np.round(15 + 20 * np.log10(np.maximum(e, 1e-6)) / 3.0), 0, 15)
-        e = np.where(lvl > 0, 10 ** ((lvl - 15) * 3.0 / 20), 0.0)
+        e = _stepped(e)
     phase = np.cumsum(f) / sr
     mod = np.exp(-age / v["mod_decay_s"]) if v["wave"] == "fm" else None
     return _wave(v, phase, mod) * e * a
@@ -219,7 +225,7 @@ def _render_drums(rng: np.random.Generator, notes: list, sr: int, n: int, frame_
         else:  # toms and the rest: a falling tone at the key's pitch
             m = int(0.25 * sr)
             t = np.arange(m) / sr
-            f = 440.0 * 2.0 ** ((key - 69) / 12.0) * (1 + 0.5 * np.exp(-t / 0.03))
+            f = _hz(key) * (1 + 0.5 * np.exp(-t / 0.03))
             x = _wave(kit["tone_wave"], np.cumsum(f) / sr) * np.exp(-t / 0.08)
         if steps:
             env = np.abs(x)

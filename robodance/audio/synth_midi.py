@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from robodance.audio.chip_synth import VERSION as CHIP_VERSION
+
 log = logging.getLogger(__name__)
 
 #: General MIDI drum keys (channel 10).
@@ -1081,6 +1083,13 @@ class RenderedSong:
 #: font path is asked for (``use_soundfont(CHIP)``, ``train_beatnet --extra-soundfont chip``); a font file
 #: called "chip" in the working directory is reached by its absolute path instead.
 CHIP = "chip"
+#: CHIP's part of a cache key: it changes whenever the renderer's sound does.
+CHIP_KEY = f"{CHIP}-v{CHIP_VERSION}"
+
+
+def soundfont_available(path: str | os.PathLike) -> bool:
+    """Whether ``path`` can be rendered through: CHIP or an existing font file."""
+    return os.fspath(path) == CHIP or os.path.isfile(path)
 
 #: The soundfont :func:`render` uses when not TimGM6mb (set with :func:`use_soundfont`).
 _SOUNDFONT: contextvars.ContextVar[str | None] = contextvars.ContextVar("soundfont", default=None)
@@ -1103,7 +1112,7 @@ def use_soundfont(path: str | os.PathLike | None):
     through the General MIDI font ``path`` (an .sf2 file; None: TimGM6mb). The timbre is a property
     of the font, not of the music: training on more than one font keeps the beat network from
     tying beats to one set of samples. ``CHIP`` instead of a path: the sound-chip renderer."""
-    if path is not None and os.fspath(path) != CHIP and not os.path.isfile(path):
+    if path is not None and not soundfont_available(path):
         raise FileNotFoundError(f"soundfont {path} not found")
     token = _SOUNDFONT.set(None if path is None else os.fspath(path))
     try:

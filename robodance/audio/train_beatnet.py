@@ -24,8 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robodance.audio.chip_synth import VERSION as CHIP_VERSION
-from robodance.audio.synth_midi import CHIP
+from robodance.audio.synth_midi import CHIP, CHIP_KEY, soundfont_available
 
 log = logging.getLogger(__name__)
 
@@ -349,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--human-every must be 0 (off) or at least 2 (item k with k % N == 1)")
     fonts = tuple(args.extra_soundfont)
     for f in fonts:
-        if str(f) != CHIP and not f.is_file():
+        if not soundfont_available(f):
             ap.error(f"--extra-soundfont {f}: no such file")
     if args.extra_soundfont_share is not None and not fonts:
         ap.error("--extra-soundfont-share needs --extra-soundfont")
@@ -369,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
               "human": str(args.human) if args.human else None, "human_every": human_every,
               "human_extra": human_extra, "mma_songs": mma_songs}
     if fonts:                                     # (absent otherwise: older caches stay valid)
-        recipe.update(extra_soundfonts=[f"{CHIP}-v{CHIP_VERSION}" if str(f) == CHIP else str(f.resolve()) for f in fonts],
+        recipe.update(extra_soundfonts=[CHIP_KEY if str(f) == CHIP else str(f.resolve()) for f in fonts],
                       extra_soundfont_share=font_share)
     recipe = json.dumps(recipe, sort_keys=True)
     if args.cache is not None and args.cache.is_file():
