@@ -21,6 +21,9 @@ Sets scored separately, every tracker in the same run:
   polonaises, songs, chorales, madrigals) rendered at their metronome marks, beats from the score
   (:mod:`real_scores`); out of the learned network's training distribution. Needs ``pip install
   music21`` (dev only: some corpus encodings restrict commercial use, so it is never training data).
+* **devg** (tuning set too): game music written by people as MIDI (FreeDM tracks not in Freedoom,
+  Planet Blupi), the first 120 s rendered through TimGM6mb like OpenMSX (:mod:`game_midi`); needs
+  ``--game-midi FOLDER`` with the unpacked Debian packages.
 * **openmsx** (held-out test set, never used for tuning or training): the
   OpenMSX renders in ../shared/data/music/openmsx (first 120 s of each song).
 
@@ -31,8 +34,8 @@ default beat_track): mir_eval F-measure (+-70 ms) and AMLt, whether the tempo
 is an octave error (x2, x1/2, x3, x1/3) or other (e.g. 3:2), downbeat F-measure
 (robodance only), and analysis time per minute of audio.
 
-    python benchmarks/bench_beats.py [--sets dev,devx,devs,devr,openmsx] [--limit N] [--seconds 120] [--dev-n 40]
-        [--devr-n N] [--devr-soundfont SF2] [--quiet] [--save FILE.pkl]
+    python benchmarks/bench_beats.py [--sets dev,devx,devs,devr,devg,openmsx] [--limit N] [--seconds 120] [--dev-n 40]
+        [--devr-n N] [--devr-soundfont SF2] [--game-midi FOLDER] [--quiet] [--save FILE.pkl]
 
 Both trackers get the same 22.05 kHz mono samples. robodance's time is the full
 ``analyze`` (all features); librosa's is ``beat_track(y=...)`` alone (its onset
@@ -300,7 +303,7 @@ def plot_recordings(out: Path, *, seconds: float, trackers: list[str]) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default="dev,devx,devs,devr,openmsx",
-                    help="comma-separated: dev, devx, devs, devr, openmsx")
+                    help="comma-separated: dev, devx, devs, devr, devg, openmsx")
     ap.add_argument("--limit", type=int, default=0, help="only the first N OpenMSX songs (quick run)")
     ap.add_argument("--seconds", type=float, default=120.0, help="analyse the first S seconds of each OpenMSX song")
     ap.add_argument("--dev-n", type=int, default=40, help="number of composed dev songs")
@@ -312,9 +315,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--devr-soundfont", type=Path, default=None, metavar="SF2",
                     help="render dev-r through this General MIDI font (.sf2 or .sf3), or 'chip' (the sound-chip "
                          "renderer), instead of TimGM6mb (other timbres)")
+    ap.add_argument("--game-midi", type=Path, default=None, metavar="FOLDER",
+                    help="folder with the unpacked freedm, freedoom and planetblupi-music-midi packages (dev-g)")
     ap.add_argument("--quiet", action="store_true", help="only the summaries")
     ap.add_argument("--save", type=Path, default=None, metavar="FILE.pkl",
-                    help="also save the reference and tracker beats of every dev-r and OpenMSX song (pickle)")
+                    help="also save the reference and tracker beats of every dev-r, dev-g and OpenMSX song (pickle)")
     ap.add_argument("--trackers", default="robodance,rd-dsp,librosa",
                     help="comma-separated from: robodance (default analysis), rd-learned, rd-dsp, rd-committee, librosa")
     ap.add_argument("--plot-recordings", type=Path, default=None, metavar="DIR",
@@ -325,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.devr_soundfont is not None and not soundfont_available(args.devr_soundfont):
         ap.error(f"--devr-soundfont {args.devr_soundfont}: no such file")
+    if "devg" in sets and args.game_midi is None:
+        ap.error("--sets devg needs --game-midi FOLDER (see benchmarks/game_midi.py)")
     if args.devr_soundfont is not None and "devr" not in sets:
         ap.error("--devr-soundfont renders dev-r: add devr to --sets")
     import librosa
@@ -372,6 +379,16 @@ def main(argv: list[str] | None = None) -> int:
             run_set(f"dev-r (real compositions from the music21 corpus, rendered{font}; tuning set)",
                     devr_songs(args.dev_seconds, SR, args.devr_n, soundfont=args.devr_soundfont),
                     trackers=trackers, quiet=args.quiet, save=save)
+    if "devg" in sets:
+        from game_midi import devg_songs, source_files
+
+        try:
+            source_files(args.game_midi)
+        except FileNotFoundError as e:
+            ap.error(str(e))
+        run_set("dev-g (game music written as MIDI by people: FreeDM, Planet Blupi; rendered like OpenMSX; "
+                "tuning set)", devg_songs(args.game_midi, args.seconds, SR), trackers=trackers, quiet=args.quiet,
+                save=save)
     if "openmsx" in sets:
         if not DATA.is_dir():
             print(f"skipped openmsx: beat benchmark data folder {DATA} is absent")
