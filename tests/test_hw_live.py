@@ -487,8 +487,28 @@ def test_a_tripped_bus_watchdog_is_detected(tmp_path, capsys):
                         player=_HostStall(rig.clock, 1.0, 0.3))
     assert all(s.watchdog_trips == 1 for s in rig.emu.servos.values())
     assert code == 3
-    assert _assert_log_whole(rig)["summary"]["reason"] == "tracking_error"
-    assert "does not follow its command" in capsys.readouterr().err
+    assert _assert_log_whole(rig)["summary"]["reason"] == "watchdog_tripped"
+    err = capsys.readouterr().err
+    assert "the bus watchdog of all 20 servos tripped: no command reached them for 100 ms" in err
+
+
+def test_a_slow_garbage_collection_before_the_ramp_does_not_trip_the_watchdog(tmp_path, monkeypatch):
+    """The streaming loop starts with a full collection (~80 ms after the pipeline): the 100 ms
+    watchdog is armed after it, so the first command arrives in time (armed before it, 4 runs in 5
+    stopped before the robot moved)."""
+    import gc
+
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    real = gc.collect
+
+    def slow_collect(*a):
+        rig.clock.advance(0.15)
+        return real(*a)
+
+    monkeypatch.setattr(gc, "collect", slow_collect)
+    assert rig.play(wave(p, seconds=2.0)) == 0
+    assert not any(s.watchdog_trips for s in rig.emu.servos.values())
 
 
 def test_servo_side_speed_caps_respect_the_velocity_limit(tmp_path):

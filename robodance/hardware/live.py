@@ -271,6 +271,19 @@ def arm_watchdog(bus: SdkBus, profile: RobotProfile, *, rate_hz: float) -> int:
     return armed
 
 
+def tripped_watchdogs(bus: SdkBus) -> list[int]:
+    """IDs of the servos whose bus watchdog reads -1 (tripped); those found until a read fails."""
+    out = []
+    try:
+        bus.recover()                         # (called mid-stream: clear any pending transaction first)
+        for i, m in bus.servos:
+            if m.has_watchdog and bus.read(i, "bus_watchdog", signed=True) == -1:
+                out.append(i)
+    except Exception:                         # a diagnosis only: the stop goes on whatever the bus does
+        pass
+    return out
+
+
 # ---------------------------------------------------------------------------
 # run log
 
@@ -344,7 +357,7 @@ class RunLog:
 class LiveResult:
     exit_code: int
     reason: str          # completed | interrupted | terminated | servo_silent | hardware_error | tracking_error
-    #                      | port_lost | clamp_bound | internal_error
+    #                      | watchdog_tripped | port_lost | clamp_bound | internal_error
     message: str
     ticks: int
     dance_ticks: int
@@ -847,6 +860,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
     runlog = RunLog(profile, rate_hz=rate, port=bus.port_name, baud=bus.baud) if log_path else None
     result: LiveResult | None = None
     run = None
+    armed = 0                           # the watchdog timeout once armed, ms
     bus.open()                          # also loads the compiled stream kernels (stream_jit)
     safety_warm_up()                    # and the clamp's: no compilation inside the loop
     try:
@@ -873,7 +887,6 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                                 warnings=tuple(warnings))
             return result
         run.torque_on_at(start)
-        armed = arm_watchdog(bus, profile, rate_hz=rate)
         bus.set_stream_timeouts(True)
         say(f"ramping to the first pose, then dancing at {rate:g} Hz"
             + (f" (reading {run.group} of {run.n} servos per tick)" if run.group < run.n else "")
@@ -895,10 +908,25 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                     if not rt.active:
                         say(f"note: streaming without real-time priority ({rt.reason}); on a busy machine ticks "
                             "may jitter. Run as a user with an rtprio limit (see the README) for steadier timing")
+                # armed last, right before the first command: anything slow before it (the
+                # collector's full collection above takes ~80 ms after the pipeline) would trip a
+                # 100 ms watchdog before the robot moved
+                armed = arm_watchdog(bus, profile, rate_hz=rate)
                 run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
                 run.dance(trajectory)
         except _Stop as s:
             reason, message, code = s.reason, s.message, s.exit_code
+            tripped = []
+            if reason == "tracking_error" and armed:      # frozen by their watchdog, or really stuck?
+                tripped = tripped_watchdogs(bus)
+            if tripped:
+                reason = "watchdog_tripped"
+                many = len(tripped) > 1
+                which = (f"all {len(tripped)} servos" if many and len(tripped) == len(bus.servos)
+                         else f"servo{'s' if many else ''} {', '.join(map(str, sorted(tripped)))}")
+                message = (f"the bus watchdog of {which} tripped: no command reached {'them' if many else 'it'} "
+                           f"for {armed} ms (the host stalled), so {'they hold their' if many else 'it holds its'} "
+                           "position and refuse goals")
         except PortLostError as e:
             run.port_dead = True
             run.detect_t = run.now()
