@@ -231,8 +231,16 @@ def cmd_play(args) -> int:
     if args.port is not None and args.sim:
         raise InputError("--sim and --port exclude each other: --sim only simulates, --port moves the robot "
                          "(after simulating it)")
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        raise InputError(f"--out {str(args.out)!r} is a file; give a folder (it is created if missing)")
+    from robodance.fileio import check_writable
+
+    if args.out is not None:
+        check_writable(args.out, what="--out", folder=True)
+    if args.video is not None:
+        if args.video.suffix.lower() != ".mp4":
+            raise InputError(f"--video {str(args.video)!r}: the video is an MP4; give a path ending in .mp4")
+        check_writable(args.video, what="--video")
+    if getattr(args, "log", None):
+        check_writable(args.log, what="--log")
     if args.port is not None and not args.yes and not sys.stdin.isatty():
         raise InputError("refusing to move the robot without confirmation: run on a terminal or pass --yes")
     if args.video is not None and "MUJOCO_GL" not in os.environ and not _has_display():

@@ -80,10 +80,16 @@ def handler(args) -> int:
     )
     from robodance.eval.run import run_eval
 
-    if args.clip_s is not None and args.clip_s <= 0:
-        raise InputError(f"--clip-s must be > 0, got {args.clip_s}")
-    if args.hit_tolerance_s <= 0:
-        raise InputError(f"--hit-tolerance-s must be > 0, got {args.hit_tolerance_s}")
+    import math
+
+    from robodance.fileio import check_writable
+
+    if args.clip_s is not None and not (math.isfinite(args.clip_s) and args.clip_s > 0):
+        raise InputError(f"--clip-s must be a finite number of seconds > 0, got {args.clip_s}")
+    if not (math.isfinite(args.hit_tolerance_s) and args.hit_tolerance_s > 0):
+        raise InputError(f"--hit-tolerance-s must be a finite number of seconds > 0, got {args.hit_tolerance_s}")
+    if args.out is not None:
+        check_writable(args.out, what="--out", folder=True)
     for s in args.songs:
         if not Path(s).is_file():
             raise InputError(f"song file {s!r} does not exist")

@@ -161,10 +161,12 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
                                           no_audio=bool(getattr(args, "no_audio", False)), clock=clock)
             if warning:
                 _warn(warning)
+        log_mtime = None
         if getattr(args, "log", None):
-            from pathlib import Path
+            from robodance.fileio import check_writable
 
-            Path(args.log).parent.mkdir(parents=True, exist_ok=True)
+            check_writable(args.log, what="--log")        # before anything moves
+            log_mtime = os.stat(args.log).st_mtime_ns if os.path.exists(args.log) else None
         rate = getattr(args, "rate_hz", None) or profile.bus.rate_hz
         lt = latency_timer_ms(args.port)
         if lt is not None and lt > 0.5 * 1000.0 / rate:
@@ -200,7 +202,10 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
         _say(f"the servos trailed their commands by {1000 * result.servo_lag_s:.0f} ms (median over the moving "
              f"joints); the profile commands {1000 * profile.bus.command_lead_s:.0f} ms ahead (command_lead_ms)")
     if getattr(args, "log", None):
-        _say(f"run log: {args.log}")
+        if os.path.exists(args.log) and os.stat(args.log).st_mtime_ns != log_mtime:
+            _say(f"run log: {args.log}")
+        else:
+            _err(f"no run log was written to {args.log} (see the warning above)")
     return result.exit_code
 
 

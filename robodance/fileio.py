@@ -46,3 +46,29 @@ def atomic_write_npz(path: str | Path, **arrays: np.ndarray) -> Path:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     return atomic_write_bytes(path, buf.getvalue())
+
+
+def check_writable(path: str | Path, *, what: str, folder: bool = False) -> None:
+    """Fail early, before any work or any motion, when ``path`` cannot be written: raise InputError
+    if it is a folder where a file is wanted (or a file where a folder is, with ``folder``), or if
+    its folder cannot be created or written (a probe file is created there and removed)."""
+    from robodance.errors import InputError
+
+    path = Path(path)
+    if str(path) == "":
+        raise InputError(f"{what} is empty; give a {'folder' if folder else 'file'} path")
+    if folder:
+        if path.exists() and not path.is_dir():
+            raise InputError(f"{what} {str(path)!r} is a file; give a folder (it is created if missing)")
+        target_dir = path
+    else:
+        if path.is_dir():
+            raise InputError(f"{what} {str(path)!r} is a folder; give a file path")
+        target_dir = path.parent
+    try:
+        target_dir.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".robodance-probe.", dir=target_dir)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise InputError(f"cannot write {what} {str(path)!r}: {e.strerror or e}") from None

@@ -114,6 +114,27 @@ def test_out_pointing_at_a_file_is_refused_before_any_work(tmp_path):
     assert "... audio" not in r.stderr  # refused before the pipeline ran
 
 
+@pytest.mark.parametrize("flag,make,needle", [
+    ("--video", lambda d: d / "v.txt", "ending in .mp4"),
+    ("--video", lambda d: (d / "dir.mp4").mkdir() or d / "dir.mp4", "is a folder"),
+    ("--video", lambda d: (d / "f").write_text("x") and d / "f" / "v.mp4", "cannot write --video"),
+    ("--out", lambda d: (d / "f").write_text("x") and d / "f" / "sub", "cannot write --out"),
+])
+def test_output_paths_that_cannot_be_written_are_refused_before_any_work(tmp_path, flag, make, needle):
+    r = run("play", "--sim", flag, str(make(tmp_path)))
+    assert_one_line_error(r, 2, needle)
+    assert "... audio" not in r.stderr
+
+
+@pytest.mark.parametrize("flag,value", [("--clip-s", "nan"), ("--clip-s", "inf"), ("--hit-tolerance-s", "nan"),
+                                        ("--hit-tolerance-s", "inf")])
+def test_eval_refuses_non_finite_times(flag, value, tmp_path):
+    song = tmp_path / "s.wav"
+    y, _ = click_song(3.0, tempo_bpm=120.0, sample_rate_hz=22050)
+    sf.write(song, y, 22050)
+    assert_one_line_error(run("eval", str(song), flag, value), 2, flag, "finite")
+
+
 def test_sim_and_port_exclude_each_other():
     assert_one_line_error(run("play", "--sim", "--port", "/dev/null"), 2, "exclude")
 

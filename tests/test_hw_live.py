@@ -533,6 +533,22 @@ def test_ctrl_c_during_setup_never_switches_torque_on(tmp_path):
     assert _assert_log_whole(rig)["summary"]["reason"] == "interrupted"
 
 
+@pytest.mark.parametrize("where", ["a folder", "under a file"])
+def test_a_run_log_that_cannot_be_written_is_refused_before_anything_moves(where, tmp_path, capsys):
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    if where == "a folder":
+        (tmp_path / "logs").mkdir()
+        log = tmp_path / "logs"
+    else:
+        (tmp_path / "f").write_text("x")
+        log = tmp_path / "f" / "run.json"
+    assert rig.play(wave(p), log=str(log)) == 2
+    assert not any(s.torque for s in rig.emu.servos.values())
+    err = capsys.readouterr().err
+    assert "--log" in err and ("is a folder" in err or "cannot write" in err)
+
+
 @pytest.mark.parametrize("robot,rate", [("op3", 100.0), ("sts_kit", 100.0), ("op3", 250.0)])
 def test_health_polls_wait_for_an_idle_bus_and_are_collected(robot, rate, tmp_path):
     """The stream loop's status reads go out only once the position replies are over (the bus
