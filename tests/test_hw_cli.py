@@ -203,3 +203,25 @@ def test_emulate_and_calibrate_parsers_register():
     assert a.func.__name__ == "cmd_emulate" and len(a.fault) == 2
     c = ap.parse_args(["calibrate", "--port", "/dev/ttyUSB0", "--robot", "op3"])
     assert c.func.__name__ == "cmd_calibrate" and not c.yes
+
+
+@pytest.mark.parametrize("edit,needle", [
+    (lambda j: j.pop("l_knee"), "no offset for joints ['l_knee']"),
+    (lambda j: j["l_knee"].update(servo_id=99), "calibrated as servo 99"),
+    (lambda j: j["l_knee"].update(offset_rad="0.1"), "no valid offset_rad"),
+    (lambda j: j["l_knee"].update(offset_rad=True), "no valid offset_rad"),
+])
+def test_a_calibration_that_does_not_fit_the_robot_is_refused(tmp_path, edit, needle):
+    """A joint without its offset, or with another servo's, would be driven off by its horn's error."""
+    import json
+
+    from robodance.errors import ProfileError
+
+    p = load_profile("sts_kit")
+    path = tmp_path / "cal.json"
+    calibration.save(path, p, {n: 0.01 for n in p.joint_names})
+    doc = json.loads(path.read_text())
+    edit(doc["joints"])
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ProfileError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+        calibration.load(path, p)

@@ -117,3 +117,28 @@ def test_missing_key_and_bad_toml(tmp_path):
     p.write_text("[robot\nname=")
     with pytest.raises(ProfileError, match="not valid TOML"):
         load_profile(p)
+
+
+@pytest.mark.parametrize("old,new,needle", [
+    ('model = "XM430-W350"', 'model = "XM999"', "unknown servo model 'XM999'"),
+    ("max_velocity_rad_s = 3.3", "max_velocity_rad_s = 1e9", "faster than a XM430-W350 can turn"),
+])
+def test_a_profile_its_servos_cannot_follow_is_refused_without_a_port(tmp_path, old, new, needle):
+    """The same checks with or without a port: a dry run must not pass what the bus would refuse."""
+    src = (REPO / "hardware" / "op3.toml").read_text()
+    assert old in src
+    p = tmp_path / "bad.toml"
+    p.write_text(src.replace(old, new, 1))
+    with pytest.raises(ProfileError, match=needle):
+        load_profile(p)
+
+
+def test_limits_outside_the_servo_range_are_refused_without_a_port(tmp_path):
+    src = (REPO / "hardware" / "op3.toml").read_text()
+    i = src.index("min_deg")                 # the first joint's limits, far past an XM430's +-180 deg
+    j = src.index("\n", src.index("max_deg", i))
+    head = src[:i] + "min_deg = -200.0\nmax_deg = 200.0" + src[j:]
+    p = tmp_path / "wide.toml"
+    p.write_text(head)
+    with pytest.raises(ProfileError, match="outside the XM430-W350 range"):
+        load_profile(p)

@@ -106,16 +106,28 @@ def load(path: str | os.PathLike, profile: RobotProfile) -> Calibration:
     if doc.get("robot") != profile.name:
         raise ProfileError(f"calibration file {path} is for robot {doc.get('robot')!r}, not {profile.name!r}")
     offsets = {}
+    ids = {j.name: j.servo_id for j in profile.joints}
     for name, entry in doc["joints"].items():
         if name not in profile.joint_names:
             raise ProfileError(f"calibration file {path} names joint {name!r}, which robot {profile.name!r} lacks")
-        try:
-            v = float(entry["offset_rad"])
-        except (KeyError, TypeError, ValueError):
-            raise ProfileError(f"calibration file {path}: joint {name!r} has no valid offset_rad") from None
+        v = entry.get("offset_rad") if isinstance(entry, dict) else None
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ProfileError(f"calibration file {path}: joint {name!r} has no valid offset_rad (a number of "
+                               f"radians), found {v!r}")
+        v = float(v)
         if not math.isfinite(v) or abs(v) > MAX_OFFSET_RAD:
             raise ProfileError(f"calibration file {path}: joint {name!r} offset {v} rad is not plausible")
+        sid = entry.get("servo_id", ids[name])
+        if sid != ids[name]:
+            # recorded on another wiring: that offset belongs to another servo
+            raise ProfileError(f"calibration file {path}: joint {name!r} was calibrated as servo {sid!r}, but robot "
+                               f"{profile.name!r} drives it with servo {ids[name]}; re-run 'robodance calibrate'")
         offsets[name] = v
+    missing = [n for n in profile.joint_names if n not in offsets]
+    if missing:
+        # a joint without its offset would be driven off by however far its horn sits from zero
+        raise ProfileError(f"calibration file {path} has no offset for joints {missing} of robot {profile.name!r}; "
+                           "re-run 'robodance calibrate'")
     return Calibration(profile.name, offsets, str(path))
 
 

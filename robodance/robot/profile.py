@@ -119,10 +119,31 @@ def load_profile(name_or_path: str | Path) -> RobotProfile:
     except OSError as e:
         raise ProfileError(f"cannot read robot profile {path}: {e.strerror or e}") from None
     profile = parse_profile(raw, source=str(path))
+    check_servos(profile)
     if not profile.mjcf_path().is_file():
         raise ProfileError(f"robot profile {path}: its model file {profile.mjcf_path()} does not exist; "
                            "set [robot] mjcf to a file in sim/ or next to the profile, or an absolute path")
     return profile
+
+
+def check_servos(profile: RobotProfile) -> None:
+    """The profile against its servos' data (robodance.hardware.tables), the same with or without a
+    port: known models that speak the bus's protocol, limits inside each servo's position range,
+    velocity limits no faster than the servo's no-load speed (a clamp looser than the servo lets
+    through moves the servo cannot follow). Raises ProfileError naming the joint."""
+    from robodance.hardware import tables
+    from robodance.hardware.joint_map import JointMap
+
+    where = profile.source or profile.name
+    try:
+        JointMap.from_profile(profile)          # models, protocol, limits in the tick range
+    except ProfileError as e:
+        raise ProfileError(f"robot profile {where}: {e}") from None
+    for j in profile.joints:
+        top = tables.model(j.servo_model).max_speed_rad_s
+        if j.max_velocity_rad_s > top + 1e-9:
+            raise ProfileError(f"robot profile {where} joint {j.name!r}: max_velocity_rad_s {j.max_velocity_rad_s:g} "
+                               f"is faster than a {j.servo_model} can turn ({top:.2f} rad/s with no load)")
 
 
 def _req(table: dict, key: str, where: str):
