@@ -142,3 +142,23 @@ def test_limits_outside_the_servo_range_are_refused_without_a_port(tmp_path):
     p.write_text(head)
     with pytest.raises(ProfileError, match="outside the XM430-W350 range"):
         load_profile(p)
+
+
+def test_a_profile_that_leaves_out_an_actuated_joint_is_refused(tmp_path):
+    """Dropping a joint from the profile would leave its servo uncommanded on the robot."""
+    import numpy as np
+
+    from robodance.errors import SimulationError
+    from robodance.sim.simulate import simulate
+    from robodance.types import JointTrajectory
+
+    src = (REPO / "hardware" / "op3.toml").read_text()
+    i = src.index('[[joints]]\nname = "l_el"')
+    j = src.index("[[joints]]", i + 1)
+    p = tmp_path / "no_elbow.toml"
+    p.write_text(src[:i] + src[j:])
+    prof = load_profile(p)
+    assert "l_el" not in prof.joint_names
+    traj = JointTrajectory(prof.joint_names, 50.0, np.tile(np.array(prof.stand_pose_rad), (10, 1)))
+    with pytest.raises(SimulationError, match=r"actuates joints the profile does not list: \['l_el'\]"):
+        simulate(traj, prof, settle_s=0.1)
