@@ -148,7 +148,6 @@ def test_a_profile_that_leaves_out_an_actuated_joint_is_refused(tmp_path):
     """Dropping a joint from the profile would leave its servo uncommanded on the robot."""
     import numpy as np
 
-    from robodance.errors import SimulationError
     from robodance.sim.simulate import simulate
     from robodance.types import JointTrajectory
 
@@ -160,5 +159,5 @@ def test_a_profile_that_leaves_out_an_actuated_joint_is_refused(tmp_path):
     prof = load_profile(p)
     assert "l_el" not in prof.joint_names
     traj = JointTrajectory(prof.joint_names, 50.0, np.tile(np.array(prof.stand_pose_rad), (10, 1)))
-    with pytest.raises(SimulationError, match=r"actuates joints the profile does not list: \['l_el'\]"):
+    with pytest.raises(ProfileError, match=r"actuates joints the profile does not list: \['l_el'\]"):
         simulate(traj, prof, settle_s=0.1)

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robodance.errors import SimulationError
+from robodance.errors import ProfileError, SimulationError
 from robodance.robot.profile import RobotProfile
 from robodance.robot.safety import JointLimits, safe_command
 from robodance.types import Check, JointTrajectory, LimitChange, worst_status
@@ -191,12 +191,12 @@ def _index(model, profile: RobotProfile) -> _Index:
     for i, name in enumerate(profile.joint_names):
         jid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
         if jid < 0:
-            raise SimulationError(
+            raise ProfileError(
                 f"robot {profile.name!r}: joint {name!r} of the profile is missing from {profile.mjcf_path()}; "
                 "profile joint names must be the MJCF joint names"
             )
         if int(model.jnt_type[jid]) not in (int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE)):
-            raise SimulationError(f"robot {profile.name!r}: MJCF joint {name!r} is not a hinge joint")
+            raise ProfileError(f"robot {profile.name!r}: MJCF joint {name!r} is not a hinge joint")
         if model.jnt_limited[jid]:
             spec = profile.joints[i]
             lo, hi = model.jnt_range[jid]
@@ -211,13 +211,13 @@ def _index(model, profile: RobotProfile) -> _Index:
                 act[i] = a
                 break
         if act[i] < 0:
-            raise SimulationError(f"robot {profile.name!r}: no actuator drives joint {name!r} in {profile.mjcf_path()}")
+            raise ProfileError(f"robot {profile.name!r}: no actuator drives joint {name!r} in {profile.mjcf_path()}")
     undriven = sorted({mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, int(model.actuator_trnid[a, 0])) or "?"
                        for a in range(model.nu) if int(model.actuator_trntype[a]) == int(mj.mjtTrn.mjTRN_JOINT)
                        and a not in set(act.tolist())})
     if undriven:
         # a servo the profile leaves out would never be commanded: on the robot it stays wherever it is
-        raise SimulationError(f"robot {profile.name!r}: {profile.mjcf_path()} actuates joints the profile does not "
+        raise ProfileError(f"robot {profile.name!r}: {profile.mjcf_path()} actuates joints the profile does not "
                               f"list: {undriven}; add a [[joints]] entry for each")
     fr = np.where(model.actuator_forcelimited[act].astype(bool), model.actuator_forcerange[act, 1], np.inf)
     free = [j for j in range(model.njnt) if int(model.jnt_type[j]) == int(mj.mjtJoint.mjJNT_FREE)]
