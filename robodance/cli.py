@@ -187,6 +187,9 @@ def _print_report(rep) -> None:
     con.print(f"motion range swept: {mr}")
     con.print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in rep.timings_s.items())
               + f" (song {rep.duration_s:.1f} s)")
+    for c in rep.checks:
+        if c.status != "PASS" and c.detail:
+            con.print(f"[{colour.get(c.status, 'white')}]{c.status}[/] {c.name}: {c.detail}", highlight=False)
     con.print(f"verdict: [{colour[rep.verdict]}]{rep.verdict}[/]")
 
 

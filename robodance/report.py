@@ -17,6 +17,8 @@ from robodance.types import Check, JointTrajectory, LimitReport, worst_status
 
 #: A dance must sweep at least this fraction of each arm joint's usable range (mean over the arm joints).
 MIN_ARM_RANGE_FRACTION = 0.5
+#: Below this song length a dance rarely sweeps MIN_ARM_RANGE_FRACTION (2-6 s songs fail it), s.
+SHORT_SONG_S = 10.0
 #: A bar "moves" when some joint travels at least this far (rad, peak-to-peak) within it.
 MIN_BAR_MOTION_RAD = 0.15
 #: Beat lag above which the limit enforcement is a warning (s).
@@ -115,9 +117,13 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
                         f"limits: {n_shrink} segments shrunk, {n_retime} retimed, {n_clamp} last-resort clamps"))
     rng = motion_range(traj, profile) if ranges is None else ranges
     if "arms" in rng:
-        checks.append(Check("arm_range_fraction", "PASS" if rng["arms"] >= MIN_ARM_RANGE_FRACTION else "FAIL",
-                            round(rng["arms"], 3), MIN_ARM_RANGE_FRACTION,
-                            "mean fraction of the arm joints' usable range swept over the song"))
+        ok = rng["arms"] >= MIN_ARM_RANGE_FRACTION
+        detail = "mean fraction of the arm joints' usable range swept over the song"
+        song_s = (traj.n_frames - 1) / traj.rate_hz
+        if not ok and song_s < SHORT_SONG_S:
+            detail += f"; the song is only {song_s:.1f} s, too short for the arms to sweep half their range"
+        checks.append(Check("arm_range_fraction", "PASS" if ok else "FAIL", round(rng["arms"], 3),
+                            MIN_ARM_RANGE_FRACTION, detail))
     bars = bar_motion(traj, downbeats_s)
     if bars.size:
         still = int(np.count_nonzero(bars < MIN_BAR_MOTION_RAD))

@@ -243,3 +243,18 @@ def test_a_still_goal_is_slewed_the_same_with_or_without_the_last_goal():
                      previous_goal_rad=goal.copy())
     np.testing.assert_allclose(a.command_rad, b.command_rad, rtol=0, atol=1e-12)
     assert a.changes == b.changes
+
+
+@pytest.mark.parametrize("seconds,hinted", [(4.0, True), (20.0, False)])
+def test_a_short_song_that_fails_the_arm_range_says_why(seconds, hinted):
+    """Songs of 2-6 s cannot sweep half the arms' range: the failed check says the song is too short."""
+    from robodance.report import trajectory_checks
+    from robodance.types import JointTrajectory, LimitReport
+
+    p = load_profile("op3")
+    n = int(seconds * 50) + 1
+    still = JointTrajectory(p.joint_names, 50.0, np.tile(np.array(p.stand_pose_rad), (n, 1)))
+    (arm,) = [c for c in trajectory_checks(still, p, limit_report=LimitReport(), downbeats_s=np.zeros(0))
+              if c.name == "arm_range_fraction"]
+    assert arm.status == "FAIL"
+    assert ("too short" in arm.detail) == hinted
