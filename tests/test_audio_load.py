@@ -148,3 +148,16 @@ def test_rate_must_be_positive(tmp_path):
     sf.write(path, _tone(22050, 3.0), 22050)
     with pytest.raises(AudioError):
         load_audio(path, sample_rate_hz=0)
+
+
+def test_a_song_at_a_long_path_loads(tmp_path):
+    """libsndfile refuses file names over ~1 KB that the OS opens (QA: a 4 KB path was 'not an audio file')."""
+    d = tmp_path
+    while len(str(d)) < 1500:
+        d = d / ("d" * 200)
+    d.mkdir(parents=True)
+    y = (0.3 * np.sin(2 * np.pi * 220 * np.arange(3 * 22050) / 22050)).astype(np.float32)
+    with open(d / "x.wav", "wb") as f:          # (soundfile's own writer refuses the path too)
+        sf.write(f, y, 22050, format="WAV")
+    out, sr = load_audio(d / "x.wav", sample_rate_hz=22050)
+    assert sr == 22050 and out.size == y.size

@@ -28,7 +28,10 @@ def _read_soundfile(path: Path) -> tuple[np.ndarray, int]:
     """(N, C) float32 samples and the file's rate via libsndfile."""
     import soundfile as sf
 
-    data, rate = sf.read(str(path), dtype="float32", always_2d=True)
+    # through a Python file object: libsndfile refuses paths longer than its own buffer (~1 KB)
+    # that the OS opens fine
+    with open(path, "rb") as f:
+        data, rate = sf.read(f, dtype="float32", always_2d=True)
     return data, int(rate)
 
 
