@@ -56,6 +56,12 @@ class _Progress:
             self._status = None
 
 
+def _baud_rate(text: str) -> int:
+    from robodance.cli_hardware import baud_rate          # (light: the SDKs load only when a port opens)
+
+    return baud_rate(text)
+
+
 def _add_tracker_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tracker", choices=("auto", "dsp", "learned", "committee"), default="auto",
                    help="beat tracker: auto (= dsp for now), dsp, learned (the opt-in network in models/), or committee "
@@ -93,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="write choreography.json, poses.npz and report.json here")
     p.add_argument("--video", type=Path, default=None, help="render the simulated dance to this MP4, with the song")
     p.add_argument("--port", default=None, help="serial port of the robot's servo bus, e.g. /dev/ttyUSB0")
-    p.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
+    p.add_argument("--baud", type=_baud_rate, default=None, help="bus baud rate (default: the profile's)")
     p.add_argument("--no-audio", action="store_true", help="live: do not play the song on the sound device")
     p.add_argument("--log", type=Path, default=None, help="live: write the run log here")
     p.add_argument("--yes", action="store_true", help="live: do not ask for confirmation before moving the robot")
@@ -105,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_dance_options(p)
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--port", default=None, help="verify this servo bus instead (moves nothing)")
-    p.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
+    p.add_argument("--baud", type=_baud_rate, default=None, help="bus baud rate (default: the profile's)")
     p.add_argument("--calibration", type=Path, default=None,
                    help="with --port: calibration file to check against (default: the robot's)")
     p.set_defaults(func=cmd_check)

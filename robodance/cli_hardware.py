@@ -30,6 +30,19 @@ def _say(msg: str) -> None:
 # parsers
 
 
+def baud_rate(text: str) -> int:
+    """argparse type of --baud: a whole number of bit/s in the range any servo bus uses."""
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number of bit/s, got {text!r}") from None
+    if not 1200 <= v <= 10_500_000:
+        raise argparse.ArgumentTypeError(f"must be between 1200 and 10500000 bit/s, got {v}")
+    return v
+
+
 def add_parsers(subparsers) -> None:
     """Add the ``emulate`` and ``calibrate`` subcommands."""
     p = subparsers.add_parser(
@@ -41,7 +54,7 @@ def add_parsers(subparsers) -> None:
                    help="inject a fault, e.g. 'silent:id=5,after=10', 'drop:id=3,count=2', "
                         "'alert:id=4,error=overheat,after=5', 'corrupt:id=2,after=5', 'vanish:after=20', "
                         "'latency:ms=40' (repeatable; ';' separates several)")
-    p.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
+    p.add_argument("--baud", type=baud_rate, default=None, help="bus baud rate (default: the profile's)")
     p.add_argument("--pose", choices=("stand", "zero"), default="stand",
                    help="where the emulated servos are at power-on (default: stand)")
     p.set_defaults(func=cmd_emulate)
@@ -53,7 +66,7 @@ def add_parsers(subparsers) -> None:
                     "calibration file is backed up first.")
     c.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
     c.add_argument("--robot", required=True, help="built-in robot name or profile .toml")
-    c.add_argument("--baud", type=int, default=None, help="bus baud rate (default: the profile's)")
+    c.add_argument("--baud", type=baud_rate, default=None, help="bus baud rate (default: the profile's)")
     c.add_argument("--output", default=None, help="calibration file (default: the per-robot file in the config dir)")
     c.add_argument("--yes", action="store_true", help="do not ask for confirmation (the robot is already posed)")
     c.set_defaults(func=cmd_calibrate)

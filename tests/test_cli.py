@@ -135,6 +135,13 @@ def test_eval_refuses_non_finite_times(flag, value, tmp_path):
     assert_one_line_error(run("eval", str(song), flag, value), 2, flag, "finite")
 
 
+def test_eval_refuses_an_unbounded_number_of_seeds(tmp_path):
+    song = tmp_path / "s.wav"
+    y, _ = click_song(3.0, tempo_bpm=120.0, sample_rate_hz=22050)
+    sf.write(song, y, 22050)
+    assert_one_line_error(run("eval", str(song), "--seeds", "100000000000"), 2, "--seeds must be 1-1000")
+
+
 def test_sim_and_port_exclude_each_other():
     assert_one_line_error(run("play", "--sim", "--port", "/dev/null"), 2, "exclude")
 

@@ -225,3 +225,23 @@ def test_a_calibration_that_does_not_fit_the_robot_is_refused(tmp_path, edit, ne
     path.write_text(json.dumps(doc))
     with pytest.raises(ProfileError, match=needle.replace("[", r"\[").replace("]", r"\]")):
         calibration.load(path, p)
+
+
+@pytest.mark.parametrize("spec,needle", [("silent:id=99", "has no servo 99"), ("latency:ms=-5", "ms must be"),
+                                         ("latency:ms=nan", "ms must be")])
+def test_emulator_faults_that_could_never_fire_are_refused(spec, needle):
+    from robodance.errors import InputError
+    from robodance.hardware.emulator import EmulatedBus, Fault
+
+    with pytest.raises(InputError, match=needle):
+        EmulatedBus.from_profile(load_profile("op3"), faults=Fault.parse(spec))
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "abc", "99999999999"])
+def test_a_bad_baud_rate_is_refused_by_the_parser(value, capsys):
+    from robodance.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["check", "--port", "/dev/null", "--baud", value])
+    assert e.value.code == 2
+    assert "--baud" in capsys.readouterr().err

@@ -254,6 +254,10 @@ def load_reference(paths=None, *, config: EvalConfig) -> ReferenceFeatures | Non
     return reference_features(motions, config=config)
 
 
+#: Dances per song at most (seed 000's Diversity uses 40; a few seconds each per song).
+MAX_SEEDS = 1000
+
+
 def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Sequence[Path] = (),
              robot: str = "op3", simulate: bool = True, options=None, controls: Sequence[str] = (),
              reference_paths=None, config: EvalConfig = EvalConfig(),  # noqa: B008 - frozen dataclass
@@ -274,8 +278,8 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
         raise InputError(f"unknown control(s) {bad}; use {', '.join(CONTROLS)} (or 'random')")
     if not songs and not dance_dirs:
         raise InputError("nothing to evaluate: give songs or --dance folders")
-    if seeds < 1:
-        raise InputError(f"--seeds must be >= 1, got {seeds}")
+    if not 1 <= seeds <= MAX_SEEDS:
+        raise InputError(f"--seeds must be 1-{MAX_SEEDS} dances per song, got {seeds}")
     generated = [c for c in controls if c not in DERIVED_CONTROLS]
     if generated and not songs:
         raise InputError(f"the control(s) {generated} generate dances: give songs")

@@ -131,6 +131,9 @@ class Fault:
             raise InputError(f"unknown fault {self.kind!r}; faults: {', '.join(self.KINDS)}")
         if self.kind == "alert" and self.error not in _ERROR_NAMES:
             raise InputError(f"unknown hardware error {self.error!r}; one of {', '.join(_ERROR_NAMES)}")
+        if not (math.isfinite(self.latency_ms) and self.latency_ms >= 0):
+            raise InputError(f"fault {self.kind}: ms must be a finite number of milliseconds >= 0, "
+                             f"found {self.latency_ms!r}")
 
     @classmethod
     def parse(cls, spec: str) -> list["Fault"]:
@@ -450,6 +453,13 @@ class EmulatedBus:
         ticks = jm.to_ticks(pose)
         servos = [EmulatedServo(j.servo_id, m, present_ticks=int(t)) for j, m, t in zip(profile.joints, jm.models, ticks)]
         proto = tables.protocol_of(profile.bus.kind, profile.bus.protocol)
+        faults = tuple(faults)
+        ids = {j.servo_id for j in profile.joints}
+        for f in faults:
+            if f.servo_id is not None and f.servo_id not in ids:
+                # a fault on a servo the robot does not have would silently never fire
+                raise InputError(f"fault {f.kind}:id={f.servo_id}: robot {profile.name!r} has no servo "
+                                 f"{f.servo_id} (its ids: {', '.join(map(str, sorted(ids)))})")
         return cls(proto, servos, baud=baud or profile.bus.baud, clock=clock, faults=faults)
 
     def servo(self, servo_id: int) -> EmulatedServo:
