@@ -461,17 +461,20 @@ def test_feetech_faults_end_in_safe_stop_within_two_periods(spec, reason, tmp_pa
 
 
 class _HostStall(ClockPlayer):
-    """The host process stalls once for ``stall_s`` (e.g. swapped out) at song time ``at_s``."""
+    """The host process stalls once for ``stall_s`` (e.g. swapped out) at song time ``at_s``;
+    the song pauses with it, or (``song_runs_on``) plays on, as a sound device does."""
 
-    def __init__(self, clock, at_s, stall_s):
+    def __init__(self, clock, at_s, stall_s, *, song_runs_on=False):
         super().__init__(clock)
-        self.at_s, self.stall_s, self.done = at_s, stall_s, False
+        self.at_s, self.stall_s, self.done, self.runs_on = at_s, stall_s, False, song_runs_on
 
     def position_s(self):
         p = super().position_s()
         if p >= self.at_s and not self.done:
             self.done = True
-            self.clock.advance(self.stall_s)     # the song paused with the host
+            self.clock.advance(self.stall_s)
+        if self.runs_on:
+            return super().position_s()
         return p if not self.done else super().position_s() - self.stall_s
 
 
@@ -509,6 +512,49 @@ def test_a_slow_garbage_collection_before_the_ramp_does_not_trip_the_watchdog(tm
     monkeypatch.setattr(gc, "collect", slow_collect)
     assert rig.play(wave(p, seconds=2.0)) == 0
     assert not any(s.watchdog_trips for s in rig.emu.servos.values())
+
+
+def test_a_stall_while_the_song_plays_on_is_reported_as_the_watchdog_tripping(tmp_path, capsys):
+    """With the song playing on through a 400 ms stall the next command jumps and the clamp stops the
+    dance; the servos' tripped watchdogs are what happened, and the stop says so (exit 3)."""
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    traj = wave(p, seconds=4.0, amp_rad=0.5, freq_hz=0.5)
+    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
+    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
+                        player=_HostStall(rig.clock, 1.0, 0.4, song_runs_on=True))
+    assert code == 3
+    log = _assert_log_whole(rig)
+    assert log["summary"]["reason"] == "watchdog_tripped"
+    assert log["faults"][-1]["kind"] == "watchdog_tripped"
+    err = capsys.readouterr().err
+    assert "bus watchdog of all 20 servos tripped" in err and "(then: " in err
+    assert not any(s.watchdog_tripped for s in rig.emu.servos.values())      # disarmed (and cleared) at the hold
+
+
+def test_a_partly_armed_watchdog_is_still_disarmed(tmp_path, monkeypatch):
+    """A servo that stops answering while the watchdogs are being armed: the ones already armed are
+    disarmed at the stop (else they trip while the robot holds its pose)."""
+    from robodance.hardware.bus import SdkBus, ServoSilentError
+
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    real, seen = SdkBus.write, []
+
+    def write(self, sid, name, value):
+        if name == "bus_watchdog" and value:
+            seen.append(sid)
+            if len(seen) == 6:
+                raise ServoSilentError(f"servo {sid} did not answer")
+        return real(self, sid, name, value)
+
+    monkeypatch.setattr(SdkBus, "write", write)
+    assert rig.play(wave(p)) == 3
+    rig.clock.advance(1.0)
+    for s in rig.emu.servos.values():
+        s.update(rig.clock.now_s())
+    assert not any(s.watchdog_tripped for s in rig.emu.servos.values())
 
 
 def test_servo_side_speed_caps_respect_the_velocity_limit(tmp_path):

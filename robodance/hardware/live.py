@@ -258,17 +258,29 @@ def configure_for_streaming(bus: SdkBus, profile: RobotProfile, *, rate_hz: floa
     return warnings
 
 
-def arm_watchdog(bus: SdkBus, profile: RobotProfile, *, rate_hz: float) -> int:
-    """Arm the X-series bus watchdog (needs torque on); returns the timeout in ms (0: none)."""
-    if not profile.bus.watchdog_ms:
+def watchdog_timeout_ms(bus: SdkBus, profile: RobotProfile, *, rate_hz: float) -> int:
+    """The X-series bus watchdog timeout the run arms, ms (0: none: off in the profile, or no servo has one)."""
+    if not profile.bus.watchdog_ms or not any(m.has_watchdog for _, m in bus.servos):
         return 0
-    units = max(1, min(127, math.ceil(max(profile.bus.watchdog_ms, 5000.0 / rate_hz) / 20.0)))
-    armed = 0
+    return 20 * max(1, min(127, math.ceil(max(profile.bus.watchdog_ms, 5000.0 / rate_hz) / 20.0)))
+
+
+def arm_watchdog(bus: SdkBus, timeout_ms: int) -> None:
+    """Arm the bus watchdog of every servo that has one (needs torque on) at ``timeout_ms``."""
     for i, m in bus.servos:
-        if m.has_watchdog:
-            bus.write(i, "bus_watchdog", units)
-            armed = units * 20
-    return armed
+        if timeout_ms and m.has_watchdog:
+            bus.write(i, "bus_watchdog", timeout_ms // 20)
+
+
+def _watchdog_message(tripped: list[int], n_servos: int, timeout_ms: int) -> str:
+    many = len(tripped) > 1
+    if many and len(tripped) == n_servos:
+        return (f"the bus watchdog of all {n_servos} servos tripped: no command reached them for {timeout_ms} ms "
+                "(the host stalled), so they hold their position and refuse goals")
+    # every servo gets the same sync write each tick: a subset points to its wiring
+    return (f"the bus watchdog of servo{'s' if many else ''} {', '.join(map(str, sorted(tripped)))} tripped: no "
+            f"command reached {'them' if many else 'it'} for {timeout_ms} ms (the host stalled, or "
+            f"{'their' if many else 'its'} bus connection is interrupted)")
 
 
 def tripped_watchdogs(bus: SdkBus) -> list[int]:
@@ -911,22 +923,14 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                 # armed last, right before the first command: anything slow before it (the
                 # collector's full collection above takes ~80 ms after the pipeline) would trip a
                 # 100 ms watchdog before the robot moved
-                armed = arm_watchdog(bus, profile, rate_hz=rate)
+                armed = watchdog_timeout_ms(bus, profile, rate_hz=rate)   # (set first: a partial arming
+                bus.set_stream_timeouts(False)                             # is disarmed at the stop too)
+                arm_watchdog(bus, armed)
+                bus.set_stream_timeouts(True)
                 run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
                 run.dance(trajectory)
         except _Stop as s:
             reason, message, code = s.reason, s.message, s.exit_code
-            tripped = []
-            if reason == "tracking_error" and armed:      # frozen by their watchdog, or really stuck?
-                tripped = tripped_watchdogs(bus)
-            if tripped:
-                reason = "watchdog_tripped"
-                many = len(tripped) > 1
-                which = (f"all {len(tripped)} servos" if many and len(tripped) == len(bus.servos)
-                         else f"servo{'s' if many else ''} {', '.join(map(str, sorted(tripped)))}")
-                message = (f"the bus watchdog of {which} tripped: no command reached {'them' if many else 'it'} "
-                           f"for {armed} ms (the host stalled), so {'they hold their' if many else 'it holds its'} "
-                           "position and refuse goals")
         except PortLostError as e:
             run.port_dead = True
             run.detect_t = run.now()
@@ -941,15 +945,19 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
             log.exception("internal error while streaming")
             run.detect_t = run.now()
             reason, message, code = "internal_error", f"internal error while streaming ({e!r}); please report it", 1
-        if reason != "completed" and runlog is not None:
-            runlog.fault(t_s=run.detect_t if run.detect_t is not None else run.now(), tick=run.tick_index,
-                         kind=reason, message=message)
         torque = "unknown (port lost)"
         if not run.port_dead:
             try:
                 bus.recover()
                 if reason != "completed":
                     run.decelerate()
+                    if armed:
+                        # servos frozen by their watchdog (a host stall) look jammed, or make the
+                        # commands jump when the song clock ran on: say what happened first
+                        tripped = tripped_watchdogs(bus)
+                        if tripped:
+                            reason, code = "watchdog_tripped", EXIT_HARDWARE
+                            message = _watchdog_message(tripped, len(bus.servos), armed) + f" (then: {message})"
                 torque = run.finish(armed_watchdog=bool(armed))
             except PortLostError as e:
                 run.port_dead = True
@@ -958,6 +966,9 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
             except Exception as e:                       # never let the stop itself escape
                 log.exception("error during the safe stop")
                 torque = f"unknown (error during the stop: {e!r})"
+        if reason != "completed" and runlog is not None:
+            runlog.fault(t_s=run.detect_t if run.detect_t is not None else run.now(), tick=run.tick_index,
+                         kind=reason, message=message)
         if run.port_dead:
             torque = ("unknown: the port is gone; X-series servos stop on their bus watchdog "
                       f"within {armed} ms" if armed else "unknown: the port is gone; the servos keep their last goal")
