@@ -249,6 +249,8 @@ def cmd_play(args) -> int:
             raise InputError(f"--video {str(args.video)!r}: the video is an MP4; give a path ending in .mp4")
         check_writable(args.video, what="--video")
     if getattr(args, "log", None):
+        if args.port is None:
+            raise InputError("--log records a live run; use it with --port")
         check_writable(args.log, what="--log")
     if args.port is not None and not args.yes and not sys.stdin.isatty():
         raise InputError("refusing to move the robot without confirmation: run on a terminal or pass --yes")

@@ -169,17 +169,17 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
     old = _install_signals(flag) if stop_flag is None else {}
     try:
         cal = _calibration(args, profile)
-        if player is None:
-            player, warning = open_player(getattr(dance, "audio_path", None),
-                                          no_audio=bool(getattr(args, "no_audio", False)), clock=clock)
-            if warning:
-                _warn(warning)
         log_mtime = None
         if getattr(args, "log", None):
             from robodance.fileio import check_writable
 
             check_writable(args.log, what="--log")        # before anything moves
             log_mtime = os.stat(args.log).st_mtime_ns if os.path.exists(args.log) else None
+        if player is None:
+            player, warning = open_player(getattr(dance, "audio_path", None),
+                                          no_audio=bool(getattr(args, "no_audio", False)), clock=clock)
+            if warning:
+                _warn(warning)
         rate = getattr(args, "rate_hz", None) or profile.bus.rate_hz
         lt = latency_timer_ms(args.port)
         if lt is not None and lt > 0.5 * 1000.0 / rate:

@@ -55,8 +55,6 @@ def check_writable(path: str | Path, *, what: str, folder: bool = False) -> None
     from robodance.errors import InputError
 
     path = Path(path)
-    if str(path) == "":
-        raise InputError(f"{what} is empty; give a {'folder' if folder else 'file'} path")
     if folder:
         if path.exists() and not path.is_dir():
             raise InputError(f"{what} {str(path)!r} is a file; give a folder (it is created if missing)")
@@ -64,6 +62,9 @@ def check_writable(path: str | Path, *, what: str, folder: bool = False) -> None
     else:
         if path.is_dir():
             raise InputError(f"{what} {str(path)!r} is a folder; give a file path")
+        if path.exists() and not path.is_file():
+            # the atomic replace would swap a device node or a pipe for a regular file
+            raise InputError(f"{what} {str(path)!r} is not a regular file; give a file path")
         target_dir = path.parent
     try:
         target_dir.mkdir(parents=True, exist_ok=True)

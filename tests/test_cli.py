@@ -165,3 +165,15 @@ def test_eval_control_choices_match_the_metrics_code():
     from robodance.eval.run import CONTROL_ALIASES, CONTROLS
 
     assert set(CONTROL_NAMES) == set(CONTROLS) | set(CONTROL_ALIASES)
+
+
+def test_log_without_a_port_is_refused():
+    assert_one_line_error(run("play", "--sim", "--log", "x.json"), 2, "--log records a live run")
+
+
+def test_a_device_is_not_an_output_file():
+    from robodance.errors import InputError
+    from robodance.fileio import check_writable
+
+    with pytest.raises(InputError, match="not a regular file"):
+        check_writable("/dev/null", what="--log")

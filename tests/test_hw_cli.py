@@ -245,3 +245,14 @@ def test_a_bad_baud_rate_is_refused_by_the_parser(value, capsys):
         main(["check", "--port", "/dev/null", "--baud", value])
     assert e.value.code == 2
     assert "--baud" in capsys.readouterr().err
+
+
+def test_a_calibration_offset_too_large_for_a_float_is_refused(tmp_path):
+    from robodance.errors import ProfileError
+
+    p = load_profile("sts_kit")
+    path = tmp_path / "cal.json"
+    calibration.save(path, p, {n: 0.0 for n in p.joint_names})
+    path.write_text(path.read_text().replace('"offset_rad": 0.0', '"offset_rad": 1' + "0" * 400, 1))
+    with pytest.raises(ProfileError, match="not plausible"):
+        calibration.load(path, p)

@@ -121,7 +121,7 @@ def test_missing_key_and_bad_toml(tmp_path):
 
 @pytest.mark.parametrize("old,new,needle", [
     ('model = "XM430-W350"', 'model = "XM999"', "unknown servo model 'XM999'"),
-    ("max_velocity_rad_s = 3.3", "max_velocity_rad_s = 1e9", "faster than a XM430-W350 can turn"),
+    ("max_velocity_rad_s = 3.3", "max_velocity_rad_s = 1e9", "faster than its XM430-W350 can turn"),
 ])
 def test_a_profile_its_servos_cannot_follow_is_refused_without_a_port(tmp_path, old, new, needle):
     """The same checks with or without a port: a dry run must not pass what the bus would refuse."""

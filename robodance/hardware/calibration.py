@@ -114,7 +114,10 @@ def load(path: str | os.PathLike, profile: RobotProfile) -> Calibration:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ProfileError(f"calibration file {path}: joint {name!r} has no valid offset_rad (a number of "
                                f"radians), found {v!r}")
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:                 # a JSON integer too large for a float
+            v = math.inf
         if not math.isfinite(v) or abs(v) > MAX_OFFSET_RAD:
             raise ProfileError(f"calibration file {path}: joint {name!r} offset {v} rad is not plausible")
         sid = entry.get("servo_id", ids[name])

@@ -143,7 +143,7 @@ def check_servos(profile: RobotProfile) -> None:
         top = tables.model(j.servo_model).max_speed_rad_s
         if j.max_velocity_rad_s > top + 1e-9:
             raise ProfileError(f"robot profile {where} joint {j.name!r}: max_velocity_rad_s {j.max_velocity_rad_s:g} "
-                               f"is faster than a {j.servo_model} can turn ({top:.2f} rad/s with no load)")
+                               f"is faster than its {j.servo_model} can turn ({top:.2f} rad/s with no load)")
 
 
 def _req(table: dict, key: str, where: str):
