@@ -83,6 +83,8 @@ def game_midis(folder: str | Path) -> list[tuple[str, bytes]]:
 def devg_songs(folder: str | Path, seconds: float, sample_rate_hz: int):
     """Yield (name, samples, beats_s, downbeats_s) of the dev-g songs (first ``seconds`` s; beats where
     notes sound), rendering each through TimGM6mb once (cached by content and settings)."""
+    from real_scores import cached_song
+
     from robodance.audio.human_midi import GRID_TOLERANCE_S, MIN_ON_GRID, load_midi, on_grid_share, sounding_beats
     from robodance.audio.synth_midi import render
     from robodance.fileio import atomic_write_npz
@@ -93,9 +95,7 @@ def devg_songs(folder: str | Path, seconds: float, sample_rate_hz: int):
                    f"{GRID_TOLERANCE_S}|{CACHE_VERSION}"
         f = CACHE / f"{name}_{hashlib.sha1(settings.encode()).hexdigest()[:12]}.npz"
         if f.exists():
-            with np.load(f) as z:
-                if bool(z["kept"]):
-                    yield name, z["y"], z["beats"], z["downs"]
+            yield from cached_song(name, f)
             continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

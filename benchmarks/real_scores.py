@@ -160,6 +160,12 @@ def score_to_midi(path: str):
     return pm, to_s(b), to_s(d)
 
 
+def cached_song(name: str, f: Path) -> list:
+    """[(name, samples, beats, downbeats)] of a cached render; [] when the piece was left out."""
+    with np.load(f) as z:
+        return [(name, z["y"], z["beats"], z["downs"])] if bool(z["kept"]) else []
+
+
 def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0, soundfont: str | None = None):
     """Yield (name, samples, beats_s, downbeats_s) of the rendered scores (first ``seconds`` s).
     Ground truth only where notes sound (as make_song: from half a beat before the first note).
@@ -188,9 +194,7 @@ def devr_songs(seconds: float, sample_rate_hz: int, limit: int = 0, soundfont: s
             settings += f"|{font_key}"
         f = CACHE / f"{name}_{hashlib.sha1(settings.encode()).hexdigest()[:12]}.npz"
         if f.exists():
-            with np.load(f) as z:
-                if bool(z["kept"]):
-                    yield name, z["y"], z["beats"], z["downs"]
+            yield from cached_song(name, f)
             continue
         pm, beats, downs = score_to_midi(path)
         if on_grid_share(pm, beats, 0.0, seconds) < MIN_ON_GRID:

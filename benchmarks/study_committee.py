@@ -97,16 +97,18 @@ def song_sets(fonts: list[str]):
     return sets
 
 
-def collect(label: str, factory, cache: Path) -> dict:
-    """{song: {"ref": beats, "dur": s, voter: beats}} for one set (cached)."""
-    f = cache / (label.replace(" ", "_").replace("/", "_") + ".pkl")
+def collect(label: str, factory, cache: Path, *, per_song=None, prefix: str = "") -> dict:
+    """{song: {"ref": beats, "dur": s, **per_song(samples)}} for one set (cached in ``cache``, file names
+    starting with ``prefix``); ``per_song`` defaults to :func:`member_beats`."""
+    per_song = per_song or member_beats
+    f = cache / (prefix + label.replace(" ", "_").replace("/", "_") + ".pkl")
     if f.exists():
         return pickle.loads(f.read_bytes())
     res = {}
     ctx, songs = factory()
     with ctx:
         for name, y, ref, _ in songs:
-            res[name] = {"ref": np.asarray(ref), "dur": y.size / SR, **member_beats(y)}
+            res[name] = {"ref": np.asarray(ref), "dur": y.size / SR, **per_song(y)}
             print(f"  {label}: {name}", flush=True)
     from robodance.fileio import atomic_write_bytes
 

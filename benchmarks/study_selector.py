@@ -21,7 +21,6 @@ trackers, per set and as the "OOD score" of study_committee.py. No OpenMSX.
 from __future__ import annotations
 
 import argparse
-import pickle
 import sys
 import warnings
 from pathlib import Path
@@ -32,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import bench_beats as bb  # noqa: E402
-from study_committee import song_sets  # noqa: E402
+from study_committee import collect, song_sets  # noqa: E402
 
 SR = bb.SR
 FEATURES = ("agree L-D", "agree L-R minus D-R", "act at L", "act at D", "|log2 tempo L/D|", "onset L minus D")
@@ -80,23 +79,6 @@ def song_features(y: np.ndarray) -> dict:
     return {"L": lb, "D": db, "R": rb, "x": feats}
 
 
-def collect(label: str, factory, cache: Path) -> dict:
-    f = cache / ("sel_" + label.replace(" ", "_") + ".pkl")
-    if f.exists():
-        return pickle.loads(f.read_bytes())
-    res = {}
-    ctx, songs = factory()
-    with ctx:
-        for name, y, ref, _ in songs:
-            res[name] = {"ref": np.asarray(ref), "dur": y.size / SR, **song_features(y)}
-            print(f"  {label}: {name}", flush=True)
-    from robodance.fileio import atomic_write_bytes
-
-    cache.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(f, pickle.dumps(res))
-    return res
-
-
 def group_of(label: str, song: str) -> str:
     if label.startswith("dev-r"):
         return "r:" + song                       # one piece through every render
@@ -125,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         if is_ood:
             ood.append(label)
-        for song, d in collect(label, factory, args.cache).items():
+        for song, d in collect(label, factory, args.cache, per_song=song_features, prefix="sel_").items():
             sl = np.mean(bb._scores(d["ref"], d["L"]))
             sd = np.mean(bb._scores(d["ref"], d["D"]))
             fl, fd = bb._scores(d["ref"], d["L"]), bb._scores(d["ref"], d["D"])

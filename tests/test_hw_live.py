@@ -478,16 +478,21 @@ class _HostStall(ClockPlayer):
         return p if not self.done else super().position_s() - self.stall_s
 
 
-def test_a_tripped_bus_watchdog_is_detected(tmp_path, capsys):
-    """A 300 ms host stall trips the X-series watchdog (100 ms): the servos freeze and refuse
-    goals; the run notices they no longer follow and stops instead of streaming blindly."""
+def _play_through_a_stall(tmp_path, stall_s, *, song_runs_on=False):
+    """op3 dances a 4 s wave on the emulator; the host stalls for ``stall_s`` 1 s into the song."""
     p = load_profile("op3")
     rig = Rig(p, tmp_path=tmp_path)
     a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
-    traj = wave(p, seconds=4.0, amp_rad=0.5, freq_hz=0.5)
-    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
+    dance = SimpleNamespace(trajectory=wave(p, seconds=4.0, amp_rad=0.5, freq_hz=0.5), profile=p, audio_path=None)
     code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
-                        player=_HostStall(rig.clock, 1.0, 0.3))
+                        player=_HostStall(rig.clock, 1.0, stall_s, song_runs_on=song_runs_on))
+    return rig, code
+
+
+def test_a_tripped_bus_watchdog_is_detected(tmp_path, capsys):
+    """A 300 ms host stall trips the X-series watchdog (100 ms): the servos freeze and refuse
+    goals; the run notices they no longer follow and stops instead of streaming blindly."""
+    rig, code = _play_through_a_stall(tmp_path, 0.3)
     assert all(s.watchdog_trips == 1 for s in rig.emu.servos.values())
     assert code == 3
     assert _assert_log_whole(rig)["summary"]["reason"] == "watchdog_tripped"
@@ -517,13 +522,7 @@ def test_a_slow_garbage_collection_before_the_ramp_does_not_trip_the_watchdog(tm
 def test_a_stall_while_the_song_plays_on_is_reported_as_the_watchdog_tripping(tmp_path, capsys):
     """With the song playing on through a 400 ms stall the next command jumps and the clamp stops the
     dance; the servos' tripped watchdogs are what happened, and the stop says so (exit 3)."""
-    p = load_profile("op3")
-    rig = Rig(p, tmp_path=tmp_path)
-    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
-    traj = wave(p, seconds=4.0, amp_rad=0.5, freq_hz=0.5)
-    dance = SimpleNamespace(trajectory=traj, profile=p, audio_path=None)
-    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
-                        player=_HostStall(rig.clock, 1.0, 0.4, song_runs_on=True))
+    rig, code = _play_through_a_stall(tmp_path, 0.4, song_runs_on=True)
     assert code == 3
     log = _assert_log_whole(rig)
     assert log["summary"]["reason"] == "watchdog_tripped"
