@@ -532,13 +532,39 @@ def test_a_stall_while_the_song_plays_on_is_reported_as_the_watchdog_tripping(tm
     assert not any(s.watchdog_tripped for s in rig.emu.servos.values())      # disarmed (and cleared) at the hold
 
 
+def test_the_watchdogs_are_armed_in_one_sync_write(tmp_path, monkeypatch):
+    """One packet, not one acknowledged round trip per servo (20 x 4-5 ms through a slow adapter would
+    let the first servos armed trip before the first command)."""
+    from robodance.hardware.bus import SdkBus
+
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    real_sync, real_write, calls = SdkBus.sync_write, SdkBus.write, []
+
+    def sync_write(self, name, values):
+        calls.append(("sync", name, dict(values)))
+        return real_sync(self, name, values)
+
+    def write(self, sid, name, value):
+        if name == "bus_watchdog" and value:
+            calls.append(("one", name, sid))
+        return real_write(self, sid, name, value)
+
+    monkeypatch.setattr(SdkBus, "sync_write", sync_write)
+    monkeypatch.setattr(SdkBus, "write", write)
+    assert rig.play(wave(p)) == 0
+    assert calls == [("sync", "bus_watchdog", {j.servo_id: 5 for j in p.joints})]
+
+
 def test_a_partly_armed_watchdog_is_still_disarmed(tmp_path, monkeypatch):
-    """A servo that stops answering while the watchdogs are being armed: the ones already armed are
-    disarmed at the stop (else they trip while the robot holds its pose)."""
+    """A servo that stops answering while the watchdogs are armed one by one (servo models that keep
+    the register at different addresses): the ones already armed are disarmed at the stop (else they
+    trip while the robot holds its pose)."""
     from robodance.hardware.bus import SdkBus, ServoSilentError
 
     p = load_profile("op3")
     rig = Rig(p, tmp_path=tmp_path)
+    monkeypatch.setattr(SdkBus, "sync_write", lambda self, name, values: False)
     real, seen = SdkBus.write, []
 
     def write(self, sid, name, value):

@@ -415,6 +415,23 @@ class SdkBus:
         kind = m.position_signed_kind if name in ("present_position", "goal_position") else ("int" if value < 0 else None)
         return self.write_bytes(servo_id, r.addr, m.encode(value, r.size, signed_kind=kind))
 
+    def sync_write(self, name: str, values: dict[int, int]) -> bool:
+        """Register ``name`` := ``values[id]`` on several servos in one sync write (no replies, so one
+        packet time however many servos); False, and nothing sent, when their models keep ``name`` at
+        different addresses (the caller then writes them one by one)."""
+        regs = {self.model_of(i).reg(name) for i in values}
+        if len(regs) != 1:
+            return False
+        (r,) = regs
+        sw = self._sdk().GroupSyncWrite(self.port, self.ph, r.addr, r.size)
+        for i, v in values.items():
+            sw.addParam(i, self.model_of(i).encode(v, r.size))
+        comm = self._call(sw.txPacket)
+        if comm is not None and not self._ok(comm):
+            raise PortLostError(f"the {name} sync write failed on {self.port_name} ({self.ph.getTxRxResult(comm)}); "
+                                "check the port")
+        return True
+
     # ---- discovery ---------------------------------------------------------------------
     def ping(self, servo_id: int) -> ServoInfo | None:
         raise NotImplementedError

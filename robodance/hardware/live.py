@@ -265,11 +265,20 @@ def watchdog_timeout_ms(bus: SdkBus, profile: RobotProfile, *, rate_hz: float) -
     return 20 * max(1, min(127, math.ceil(max(profile.bus.watchdog_ms, 5000.0 / rate_hz) / 20.0)))
 
 
-def arm_watchdog(bus: SdkBus, timeout_ms: int) -> None:
-    """Arm the bus watchdog of every servo that has one (needs torque on) at ``timeout_ms``."""
-    for i, m in bus.servos:
-        if timeout_ms and m.has_watchdog:
-            bus.write(i, "bus_watchdog", timeout_ms // 20)
+def arm_watchdog(bus: SdkBus, timeout_ms: int) -> float:
+    """Arm the bus watchdog of every servo that has one (needs torque on) at ``timeout_ms``, in one
+    sync write sent right before the first command: acknowledged writes one servo at a time take a
+    round trip each (20 x 4-5 ms through a slow USB adapter), so the first servos armed could
+    trip before the last one was. A servo that misses it is caught by the stream's reads anyway.
+    Returns the time the sync write is still on the wire, s (the stream's timing starts after it)."""
+    ids = {i: timeout_ms // 20 for i, m in bus.servos if m.has_watchdog}
+    if not timeout_ms or not ids:
+        return 0.0
+    if bus.sync_write("bus_watchdog", ids):
+        return bus.byte_time_s(14 + 2 * len(ids))             # Protocol 2.0: 12 header bytes, 2 CRC
+    for i, units in ids.items():                             # mixed models: one acknowledged write each
+        bus.write(i, "bus_watchdog", units)
+    return 0.0
 
 
 def _watchdog_message(tripped: list[int], n_servos: int, timeout_ms: int) -> str:
@@ -924,9 +933,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                 # collector's full collection above takes ~80 ms after the pipeline) would trip a
                 # 100 ms watchdog before the robot moved
                 armed = watchdog_timeout_ms(bus, profile, rate_hz=rate)   # (set first: a partial arming
-                bus.set_stream_timeouts(False)                             # is disarmed at the stop too)
-                arm_watchdog(bus, armed)
-                bus.set_stream_timeouts(True)
+                on_wire_s = arm_watchdog(bus, armed)                       # is disarmed at the stop too)
+                clock.sleep_until(clock.now_s() + on_wire_s)
                 run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
                 run.dance(trajectory)
         except _Stop as s:
@@ -951,9 +959,11 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                 bus.recover()
                 if reason != "completed":
                     run.decelerate()
-                    if armed:
+                    if armed and reason in ("tracking_error", "clamp_bound"):
                         # servos frozen by their watchdog (a host stall) look jammed, or make the
-                        # commands jump when the song clock ran on: say what happened first
+                        # commands jump when the song clock ran on: say what happened first (not
+                        # after other stops: the reads, one round trip each, could trip servos
+                        # themselves on a slow adapter and take the blame)
                         tripped = tripped_watchdogs(bus)
                         if tripped:
                             reason, code = "watchdog_tripped", EXIT_HARDWARE
