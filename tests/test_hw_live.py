@@ -271,6 +271,15 @@ def test_missing_and_unexpected_ids_are_named(tmp_path, capsys):
     assert not any(rig.emu.servo(j.servo_id).torque for j in p.joints)    # nothing moved
 
 
+def test_a_bus_where_nothing_answers_gets_one_bus_wide_message(tmp_path, capsys):
+    p = load_profile("op3")
+    rig = Rig(p, faults="silent", tmp_path=tmp_path)
+    assert rig.play(wave(p)) == 3
+    err = capsys.readouterr().err
+    assert "no servo answered on emulated at 1000000 baud (dynamixel protocol 2, robot 'op3')" in err
+    assert "did not answer" not in err
+
+
 def test_start_outside_the_limits_is_refused(tmp_path, capsys):
     p = load_profile("sts_kit")
     pose = np.array(p.stand_pose_rad)

@@ -181,7 +181,15 @@ def verify_bus(bus: SdkBus, profile: RobotProfile, *, full_scan_on_missing: bool
 def bus_check_message(check: BusCheck, profile: RobotProfile, bus: SdkBus) -> str:
     parts = []
     names = {j.servo_id: j.name for j in profile.joints}
-    if check.missing:
+    if check.missing and not check.found:
+        # nothing at all: a bus-wide cause, not n separate servos
+        parts.append(
+            f"no servo answered on {bus.port_name} at {bus.baud} baud ({profile.bus.kind} protocol "
+            f"{profile.bus.protocol:g}, robot {profile.name!r}); check that the robot is powered and is the one "
+            "the profile describes (protocol, baud rate), the wiring, and that the adapter answers in time "
+            "(its USB latency timer)"
+        )
+    elif check.missing:
         parts.append(
             f"servo{'s' if len(check.missing) > 1 else ''} "
             + ", ".join(f"{i} ({names[i]})" for i in check.missing)
