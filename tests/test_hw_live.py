@@ -329,6 +329,21 @@ def test_on_stop_sit_and_torque_off(tmp_path):
     assert not rig.emu.servo(1).torque
 
 
+def test_sit_after_a_tripped_watchdog_still_sits_before_torque_off(tmp_path):
+    """A tripped watchdog refuses goals: the stop clears it first, so on_stop = 'sit' sits the robot
+    down instead of switching torque off where it stands."""
+    p = _adhoc([("XM430-W350", 1), ("XM430-W350", 2)], "dynamixel", 2.0, on_stop="sit",
+               extra_bus={"sit_pose_deg": {"head_pan": -20, "head_tilt": 30}})
+    rig = Rig(p, tmp_path=tmp_path)
+    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
+    dance = SimpleNamespace(trajectory=wave(p, seconds=4.0, amp_rad=0.5, freq_hz=0.5), profile=p, audio_path=None)
+    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
+                        player=_HostStall(rig.clock, 1.0, 0.3))
+    assert code == 3 and all(s.watchdog_trips == 1 for s in rig.emu.servos.values())
+    np.testing.assert_allclose(present_joint(rig), np.radians([-20, 30]), atol=math.radians(0.5))
+    assert not any(s.torque for s in rig.emu.servos.values())
+
+
 def test_calibration_is_applied(tmp_path):
     p = load_profile("sts_kit")
     cal = {j.name: 0.0 for j in p.joints}

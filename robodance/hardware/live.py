@@ -820,6 +820,15 @@ class LiveRun:
         """Apply the profile's on_stop policy after the motion has stopped; returns what was done."""
         p = self.profile
         alive = [i for i in self.bus.ids if i not in self.silent]
+        if armed_watchdog:
+            # first: a tripped watchdog refuses goals (the sit ramp would not move, then torque off
+            # would drop the robot where it stands), and a held pose must not trip one later
+            for i, m in self.bus.servos:
+                if m.has_watchdog and i in alive:
+                    try:
+                        self.bus.write(i, "bus_watchdog", 0)
+                    except ServoSilentError:
+                        pass
         if p.on_stop == "sit":
             sit = dict(p.bus.sit_pose_rad)
             target = np.array([sit.get(j.name, p.stand_pose_rad[k]) for k, j in enumerate(p.joints)])
@@ -829,13 +838,6 @@ class LiveRun:
         if p.on_stop == "torque_off":
             failed = self.bus.set_torque(False, alive)
             return "torque off" + (f" (servos {failed} did not answer)" if failed else "")
-        if armed_watchdog:
-            for i, m in self.bus.servos:
-                if m.has_watchdog and i in alive:
-                    try:
-                        self.bus.write(i, "bus_watchdog", 0)
-                    except ServoSilentError:
-                        pass
         return "holding the last pose, torque on"
 
 
