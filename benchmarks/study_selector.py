@@ -35,10 +35,13 @@ from study_committee import collect, song_sets  # noqa: E402
 
 SR = bb.SR
 FEATURES = ("agree L-D", "agree L-R minus D-R", "act at L", "act at D", "|log2 tempo L/D|", "onset L minus D")
+#: --extended (chooser v2, registered after v1 missed its rule): six more features
+EXTRA_FEATURES = ("activity", "DSP tempo significance", "DSP tempo confidence", "activation tempo confidence",
+                  "act at D minus between D", "agree D-R")
 
 
-def song_features(y: np.ndarray) -> dict:
-    """L, D and R beats (s) of a song and its six selector features."""
+def song_features(y: np.ndarray, *, extended: bool = False) -> dict:
+    """L, D and R beats (s) of a song and its six selector features (twelve with ``extended``)."""
     import librosa
 
     from robodance.audio import analysis, beatnet
@@ -54,9 +57,9 @@ def song_features(y: np.ndarray) -> dict:
     db = analyze(y, sample_rate_hz=SR, tracker="dsp").beats_s
     rb = np.asarray(librosa.beat.beat_track(y=y, sr=SR, hop_length=512, units="time")[1], dtype=np.float64)
     fr = SR / 512
-    _, mel_db = log_mel_spectrogram(y)
+    mag, mel_db = log_mel_spectrogram(y)
     act = beatnet.beat_activations(mel_db)[0]
-    onset, _ = bt.band_onset_envelopes(mel_db, mel_frequencies_hz=librosa.mel_frequencies(
+    onset, onset_low = bt.band_onset_envelopes(mel_db, mel_frequencies_hz=librosa.mel_frequencies(
         n_mels=analysis.N_MELS, fmax=analysis.MEL_FMAX_HZ), frame_rate_hz=fr)
     onset_z = bt.unit_std(bt.detrend(onset, frame_rate_hz=fr))
     skip = min(bt.AGREEMENT_SKIP_S, 0.2 * y.size / SR)
@@ -76,6 +79,14 @@ def song_features(y: np.ndarray) -> dict:
         abs(np.log2(tl / td)) if tl > 0 and td > 0 else 0.0,
         at(onset_z, lb) - at(onset_z, db),
     ])
+    if extended:
+        rms = librosa.feature.rms(S=mag, frame_length=analysis.ANALYSIS_N_FFT)[0]
+        dsp_tempo = bt.track_beats(onset, onset_low, rms, frame_rate_hz=fr).tempo
+        act_tempo = bt.track_beats_activation(act, rms, frame_rate_hz=fr, onset=onset)[0].tempo
+        mids = (db[1:] + db[:-1]) / 2 if db.size > 1 else np.zeros(0)
+        feats = np.concatenate([feats, [
+            float(np.mean(act > 0.5)), float(dsp_tempo.significance), float(dsp_tempo.confidence),
+            float(act_tempo.confidence), at(act, db) - at(act, mids), bt.beat_agreement(db, rb, skip_s=skip)]])
     return {"L": lb, "D": db, "R": rb, "x": feats}
 
 
@@ -91,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fonts", default="timgm,chip")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/robodance_committee_study"))
+    ap.add_argument("--extended", action="store_true", help="chooser v2: twelve features instead of six")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
     from sklearn.linear_model import LogisticRegression
@@ -107,7 +119,9 @@ def main(argv: list[str] | None = None) -> int:
             continue
         if is_ood:
             ood.append(label)
-        for song, d in collect(label, factory, args.cache, per_song=song_features, prefix="sel_").items():
+        per_song = (lambda y: song_features(y, extended=True)) if args.extended else song_features
+        for song, d in collect(label, factory, args.cache, per_song=per_song,
+                               prefix="sel2_" if args.extended else "sel_").items():
             sl = np.mean(bb._scores(d["ref"], d["L"]))
             sd = np.mean(bb._scores(d["ref"], d["D"]))
             fl, fd = bb._scores(d["ref"], d["L"]), bb._scores(d["ref"], d["D"])
@@ -144,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     sc, lr = m.named_steps["standardscaler"], m.named_steps["logisticregression"]
     print("\nfit on every song: D when b + sum_i w_i (x_i - mean_i) / scale_i > 0")
     print(f"b = {lr.intercept_[0]:+.4f}")
-    for name, mu, s, c in zip(FEATURES, sc.mean_, sc.scale_, lr.coef_[0]):
+    for name, mu, s, c in zip(FEATURES + EXTRA_FEATURES, sc.mean_, sc.scale_, lr.coef_[0]):
         print(f"  {name:22s} mean {mu:+.4f} scale {s:.4f} w {c:+.4f}")
     print(f"D chosen on {pred.mean():.2f} of the songs in CV (D better on {y.mean():.2f})")
     return 0
