@@ -104,3 +104,19 @@ def test_analyze_with_the_committee_gives_no_beats_in_noise():
     y = (np.random.default_rng(0).standard_normal(SR * 20) * 0.1).astype(np.float32)
     a = analyze(y, sample_rate_hz=SR, tracker="committee")
     assert a.beats_s.size == 0 and a.downbeats_s.size == 0
+
+
+def test_the_learned_fallback_asks_the_dsp_tracker_when_the_network_finds_no_beat(monkeypatch):
+    """On timbres it never heard the network can miss a grid the DSP tracker finds: the fallback (the
+    'auto' tracker set to learned, and the committee's learned member) takes the DSP beats then; the
+    explicit learned tracker still gives none."""
+    from robodance.audio import analysis, beatnet
+
+    y, beats = click_song(20.0, tempo_bpm=120.0, sample_rate_hz=SR)
+    dsp = analyze(y[:, 0], sample_rate_hz=SR, tracker="dsp").beats_s
+    assert dsp.size > 20
+    monkeypatch.setattr(beatnet, "beat_activations", lambda mel_db, **kw: np.zeros((2, mel_db.shape[1])))
+    assert analyze(y[:, 0], sample_rate_hz=SR, tracker="learned").beats_s.size == 0
+    monkeypatch.setattr(analysis, "AUTO_TRACKER", "learned")
+    np.testing.assert_array_equal(analyze(y[:, 0], sample_rate_hz=SR, tracker="auto").beats_s, dsp)
+    np.testing.assert_array_equal(analyze(y[:, 0], sample_rate_hz=SR, tracker="committee").beats_s, dsp)

@@ -84,7 +84,7 @@ def log_mel_spectrogram(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 #: Beat trackers :func:`analyze` can use.
 TRACKERS = ("auto", "learned", "dsp", "committee")
 #: What "auto" means ("learned", "committee" or "dsp"). With "learned", "auto" falls back to the DSP tracker when the
-#: weights are missing or the network does not believe its own grid (beats.ACT_MIN_MEDIAN_BEAT).
+#: weights are missing, the network finds no beat, or it does not believe its own grid (beats.ACT_MIN_MEDIAN_BEAT).
 #: The DSP tracker stays the default: the learned tracker (with that fallback) is far ahead on the
 #: composed dev sets (dev, dev-x and the styled dev-s) but behind on the held-out OpenMSX set (session 3:
 #: F 0.805 / AMLt 0.800 vs 0.839 / 0.857; session 2: 0.815 / 0.827; models/beatnet.md).
@@ -107,8 +107,8 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     (:mod:`robodance.audio.beatnet`, weights in models/beatnet.npz; AudioError if
     they are missing), "dsp" uses the signal-processing onset envelope with phase
     correction and bass-harmony downbeats, "auto" (default) AUTO_TRACKER, falling
-    back to the DSP tracker when AUTO_TRACKER is "learned" and the weights are missing
-    or the network's grid is not believed (median beat activation below
+    back to the DSP tracker when AUTO_TRACKER is "learned" and the weights are missing, the network
+    finds no beat, or its grid is not believed (median beat activation below
     ``beats.ACT_MIN_MEDIAN_BEAT``; the explicit "learned" tracker then gives no beats);
     "committee" runs the learned tracker (with that fallback; AudioError without the weights), the DSP
     tracker and librosa's default ``beat_track`` and takes the beats of the one that agrees most with the
@@ -173,6 +173,11 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
             raise AudioError(f"the learned beat tracker needs {beatnet.MODEL_FILE} in the models folder, which "
                              "is missing; reinstall robodance or use tracker='dsp'")
         res, refined = bt.track_beats_activation(act[0], rms, frame_rate_hz=frame_rate_hz, onset=onset_all)
+        if fallback and not res.beat_frames.size:
+            # no beat at all: on timbres it never heard the network can miss a grid the DSP tracker finds
+            # (dev-r: 8 renders of 275, +0.8-1.0 each; composed sets: none); the DSP tracker decides
+            log.info("the network found no beat: asking the DSP tracker")
+            return None
         confidence = bt.activation_confidence(res.beat_frames, act[0])
         if res.beat_frames.size and confidence < bt.ACT_MIN_MEDIAN_BEAT:
             # The network does not believe its own grid (a sound without a steady beat, or music it
