@@ -177,3 +177,10 @@ def test_a_device_is_not_an_output_file():
 
     with pytest.raises(InputError, match="not a regular file"):
         check_writable("/dev/null", what="--log")
+
+
+def test_a_port_that_is_a_file_or_a_folder_is_not_a_serial_port(tmp_path):
+    f = tmp_path / "ttyUSB0"
+    f.write_text("")
+    for port in (f, tmp_path):
+        assert_one_line_error(run("check", "--port", str(port)), 2, "is not a serial port")

@@ -21,12 +21,14 @@ Calls (all raise HardwareError subclasses, never SDK result codes):
 from __future__ import annotations
 
 import logging
+import os
+import stat
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
 import numpy as np
 
-from robodance.errors import HardwareError
+from robodance.errors import HardwareError, InputError
 from robodance.hardware import sdk_fixes, tables
 from robodance.hardware.tables import ServoModel
 
@@ -255,6 +257,11 @@ class SdkBus:
 
     # ---- lifecycle -----------------------------------------------------------
     def open(self) -> None:
+        if self._serial_factory is None and os.path.exists(self.port_name) and not stat.S_ISCHR(
+                os.stat(self.port_name).st_mode):
+            # a file or a folder: pyserial's error would be an ioctl failure, with cable advice
+            raise InputError(f"{self.port_name} is not a serial port (not a character device); give the robot's "
+                             "adapter, e.g. /dev/ttyUSB0 (see 'ls /dev/serial/by-id/')")
         sdk = self._sdk()
         self.port = sdk_fixes.make_port_handler(
             sdk.PortHandler, self.port_name, serial_factory=self._serial_factory, clock=self._clock,
