@@ -212,13 +212,14 @@ def _index(model, profile: RobotProfile) -> _Index:
                 break
         if act[i] < 0:
             raise ProfileError(f"robot {profile.name!r}: no actuator drives joint {name!r} in {profile.mjcf_path()}")
+    driven = set(act.tolist())
     undriven = sorted({mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, int(model.actuator_trnid[a, 0])) or "?"
                        for a in range(model.nu) if int(model.actuator_trntype[a]) == int(mj.mjtTrn.mjTRN_JOINT)
-                       and a not in set(act.tolist())})
+                       and a not in driven})
     if undriven:
         # a servo the profile leaves out would never be commanded: on the robot it stays wherever it is
         raise ProfileError(f"robot {profile.name!r}: {profile.mjcf_path()} actuates joints the profile does not "
-                              f"list: {undriven}; add a [[joints]] entry for each")
+                           f"list: {undriven}; add a [[joints]] entry for each")
     fr = np.where(model.actuator_forcelimited[act].astype(bool), model.actuator_forcerange[act, 1], np.inf)
     free = [j for j in range(model.njnt) if int(model.jnt_type[j]) == int(mj.mjtJoint.mjJNT_FREE)]
     if not free:
