@@ -137,13 +137,8 @@ def pick(song: dict, voters, eligible) -> np.ndarray:
 
     if len(voters) == 1:
         return song[voters[0]]
-    skip_s = min(bt.AGREEMENT_SKIP_S, 0.2 * song["dur"])
-    n = len(voters)
-    agree = np.eye(n)
-    for i in range(n):
-        for j in range(i + 1, n):
-            agree[i, j] = agree[j, i] = bt.beat_agreement(song[voters[i]], song[voters[j]], skip_s=skip_s)
-    mean = (agree.sum(axis=1) - 1.0) / (n - 1)
+    # every voter's mean agreement with the others, as the shipped committee computes it
+    _, mean = bt.committee_choice([song[v] for v in voters], skip_s=min(bt.AGREEMENT_SKIP_S, 0.2 * song["dur"]))
     best = max((i for i, v in enumerate(voters) if v in eligible), key=lambda i: (mean[i], -i))
     return song[voters[best]]
 

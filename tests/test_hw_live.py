@@ -334,11 +334,7 @@ def test_sit_after_a_tripped_watchdog_still_sits_before_torque_off(tmp_path):
     down instead of switching torque off where it stands."""
     p = _adhoc([("XM430-W350", 1), ("XM430-W350", 2)], "dynamixel", 2.0, on_stop="sit",
                extra_bus={"sit_pose_deg": {"head_pan": -20, "head_tilt": 30}})
-    rig = Rig(p, tmp_path=tmp_path)
-    a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
-    dance = SimpleNamespace(trajectory=wave(p, seconds=4.0, amp_rad=0.5, freq_hz=0.5), profile=p, audio_path=None)
-    code = play_on_port(a, dance, serial_factory=lambda *x: rig.ser, clock=rig.clock,
-                        player=_HostStall(rig.clock, 1.0, 0.3))
+    rig, code = _play_through_a_stall(tmp_path, 0.3, profile=p)
     assert code == 3 and all(s.watchdog_trips == 1 for s in rig.emu.servos.values())
     np.testing.assert_allclose(present_joint(rig), np.radians([-20, 30]), atol=math.radians(0.5))
     assert not any(s.torque for s in rig.emu.servos.values())
@@ -502,9 +498,10 @@ class _HostStall(ClockPlayer):
         return p if not self.done else super().position_s() - self.stall_s
 
 
-def _play_through_a_stall(tmp_path, stall_s, *, song_runs_on=False):
-    """op3 dances a 4 s wave on the emulator; the host stalls for ``stall_s`` 1 s into the song."""
-    p = load_profile("op3")
+def _play_through_a_stall(tmp_path, stall_s, *, song_runs_on=False, profile=None):
+    """``profile`` (default op3) dances a 4 s wave on the emulator; the host stalls for ``stall_s`` 1 s
+    into the song."""
+    p = profile or load_profile("op3")
     rig = Rig(p, tmp_path=tmp_path)
     a = SimpleNamespace(port="emulated", baud=None, rate_hz=None, no_audio=False, log=rig.log_path, robot=p.name)
     dance = SimpleNamespace(trajectory=wave(p, seconds=4.0, amp_rad=0.5, freq_hz=0.5), profile=p, audio_path=None)
