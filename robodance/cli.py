@@ -15,6 +15,7 @@ from pathlib import Path
 
 from robodance import __version__
 from robodance.errors import InputError, RobodanceError
+from robodance.paths import user_path
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_HARDWARE, EXIT_INTERRUPT = 0, 1, 2, 3, 130
 
@@ -69,9 +70,9 @@ def _add_tracker_option(p: argparse.ArgumentParser) -> None:
 
 
 def _add_dance_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("song", nargs="?", default=None,
+    p.add_argument("song", type=os.path.expanduser, nargs="?", default=None,
                    help="audio file (wav, mp3, ogg, flac); default: the built-in demo song")
-    p.add_argument("--robot", default="op3", help="built-in robot name (see 'robodance robots') or a profile .toml")
+    p.add_argument("--robot", type=os.path.expanduser, default="op3", help="built-in robot name (see 'robodance robots') or a profile .toml")
     p.add_argument("--seed", type=int, default=0, help="choreography seed: same seed, same dance (default 0)")
     p.add_argument("--method", default=None, help="choreography method: rule (default), graph (seed 002 motion graph) or random (ablation control)")
     p.add_argument("--seam", default=None, help="seam treatment between segments: blend (default), srm (seed 000 abnormal-frame optimisation with the spatial refinement model) or none (ablation)")
@@ -88,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     p = sub.add_parser("analyze", help="beats, downbeats and tempo of a song")
-    p.add_argument("song", help="audio file (wav, mp3, ogg, flac)")
+    p.add_argument("song", type=os.path.expanduser, help="audio file (wav, mp3, ogg, flac)")
     p.add_argument("--json", action="store_true", help="print JSON")
     _add_tracker_option(p)
     p.set_defaults(func=cmd_analyze)
@@ -96,23 +97,23 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("play", help="generate a dance and run it in simulation (--sim) or on a robot (--port)")
     _add_dance_options(p)
     p.add_argument("--sim", action="store_true", help="run in the MuJoCo simulator (the default without --port)")
-    p.add_argument("--out", type=Path, default=None, help="write choreography.json, poses.npz and report.json here")
-    p.add_argument("--video", type=Path, default=None, help="render the simulated dance to this MP4, with the song")
-    p.add_argument("--port", default=None, help="serial port of the robot's servo bus, e.g. /dev/ttyUSB0")
+    p.add_argument("--out", type=user_path, default=None, help="write choreography.json, poses.npz and report.json here")
+    p.add_argument("--video", type=user_path, default=None, help="render the simulated dance to this MP4, with the song")
+    p.add_argument("--port", type=os.path.expanduser, default=None, help="serial port of the robot's servo bus, e.g. /dev/ttyUSB0")
     p.add_argument("--baud", type=_baud_rate, default=None, help="bus baud rate (default: the profile's)")
     p.add_argument("--no-audio", action="store_true", help="live: do not play the song on the sound device")
-    p.add_argument("--log", type=Path, default=None, help="live: write the run log here")
+    p.add_argument("--log", type=user_path, default=None, help="live: write the run log here")
     p.add_argument("--yes", action="store_true", help="live: do not ask for confirmation before moving the robot")
-    p.add_argument("--calibration", type=Path, default=None,
+    p.add_argument("--calibration", type=user_path, default=None,
                    help="live: calibration file (default: the robot's file written by 'robodance calibrate')")
     p.set_defaults(func=cmd_play)
 
     p = sub.add_parser("check", help="safety dry run: whole pipeline + simulation, no hardware (or --port: verify the bus)")
     _add_dance_options(p)
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--port", default=None, help="verify this servo bus instead (moves nothing)")
+    p.add_argument("--port", type=os.path.expanduser, default=None, help="verify this servo bus instead (moves nothing)")
     p.add_argument("--baud", type=_baud_rate, default=None, help="bus baud rate (default: the profile's)")
-    p.add_argument("--calibration", type=Path, default=None,
+    p.add_argument("--calibration", type=user_path, default=None,
                    help="with --port: calibration file to check against (default: the robot's)")
     p.set_defaults(func=cmd_check)
 

@@ -8,7 +8,10 @@ Heavy modules are imported inside the handler so ``robodance --help`` stays fast
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
+
+from robodance.paths import user_path
 
 EXIT_OK = 0
 
@@ -25,16 +28,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "(Bailando and FACT conventions), Beat Hit Rate, FID_k/FID_g and Div_k/Div_g against "
                     "real reference clips, Diversity/Multimodality, SSIM, PFC and foot skating, on the "
                     "human dance and on the robot's motion, and write report.md/report.json/PNGs.")
-    p.add_argument("songs", nargs="*", metavar="SONG", help="audio files to dance to")
+    p.add_argument("songs", type=os.path.expanduser, nargs="*", metavar="SONG", help="audio files to dance to")
     p.add_argument("--seeds", type=int, default=1, help="dances per song, seeds 0..N-1 (default 1)")
-    p.add_argument("--dance", action="append", type=Path, default=[], metavar="DIR",
+    p.add_argument("--dance", action="append", type=user_path, default=[], metavar="DIR",
                    help="a folder written by 'robodance play --out DIR' (repeatable)")
-    p.add_argument("--reference", nargs="+", type=Path, default=None, metavar="PATH",
+    p.add_argument("--reference", nargs="+", type=user_path, default=None, metavar="PATH",
                    help="real reference motions (files or folders) for FID; "
                         "default: the dance clips in ../shared/data/motion when present")
-    p.add_argument("--out", type=Path, default=None, help="write report.md, report.json and PNG plots here")
+    p.add_argument("--out", type=user_path, default=None, help="write report.md, report.json and PNG plots here")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--robot", default="op3", help="robot profile (default op3)")
+    p.add_argument("--robot", type=os.path.expanduser, default="op3", help="robot profile (default op3)")
     p.add_argument("--no-sim", action="store_true",
                    help="robot side from the commanded trajectory (base fixed) instead of the MuJoCo simulation")
     p.add_argument("--controls", nargs="+", default=[], choices=list(CONTROL_NAMES), metavar="CONTROL",

@@ -49,7 +49,7 @@ def add_parsers(subparsers) -> None:
         "emulate", help="serve an emulated servo bus on a pseudo-terminal (prints its path first)",
         description="Emulate the servo bus of a robot on a pseudo-terminal: the first line printed is the port "
                     "path to pass as --port; serves until Ctrl-C.")
-    p.add_argument("--robot", required=True, help="built-in robot name or profile .toml")
+    p.add_argument("--robot", type=os.path.expanduser, required=True, help="built-in robot name or profile .toml")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="inject a fault, e.g. 'silent:id=5,after=10', 'drop:id=3,count=2', "
                         "'alert:id=4,error=overheat,after=5', 'corrupt:id=2,after=5', 'vanish:after=20', "
@@ -64,10 +64,10 @@ def add_parsers(subparsers) -> None:
         description="Switch torque off, let you pose the robot in its zero pose (every joint at 0 in the MJCF "
                     "convention), and record the offsets that 'robodance play --port' then uses. An existing "
                     "calibration file is backed up first.")
-    c.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
-    c.add_argument("--robot", required=True, help="built-in robot name or profile .toml")
+    c.add_argument("--port", type=os.path.expanduser, required=True, help="serial port, e.g. /dev/ttyUSB0")
+    c.add_argument("--robot", type=os.path.expanduser, required=True, help="built-in robot name or profile .toml")
     c.add_argument("--baud", type=baud_rate, default=None, help="bus baud rate (default: the profile's)")
-    c.add_argument("--output", default=None, help="calibration file (default: the per-robot file in the config dir)")
+    c.add_argument("--output", type=os.path.expanduser, default=None, help="calibration file (default: the per-robot file in the config dir)")
     c.add_argument("--yes", action="store_true", help="do not ask for confirmation (the robot is already posed)")
     c.set_defaults(func=cmd_calibrate)
 

@@ -17,6 +17,7 @@ import numpy as np
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)   # check_writable leaves missing folders to the write
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
@@ -51,7 +52,9 @@ def atomic_write_npz(path: str | Path, **arrays: np.ndarray) -> Path:
 def check_writable(path: str | Path, *, what: str, folder: bool = False) -> None:
     """Fail early, before any work or any motion, when ``path`` cannot be written: raise InputError
     if it is a folder where a file is wanted (or a file where a folder is, with ``folder``), or if
-    its folder cannot be created or written (a probe file is created there and removed)."""
+    the folder it would go in cannot be written. Nothing is created: missing folders are made by
+    the write itself, so a run refused later leaves no empty folders behind; writability is probed
+    (a file created and removed) in the nearest folder that exists."""
     from robodance.errors import InputError
 
     path = Path(path)
@@ -66,10 +69,15 @@ def check_writable(path: str | Path, *, what: str, folder: bool = False) -> None
             # the atomic replace would swap a device node or a pipe for a regular file
             raise InputError(f"{what} {str(path)!r} is not a regular file; give a file path")
         target_dir = path.parent
+    existing = target_dir.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InputError(f"cannot write {what} {str(path)!r}: {str(existing)!r} is a file, not a folder")
     try:
-        target_dir.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".robodance-probe.", dir=target_dir)
+        fd, probe = tempfile.mkstemp(prefix=".robodance-probe.", dir=existing)
         os.close(fd)
         os.unlink(probe)
     except OSError as e:
         raise InputError(f"cannot write {what} {str(path)!r}: {e.strerror or e}") from None
+

@@ -8,6 +8,7 @@ finds whichever exists.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 _PKG = Path(__file__).resolve().parent
@@ -41,3 +42,9 @@ def model_file(name: str) -> Path | None:
     except FileNotFoundError:
         return None
     return p if p.is_file() else None
+
+
+def user_path(text: str) -> Path:
+    """argparse type for the user's paths: ``~`` is expanded also where the shell does not
+    (``--log=~/run.json``)."""
+    return Path(os.path.expanduser(text))

@@ -171,6 +171,37 @@ def test_log_without_a_port_is_refused():
     assert_one_line_error(run("play", "--sim", "--log", "x.json"), 2, "--log records a live run")
 
 
+def test_a_refused_run_creates_no_output_folders(tmp_path, capsys):
+    from robodance.cli import main
+
+    out, log = tmp_path / "new" / "dance", tmp_path / "logs" / "run.json"
+    # --out and --log are checked (writable), then the run is refused: nothing may be left behind
+    assert main(["play", "--sim", "--out", str(out), "--log", str(log)]) == 2
+    assert "--log records a live run" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_output_in_a_folder_that_is_a_file_is_refused(tmp_path):
+    from robodance.errors import InputError
+    from robodance.fileio import check_writable
+
+    (tmp_path / "f").write_text("mine")
+    with pytest.raises(InputError, match="is a file, not a folder"):
+        check_writable(tmp_path / "f" / "sub" / "run.json", what="--log")
+    assert (tmp_path / "f").read_text() == "mine"
+
+
+def test_a_tilde_after_an_equals_sign_is_the_home_folder(tmp_path, monkeypatch):
+    from robodance.cli import build_parser
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    args = build_parser().parse_args(["play", "~/song.wav", "--out=~/dance", "--log=~/run.json",
+                                      "--port=~/tty", "--robot=~/my.toml"])
+    assert args.song == str(tmp_path / "song.wav") and args.out == tmp_path / "dance"
+    assert args.log == tmp_path / "run.json" and args.port == str(tmp_path / "tty")
+    assert args.robot == str(tmp_path / "my.toml")
+
+
 def test_a_device_is_not_an_output_file():
     from robodance.errors import InputError
     from robodance.fileio import check_writable
