@@ -104,6 +104,29 @@ def test_play_on_port_dances_and_holds(robot, tmp_path):
         assert not any(rig.emu.servo(j.servo_id).watchdog_tripped for j in p.joints)
 
 
+@pytest.mark.parametrize("ramp_speed", [2.0, 10.0])
+def test_a_fast_ramp_stays_between_its_start_and_target_within_the_limits(ramp_speed, tmp_path):
+    """A ramp speed above what the joints can do is slowed to their limits: the minimum-jerk curve
+    then passes the clamp unchanged instead of being slewed and overshooting when it brakes (19 deg
+    on the op3's knees at 2 rad/s from the zero pose)."""
+    import dataclasses
+
+    p = load_profile("op3")
+    p = dataclasses.replace(p, bus=dataclasses.replace(p.bus, ramp_speed_rad_s=ramp_speed))
+    start = np.zeros(p.n_joints)
+    rig = Rig(p, pose_rad=start, tmp_path=tmp_path)
+    traj = wave(p, seconds=0.5, amp_rad=0.0)
+    assert rig.play(traj) == 0
+    log = rig.runlog()
+    cmd = np.array(log["ticks"]["commanded_rad"], dtype=float)
+    ramp = cmd[np.array(log["ticks"]["phase"]) == 0]
+    target = traj.positions_rad[0]
+    lo, hi = np.minimum(start, target), np.maximum(start, target)
+    assert np.all(ramp >= lo - 1e-6) and np.all(ramp <= hi + 1e-6)
+    vmax = np.array([j.max_velocity_rad_s for j in p.joints])
+    assert np.all(np.abs(np.diff(ramp, axis=0)) <= vmax / RATE + 1e-9)
+
+
 def _run_with_fault(spec, tmp_path, robot="op3", **kw):
     p = load_profile(robot)
     rig = Rig(p, faults=spec, tmp_path=tmp_path)

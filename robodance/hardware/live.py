@@ -746,8 +746,16 @@ class LiveRun:
 
     def ramp(self, target_rad: np.ndarray, *, phase: int) -> None:
         start = self.prev.copy()
-        dist = float(np.max(np.abs(target_rad - start))) if self.n else 0.0
-        T = max(0.5, dist / self.profile.bus.ramp_speed_rad_s)
+        d = np.abs(target_rad - start)
+        dist = float(np.max(d)) if self.n else 0.0
+        # ramp_speed is the mean speed of the joint that moves furthest; the minimum-jerk curve peaks
+        # at 1.875 d / T in speed and 5.77 d / T**2 in acceleration, and those peaks must stay inside
+        # every joint's limits (90 %): a ramp the clamp has to slew lags, then overshoots its target
+        # when the curve brakes (a 2 rad/s ramp overshot the op3's knees by 19 deg)
+        lim = self.limits
+        T = max(0.5, dist / self.profile.bus.ramp_speed_rad_s,
+                float(np.max(1.875 * d / (0.9 * lim.max_velocity_rad_s), initial=0.0)),
+                float(np.max(np.sqrt(5.7735 * d / (0.9 * lim.max_acceleration_rad_s2)), initial=0.0)))
         steps = int(math.ceil(T * self.rate_hz))
         for k in range(1, steps + 1):
             s = _min_jerk(k / steps)

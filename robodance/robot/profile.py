@@ -47,7 +47,7 @@ class BusSpec:
     return_delay_us: int = 0     # servo Return Delay Time written before streaming (0 = reply at once)
     watchdog_ms: int = 100       # X-series Bus Watchdog while streaming (0 = off; other models have none)
     max_clamp_change_rad: float = 0.1745   # safe stop when the clamp must move a command more (max_clamp_change_deg)
-    ramp_speed_rad_s: float = 0.3          # speed of the ramp to the first pose and to the sit pose
+    ramp_speed_rad_s: float = 0.3          # mean speed of the ramps to the first pose and to the sit pose (capped by the joint limits)
     sit_pose_rad: tuple[tuple[str, float], ...] = ()   # on_stop = "sit": joint -> angle ([bus] sit_pose_deg)
     # each pose is commanded this far ahead of its time in the song, so the servos, which
     # trail their goal, reach it on the music ([bus] command_lead_ms; live and simulation)
