@@ -203,3 +203,26 @@ def test_commanding_ahead_by_the_profiles_lead_puts_the_robot_on_time(profile):
     assert rms(on_time) < 0.6 * rms(late)
     with pytest.raises(SimulationError, match="lead_s"):
         simulate(traj, profile, settle_s=0.3, lead_s=-0.1)
+
+
+def test_foot_slip_is_the_furthest_a_planted_foot_moved_not_its_jitter():
+    """A foot jittering on the floor for a long song has not slipped (the summed path did and grew
+    with the song's length: every 8-minute dance failed); a foot dragged 3 cm has, through
+    contact flicker; a foot that steps (lifts, lands elsewhere) has not."""
+    from robodance.sim.simulate import _stance_slip
+
+    rng = np.random.default_rng(0)
+    k = 48000                                            # 8 minutes at 100 Hz
+    on = np.ones((k, 2), bool)
+    xy = 0.0005 * rng.standard_normal((k, 2, 2))
+    assert _stance_slip(on, xy).max() < 0.004
+    drag = np.zeros((200, 2, 2))
+    drag[:, 0, 0] = np.linspace(0.0, 0.03, 200)
+    flicker = np.ones((200, 2), bool)
+    flicker[::7, 0] = False                              # one tick off the floor now and then
+    assert _stance_slip(flicker, drag)[0] == pytest.approx(0.03, abs=1e-3)
+    step = np.zeros((300, 2, 2))
+    step[150:, 1, 0] = 0.10
+    lift = np.ones((300, 2), bool)
+    lift[100:150, 1] = False                             # half a second in the air, then lands 10 cm on
+    assert _stance_slip(lift, step)[1] == pytest.approx(0.0)

@@ -21,7 +21,8 @@ Checks (robodance.types.Check), thresholds in :class:`SimThresholds`:
 * ``joint_limit``: smallest distance of any simulated joint angle to its range.
 * ``torque_saturation``: largest fraction of ticks an actuator sits at its forcerange.
 * ``tracking_rms_rad`` / ``tracking_max_rad``: simulated minus requested joint angles.
-* ``foot_slip_m``: horizontal travel of a foot while it stays in floor contact.
+* ``foot_slip_m``: how far a foot moved from where it touched down while it stayed in floor
+  contact (the largest over its stances).
 * ``com_margin_m``: signed distance of the CoM's floor projection to the edge of the
   support polygon (convex hull of the foot-floor contact points), positive inside; the
   minimum over the run.
@@ -638,15 +639,15 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     checks.append(Check("tracking_max_rad", st, round(emax, 4), th.tracking_max_warn_rad,
                         f"{profile.joint_names[jj]} at t = {t0 + kk * dt:.2f} s"))
 
-    on = foot_on[active]
-    both_on = on[1:] & on[:-1]
-    step = np.hypot(*(np.diff(foot_xy[active], axis=0).transpose(2, 0, 1)))   # (K-1, 2)
-    slip = (step * both_on).sum(axis=0) if step.size else np.zeros(2)
+    # the furthest a planted foot moved from where it touched down; the path summed over the
+    # song was mostly contact jitter and grew with the song's length (0.8 cm per minute:
+    # every dance of 8 minutes failed, its largest net move being 1.5 mm)
+    slip = _stance_slip(foot_on[active], foot_xy[active])
     fs = int(np.argmax(slip))
     smax = float(slip[fs])
     st = FAIL if smax > th.foot_slip_fail_m else WARN if smax > th.foot_slip_warn_m else PASS
     checks.append(Check("foot_slip_m", st, round(smax, 4), th.foot_slip_warn_m,
-                        f"{'left' if fs == 0 else 'right'} foot, horizontal travel while in contact"))
+                        f"{'left' if fs == 0 else 'right'} foot, furthest from where it touched down while in contact"))
 
     # compact the foot-floor contact points to the front of each row
     ok_a = sup_ok[active]
@@ -687,6 +688,30 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     log.info("simulated %s: %.1f s in %.2f s (%.0fx real time), verdict %s", profile.name, sim_time, wall,
              res.realtime_factor, res.verdict)
     return res
+
+
+def _stance_slip(on: np.ndarray, xy: np.ndarray, *, bridge: int = 3) -> np.ndarray:
+    """Per foot (2,): the largest horizontal distance the foot moved from where it touched down,
+    while it stayed in floor contact (max over its stances). on: (K, 2) bool, xy: (K, 2, 2) m.
+    Gaps of fewer than ``bridge`` ticks between contacts are contact flicker, not a step: a foot
+    sliding while it chatters on the floor must not restart its stance at every chatter."""
+    net = np.zeros(2)
+    for f in range(2):
+        c = on[:, f].copy()
+        if not c.any():
+            continue
+        idx = np.flatnonzero(c)
+        for a, b in zip(idx[:-1], idx[1:]):
+            if 1 < b - a <= bridge:
+                c[a:b] = True
+        p = xy[:, f]
+        # stance starts: contact frames whose previous frame had none (or the first frame)
+        starts = np.flatnonzero(c & ~np.concatenate([[False], c[:-1]]))
+        stance_id = np.cumsum(c & ~np.concatenate([[False], c[:-1]])) - 1
+        anchor = p[starts[np.clip(stance_id, 0, None)]]
+        d = np.hypot(*(p - anchor).T)
+        net[f] = float(d[c].max())
+    return net
 
 
 def _ticks_with_changes(cmd: np.ndarray, goals: np.ndarray, limits: JointLimits) -> int:
