@@ -433,6 +433,22 @@ def _limited_wave(p):
     return traj
 
 
+def test_a_slow_stream_rate_is_not_taken_for_a_servo_that_does_not_follow(tmp_path):
+    """At 5 Hz a joint at its velocity limit moves 38 deg a tick; the reply read right after a write
+    shows the servo one step behind: that is no tracking fault (it stopped every 5 Hz run as
+    'servo 2 does not follow its command')."""
+    from robodance.robot.limits import enforce_limits
+
+    p = load_profile("op3")
+    traj, _ = enforce_limits(wave(p, seconds=6.0, rate=5.0, amp_rad=0.8, freq_hz=0.5), p,
+                             beats_s=np.arange(0.5, 6.0, 0.5), rate_hz=5.0)
+    step = np.abs(np.diff(traj.positions_rad, axis=0)).max()
+    assert step > math.radians(20.0)                    # the case: one step is above the old tolerance
+    rig = Rig(p, tmp_path=tmp_path)
+    assert rig.play(traj, rate_hz=5.0) == 0
+    assert rig.runlog()["summary"]["reason"] == "completed"
+
+
 def test_short_host_stalls_do_not_stop_a_dance_at_its_limits(tmp_path):
     """40 ms stalls (4 periods, ordinary without real-time priority) in a dance at its limits:
     the clamp's step covers the real time since the last command, so every command is the plan's."""

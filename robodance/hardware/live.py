@@ -59,7 +59,9 @@ EXIT_SIGTERM = 143
 PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
 
 # A servo whose present position stays this far from its command for TRACKING_TICKS ticks
-# does not follow (jammed, overloaded, browned out, or its bus watchdog tripped).
+# does not follow (jammed, overloaded, browned out, or its bus watchdog tripped). The reply read
+# after a write shows the servo still near the previous command: one step at the joint's velocity
+# limit is added per run (LiveRun.track_tol_rad), so a slow rate (5 Hz: 38 deg a step) is no fault.
 TRACKING_ERROR_RAD = math.radians(20.0)
 TRACKING_TICKS = 3
 # The clamp's step after missed deadlines covers at most this many periods (see LiveRun.tick):
@@ -473,6 +475,7 @@ class LiveRun:
         self.tick_periods = 1                     # control periods since the last tick (> 1 after missed ones)
         self.prev_step_s = self.dt                # time between the last two commands
         self.group = read_group_size(bus, self.rate_hz)
+        self.track_tol_rad = TRACKING_ERROR_RAD + float(np.max(self.limits.max_velocity_rad_s, initial=0.0)) * self.dt
         self._rr = 0
         self.pending = False
         self.health_every = max(1, int(round(self.rate_hz / health_hz)))
@@ -531,13 +534,13 @@ class LiveRun:
             # compiled: the numpy lines below in one call, in place (stream_jit.track); present
             # and off_track are this run's own arrays (the log takes copies)
             k = self._jit.track(r.servo_rad, self.jmap.offset_rad, self.jmap.sign, self.present, self.prev,
-                                self.off_track, TRACKING_ERROR_RAD, TRACKING_TICKS)
+                                self.off_track, self.track_tol_rad, TRACKING_TICKS)
         else:
             k = -1
             fin = np.isfinite(r.servo_rad)
             if fin.any():
                 self.present = np.where(fin, self.jmap.servo_rad_to_joint(r.servo_rad), self.present)
-                off = fin & (np.abs(self.present - self.prev) > TRACKING_ERROR_RAD)
+                off = fin & (np.abs(self.present - self.prev) > self.track_tol_rad)
                 self.off_track = np.where(off, self.off_track + 1, np.where(fin, 0, self.off_track))
                 bad = np.flatnonzero(self.off_track >= TRACKING_TICKS)
                 if bad.size:
