@@ -255,6 +255,8 @@ def cmd_play(args) -> int:
         check_writable(args.log, what="--log")
     if args.port is not None and not args.yes and not sys.stdin.isatty():
         raise InputError("refusing to move the robot without confirmation: run on a terminal or pass --yes")
+    if args.port is not None:
+        _check_bus_settings(args)
     if args.video is not None and "MUJOCO_GL" not in os.environ and not _has_display():
         # headless rendering needs OSMesa chosen before mujoco is first imported
         os.environ["MUJOCO_GL"] = "osmesa"
@@ -308,12 +310,22 @@ def cmd_play(args) -> int:
     return EXIT_FAIL if rep.verdict == "FAIL" else EXIT_OK
 
 
+def _check_bus_settings(args) -> None:
+    """Bus settings that cannot stream (a baud the SDK will not open, a rate too fast for the baud),
+    refused before any work: the dry run must not pass what the live run would stop on."""
+    from robodance.hardware.live import check_bus_settings
+    from robodance.robot.profile import load_profile
+
+    check_bus_settings(load_profile(args.robot), baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
+
+
 def cmd_check(args) -> int:
     if args.port is not None:
         from robodance.cli_hardware import check_port
         from robodance.robot.profile import load_profile
 
         return check_port(args, load_profile(args.robot))
+    _check_bus_settings(args)
     from robodance.pipeline import simulate_dance
     from robodance.report import build_report
 

@@ -230,8 +230,10 @@ def check_port(args, profile, *, serial_factory=None, clock=None) -> int:
     """Verify the bus without moving anything. Exit 0 when ready, 3 when not."""
     from robodance.errors import RobodanceError
     from robodance.hardware.check import check_bus, format_report
+    from robodance.hardware.live import check_bus_settings
 
     try:
+        check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
         report = check_bus(profile, args.port, baud=getattr(args, "baud", None), serial_factory=serial_factory,
                            clock=clock, calibration_path=getattr(args, "calibration", None))
     except RobodanceError as e:
@@ -251,11 +253,12 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
     from robodance.errors import RobodanceError
     from robodance.hardware import calibration
     from robodance.hardware.joint_map import JointMap
-    from robodance.hardware.live import bus_check_message, open_profile_bus, verify_bus
+    from robodance.hardware.live import bus_check_message, check_bus_settings, open_profile_bus, verify_bus
     from robodance.robot.profile import load_profile
 
     try:
         profile = load_profile(args.robot)
+        check_bus_settings(profile, baud=args.baud, streaming=False)      # a baud the SDK will not open
         out = Path(args.output) if args.output else calibration.default_path(profile.name)
         jm = JointMap.from_profile(profile)
         bus = open_profile_bus(profile, args.port, baud=args.baud, serial_factory=serial_factory, clock=clock, jmap=jm)

@@ -256,3 +256,38 @@ def test_a_calibration_offset_too_large_for_a_float_is_refused(tmp_path):
     path.write_text(path.read_text().replace('"offset_rad": 0.0', '"offset_rad": 1' + "0" * 400, 1))
     with pytest.raises(ProfileError, match="not plausible"):
         calibration.load(path, p)
+
+
+def test_bus_settings_that_cannot_work_are_found_without_hardware():
+    from robodance.errors import ProfileError
+    from robodance.hardware.live import check_bus_settings
+
+    op3, sts = load_profile("op3"), load_profile("sts_kit")
+    check_bus_settings(op3)
+    check_bus_settings(op3, rate_hz=250.0)
+    check_bus_settings(op3, baud=115200, rate_hz=20.0)
+    # the SDK's own PortHandler refuses these rates when the port opens
+    with pytest.raises(ProfileError, match=r"--baud 1234567: the dynamixel-sdk opens only .*1000000"):
+        check_bus_settings(op3, baud=1234567)
+    with pytest.raises(ProfileError, match="feetech-servo-sdk opens only"):
+        check_bus_settings(sts, baud=2000000)
+    # 20 goals at 115200 baud take longer than a 10 ms period
+    with pytest.raises(ProfileError, match=r"too slow for streaming at 100 Hz: the goal write .* stream at --rate-hz 30"):
+        check_bus_settings(op3, baud=115200)
+    # fits, but each servo would be read only every 180 ms (one or two replies per tick)
+    with pytest.raises(ProfileError, match="read only every 180 ms"):
+        check_bus_settings(sts, baud=115200)
+    check_bus_settings(op3, baud=9600, streaming=False)      # calibrate: the SDK opens 9600
+
+
+@pytest.mark.parametrize("command", ["check", "play"])
+def test_a_profile_baud_too_slow_for_its_rate_is_refused_before_any_work(command, tmp_path, capsys):
+    from robodance.cli import main
+
+    text = (Path(__file__).resolve().parents[1] / "hardware" / "op3.toml").read_text()
+    prof = tmp_path / "slow.toml"
+    prof.write_text(text.replace("baud = 1000000", "baud = 115200"))
+    args = [command, "--robot", str(prof)] + (["--port", str(tmp_path / "tty"), "--yes"] if command == "play" else [])
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "baud 115200 is too slow for streaming at 100 Hz" in err and "Traceback" not in err

@@ -277,8 +277,8 @@ class SdkBus:
             ) from None
         if not ok:
             raise HardwareError(
-                f"the SDK refuses {self.baud} baud on {self.port_name}; use one of its rates "
-                "(Dynamixel: 57600, 115200, 1000000, 2000000, 3000000, 4000000; Feetech: 115200, 500000, 1000000)"
+                f"the {self.sdk_name} refuses {self.baud} baud on {self.port_name}; use one of its rates "
+                f"({', '.join(str(b) for b in self.sdk_bauds())})"
             )
         self.ph = self._new_packet_handler()
         self._sync_write = self._sdk().GroupSyncWrite(self.port, self.ph, self._goal_reg.addr, self._goal_reg.size)
@@ -676,6 +676,23 @@ class SdkBus:
         if len(buf) != n or buf[self._ID_IDX] != sid or not self._reply_ok(buf, size):
             return None
         return self._status_from_block(sid, buf[self._PARAM_IDX:self._PARAM_IDX + size], buf[self._ERR_IDX])
+
+    # ---- baud rates the vendor SDK opens (its PortHandler.setBaudRate refuses the others) -------
+    sdk_name = "vendor SDK"
+    _COMMON_BAUDS = (4800, 9600, 14400, 19200, 38400, 57600, 115200, 128000, 230400, 250000, 460800, 500000,
+                     576000, 921600, 1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000,
+                     4500000, 6000000, 10500000)
+
+    def _sdk_takes(self, baud: int) -> bool:
+        # asked of the SDK itself (PortHandler.getCFlagBaud, what openPort checks): no port is opened
+        return self._sdk().PortHandler(self.port_name).getCFlagBaud(int(baud)) > 0
+
+    def sdk_accepts_baud(self) -> bool:
+        return self._sdk_takes(self.baud)
+
+    def sdk_bauds(self) -> tuple[int, ...]:
+        """The usual rates the SDK opens (for messages)."""
+        return tuple(b for b in self._COMMON_BAUDS if self._sdk_takes(b))
 
     # ---- timing estimates (bytes on the wire, 10 bits per byte) ------------------------------
     def byte_time_s(self, n_bytes: int) -> float:

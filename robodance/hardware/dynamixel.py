@@ -36,6 +36,8 @@ class DynamixelBus(SdkBus):
         self._crc_tabs: dict[int, np.ndarray] = {}
         self._reply_head: dict[int, tuple] = {}
 
+    sdk_name = "dynamixel-sdk"
+
     def _sdk(self):
         import dynamixel_sdk
 

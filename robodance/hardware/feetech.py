@@ -29,6 +29,8 @@ class FeetechBus(SdkBus):
         super().__init__(port_name, **kw)
         self._sw_head = None
 
+    sdk_name = "feetech-servo-sdk"
+
     def _sdk(self):
         import scservo_sdk
 

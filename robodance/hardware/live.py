@@ -447,6 +447,49 @@ def read_group_size(bus: SdkBus, rate_hz: float, *, bus_share: float = 0.7) -> i
     return max(1, min(g, bus.max_read_group()))
 
 
+#: Every servo's position is read at least this often while streaming (a silent servo is found
+#: within it); at high rates or low bauds the reads are spread over several ticks (round robin).
+READ_CYCLE_MAX_S = 0.1
+
+
+def check_bus_settings(profile: RobotProfile, *, baud: int | None = None, rate_hz: float | None = None,
+                       streaming: bool = True) -> None:
+    """Bus settings that cannot work, found without hardware, before anything moves (``check SONG``,
+    ``play``, ``check --port``, ``calibrate``): a baud the vendor SDK will not open, and a stream rate
+    whose goal write and position reads do not fit in the period at that baud (the dance would stop
+    on its first ticks as 'servo N stopped answering'). Raises ProfileError (exit 2)."""
+    bus = open_profile_bus(profile, "(none)", baud=baud)          # made, not opened
+    where = "--baud" if baud else f"robot profile {profile.source or profile.name}: baud"
+    if not bus.sdk_accepts_baud():
+        raise ProfileError(f"{where} {bus.baud}: the {bus.sdk_name} opens only "
+                           f"{', '.join(str(b) for b in bus.sdk_bauds())} baud")
+    if not streaming:
+        return
+    rate = float(rate_hz or profile.bus.rate_hz)
+    if not (math.isfinite(rate) and rate > 0):
+        return                                   # make_dance refuses it, with its range
+    write_s, per_servo_s = wire_times(bus)
+    n = len(bus.ids)
+    group = read_group_size(bus, rate)
+    cycle_s = math.ceil(n / group) / rate if n else 0.0
+    fits = write_s + per_servo_s <= 0.7 / rate
+    if fits and cycle_s <= READ_CYCLE_MAX_S:
+        return
+    # the fastest rate that works at this baud (both rules), for the message
+    best = 0.0
+    for r in (1000, 500, 400, 333, 250, 200, 150, 125, 100, 80, 60, 50, 40, 30, 25, 20, 15, 10, 5):
+        if write_s + per_servo_s <= 0.7 / r and math.ceil(n / read_group_size(bus, r)) / r <= READ_CYCLE_MAX_S:
+            best = r
+            break
+    why = (f"the goal write to {n} servos and one position reply take {1000 * (write_s + per_servo_s):.1f} ms "
+           f"of the {1000 / rate:g} ms period" if not fits else
+           f"each servo would be read only every {1000 * cycle_s:.0f} ms (at most {1000 * READ_CYCLE_MAX_S:g} ms, "
+           "so that a servo that stops answering is found in time)")
+    hint = f"stream at --rate-hz {best:g} or less, or " if best else ""
+    raise ProfileError(f"{where} {bus.baud} is too slow for streaming at {rate:g} Hz: {why}; {hint}"
+                       "raise the baud rate (in the servos and the profile)")
+
+
 class LiveRun:
     """State of one live run (see the module docstring). Use :func:`run_live`."""
 
