@@ -233,6 +233,9 @@ def check_port(args, profile, *, serial_factory=None, clock=None) -> int:
     from robodance.hardware.live import check_bus_settings
 
     try:
+        from robodance.sim.simulate import check_model
+
+        check_model(profile)              # what play would refuse is refused here too, before the port
         check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
         report = check_bus(profile, args.port, baud=getattr(args, "baud", None), serial_factory=serial_factory,
                            clock=clock, calibration_path=getattr(args, "calibration", None))
@@ -258,6 +261,9 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
 
     try:
         profile = load_profile(args.robot)
+        from robodance.sim.simulate import check_model
+
+        check_model(profile)              # a profile play refuses gets no calibration file
         check_bus_settings(profile, baud=args.baud, streaming=False)      # a baud the SDK will not open
         out = Path(args.output) if args.output else calibration.default_path(profile.name)
         jm = JointMap.from_profile(profile)

@@ -139,6 +139,9 @@ def make_dance(
     """
     # validate the cheap inputs before any heavy stage runs
     profile = robot if isinstance(robot, RobotProfile) else load_profile(robot)
+    from robodance.sim.simulate import check_model
+
+    check_model(profile)            # a model that will not load or fit the profile, before the song is read
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise InputError(f"seed must be a non-negative integer, found {seed!r}")
     rate = float(rate_hz if rate_hz is not None else profile.bus.rate_hz)

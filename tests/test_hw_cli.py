@@ -291,3 +291,25 @@ def test_a_profile_baud_too_slow_for_its_rate_is_refused_before_any_work(command
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "baud 115200 is too slow for streaming at 100 Hz" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("command", ["check-song", "check-port", "calibrate"])
+def test_a_profile_whose_model_is_broken_is_refused_by_every_command(command, tmp_path, capsys):
+    """check --port said READY and calibrate wrote a file for profiles that play refuses; a broken
+    MJCF was exit 1 (a FAIL verdict) instead of bad input."""
+    from robodance.cli import main
+
+    text = (Path(__file__).resolve().parents[1] / "hardware" / "op3.toml").read_text()
+    (tmp_path / "broken.xml").write_text("<mujoco><worldbody><nonsense/></worldbody></mujoco>")
+    prof = tmp_path / "mine.toml"
+    prof.write_text(text.replace('mjcf = "op3.xml"', 'mjcf = "broken.xml"'))
+    assert 'mjcf = "broken.xml"' in prof.read_text()
+    port = str(tmp_path / "no-such-port")         # never opened: the profile is refused first
+    args = {"check-song": ["check", str(tmp_path / "no-song.wav"), "--robot", str(prof)],
+            "check-port": ["check", "--port", port, "--robot", str(prof)],
+            "calibrate": ["calibrate", "--port", port, "--robot", str(prof), "--yes",
+                          "--output", str(tmp_path / "cal.json")]}[command]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "could not load the robot model" in err and "broken.xml" in err
+    assert not (tmp_path / "cal.json").exists()

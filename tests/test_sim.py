@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from robodance.errors import SimulationError
+from robodance.errors import ProfileError, SimulationError
 from robodance.robot.profile import load_profile
 from robodance.sim.demo import arm_dance, hold
 from robodance.sim.simulate import load_model, support_margin, simulate
@@ -136,7 +136,7 @@ def test_commands_go_through_the_safety_function():
 def test_missing_model_and_bad_settle_raise(tmp_path):
     p = load_profile("op3")
     gone = replace(p, mjcf=str(tmp_path / "nope.xml"))
-    with pytest.raises(SimulationError, match="not found"):
+    with pytest.raises(ProfileError, match="not found"):
         simulate(hold(p, duration_s=0.1, rate_hz=RATE_HZ), gone, settle_s=0.0)
     with pytest.raises(SimulationError, match="settle_s"):
         simulate(hold(p, duration_s=0.1, rate_hz=RATE_HZ), p, settle_s=-1.0)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robodance.errors import SimulationError
+from robodance.errors import ProfileError, SimulationError
 from robodance.robot.profile import RobotProfile
 from robodance.types import JointTrajectory, LimitChange
 
@@ -39,7 +39,8 @@ def _model(path: str, mtime_ns: int, clearance_m: float, forearm_clearance_m: fl
     try:
         m = mujoco.MjModel.from_xml_path(path)
     except Exception as e:
-        raise SimulationError(f"could not load the robot model {path}: {e}") from None
+        # the model is the user's input (a profile's [robot] mjcf): bad input, exit 2
+        raise ProfileError(f"could not load the robot model {path}: {str(e).strip()}") from None
     # MuJoCo takes the larger margin of a geom pair: the forearms (which swing widest and
     # lag most when tracked by the servos) keep a wider berth than the upper arms.
     fore = np.array([(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(b)) or "").endswith("_el_link")

@@ -120,9 +120,15 @@ def load_profile(name_or_path: str | Path) -> RobotProfile:
         raise ProfileError(f"cannot read robot profile {path}: {e.strerror or e}") from None
     profile = parse_profile(raw, source=str(path))
     check_servos(profile)
-    if not profile.mjcf_path().is_file():
-        raise ProfileError(f"robot profile {path}: its model file {profile.mjcf_path()} does not exist; "
-                           "set [robot] mjcf to a file in sim/ or next to the profile, or an absolute path")
+    mjcf = profile.mjcf_path()
+    if not profile.mjcf.strip():
+        raise ProfileError(f"robot profile {path}: [robot] mjcf is empty; give the robot's MJCF model file")
+    if not mjcf.is_file():
+        rel = not Path(profile.mjcf).is_absolute()
+        where = f"{path.parent / profile.mjcf}, then {mjcf}" if rel else str(mjcf)
+        what = "is a folder" if mjcf.is_dir() else "does not exist"
+        raise ProfileError(f"robot profile {path}: its model file {profile.mjcf!r} {what} (looked for {where}); "
+                           "set [robot] mjcf to a file next to the profile, in sim/, or an absolute path")
     return profile
 
 

@@ -163,7 +163,8 @@ def _compile(path: str, mtime_ns: int, timestep: float | None):
     try:
         m = mujoco.MjModel.from_xml_path(path)
     except Exception as e:  # mujoco raises ValueError with the parser message
-        raise SimulationError(f"could not load the robot model {path}: {e}") from None
+        # the model is the user's input (a profile's [robot] mjcf): bad input, exit 2
+        raise ProfileError(f"could not load the robot model {path}: {str(e).strip()}") from None
     if timestep is not None:
         m.opt.timestep = timestep
     return m
@@ -174,11 +175,19 @@ def load_model(profile: RobotProfile, *, timestep: float | None = None):
     raises SimulationError if missing or invalid."""
     path = Path(profile.mjcf_path())
     if not path.is_file():
-        raise SimulationError(
-            f"robot {profile.name!r}: model file {path} not found; set [robot] mjcf in the profile "
-            "to a file in sim/ or an absolute path"
+        raise ProfileError(
+            f"robot {profile.name!r}: model file {path} {'is not a file' if path.exists() else 'not found'}; "
+            "set [robot] mjcf in the profile to a file next to the profile, in sim/, or an absolute path"
         )
     return _compile(str(path), path.stat().st_mtime_ns, timestep)
+
+
+def check_model(profile: RobotProfile) -> None:
+    """The profile against its MJCF, without simulating: the model loads, every profile joint is an
+    actuated hinge of it, it actuates no joint the profile leaves out, it has a free base and named
+    feet. ``check --port`` and ``calibrate`` run it too, so no command accepts a profile that
+    ``play`` refuses. Raises ProfileError."""
+    _index(load_model(profile), profile)
 
 
 def _index(model, profile: RobotProfile) -> _Index:
@@ -224,7 +233,7 @@ def _index(model, profile: RobotProfile) -> _Index:
     fr = np.where(model.actuator_forcelimited[act].astype(bool), model.actuator_forcerange[act, 1], np.inf)
     free = [j for j in range(model.njnt) if int(model.jnt_type[j]) == int(mj.mjtJoint.mjJNT_FREE)]
     if not free:
-        raise SimulationError(f"{profile.mjcf_path()}: the robot needs a free-floating base (<freejoint/>)")
+        raise ProfileError(f"{profile.mjcf_path()}: the robot needs a free-floating base (<freejoint/>)")
     root_body = int(model.jnt_bodyid[free[0]])
     root_qadr = int(model.jnt_qposadr[free[0]])
     body_root = model.body_rootid
@@ -239,8 +248,8 @@ def _index(model, profile: RobotProfile) -> _Index:
         elif gname.startswith("r_foot"):
             foot[g] = 2
     if not (foot == 1).any() or not (foot == 2).any():
-        raise SimulationError(f"{profile.mjcf_path()}: name the sole geoms 'l_foot*' and 'r_foot*' so the "
-                              "simulator can find the feet")
+        raise ProfileError(f"{profile.mjcf_path()}: name the sole geoms 'l_foot*' and 'r_foot*' so the "
+                           "simulator can find the feet")
     collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     return _Index(
         qadr=qadr, dofadr=dofadr, act=act, forcerange=fr, root_body=root_body, root_qadr=root_qadr,
