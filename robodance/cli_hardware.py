@@ -283,8 +283,14 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
                 _err(f"servos {failed} did not acknowledge torque off")
                 return 3
             if not args.yes:
-                print(f"Pose {profile.name} in its zero pose: every joint at 0 deg as in its MJCF "
-                      "(arms straight down, legs straight).", flush=True)
+                from robodance.paths import asset_dir
+
+                mjcf = profile.mjcf_path()
+                # the built-in models' zero pose (sim/README.md): arms out to the sides, not down
+                looks = (" (arms straight out to the sides, level with the shoulders; legs straight down; "
+                         "head facing forward)" if mjcf.parent.resolve() == asset_dir("sim").resolve() else "")
+                print(f"Pose {profile.name} in its zero pose: every joint at 0 deg as in its model {mjcf.name}"
+                      f"{looks}.", flush=True)
                 if not _confirm(ask, "Press Enter to record the offsets: "):
                     return 130
             r = bus.read_positions_rad()

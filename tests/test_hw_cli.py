@@ -313,3 +313,24 @@ def test_a_profile_whose_model_is_broken_is_refused_by_every_command(command, tm
     err = capsys.readouterr().err
     assert "could not load the robot model" in err and "broken.xml" in err
     assert not (tmp_path / "cal.json").exists()
+
+
+def test_calibrate_describes_the_zero_pose_of_the_model(tmp_path, capsys):
+    """The built-in models' zero pose has the arms out to the sides (sim/README.md; forward
+    kinematics puts the elbow level with the shoulder): the prompt said 'arms straight down', and a
+    user who followed it was refused for offsets above 30 deg."""
+    import mujoco
+
+    from robodance.sim.simulate import load_model
+
+    p = load_profile("op3")
+    m = load_model(p)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    sho = d.body("l_sho_pitch_link").xpos
+    el = d.body("l_el_link").xpos
+    assert abs(el[2] - sho[2]) < 0.03 and abs(el[1] - sho[1]) > 0.08       # out to the side, level
+    code, _ = _calibrate(p, np.zeros(p.n_joints), yes=False, answers=["", ""], out=str(tmp_path / "c.json"))
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "arms straight out to the sides" in out and "straight down" not in out.split("legs")[0]
