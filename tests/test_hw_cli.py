@@ -334,3 +334,33 @@ def test_calibrate_describes_the_zero_pose_of_the_model(tmp_path, capsys):
     assert code == 0
     out = capsys.readouterr().out
     assert "arms straight out to the sides" in out and "straight down" not in out.split("legs")[0]
+
+
+@pytest.mark.parametrize("change,needle", [("offset", "was calibrated with offset_deg 0 and sign 1"),
+                                           ("sign", "and sign 1; the profile now has 0 and -1")])
+def test_a_calibration_made_before_the_profile_offset_or_sign_changed_is_refused(change, needle, tmp_path):
+    """The offset is measured against the profile's offset_deg and sign: applied on top of edited
+    ones it moved the joint's zero by the edit, and check --port still said 'PASS calibration'."""
+    import dataclasses
+
+    from robodance.errors import ProfileError
+
+    p = load_profile("sts_kit")
+    path = tmp_path / "cal.json"
+    calibration.save(path, p, {n: 0.01 for n in p.joint_names})
+    calibration.load(path, p)                                       # unchanged: fine
+    k = next(i for i, j in enumerate(p.joints) if j.offset_rad == 0.0 and j.sign == 1)
+    j = p.joints[k]
+    j2 = dataclasses.replace(j, offset_rad=math.radians(25.0)) if change == "offset" else dataclasses.replace(j, sign=-1)
+    q = dataclasses.replace(p, joints=p.joints[:k] + (j2,) + p.joints[k + 1:])
+    with pytest.raises(ProfileError, match=needle):
+        calibration.load(path, q)
+
+
+def test_the_calibration_file_of_any_robot_name_stays_in_the_calibration_folder(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROBODANCE_CALIBRATION_DIR", str(tmp_path / "cal"))
+    for name in ("../escaped", "", "lab/bot1", ".hidden", "ü-bot"):
+        path = calibration.default_path(name)
+        assert path.parent == tmp_path / "cal" and not path.name.startswith("."), (name, path)
+    assert calibration.default_path("ü-bot").name == "ü-bot.json"
+    assert calibration.default_path("op3").name == "op3.json"

@@ -41,7 +41,11 @@ def calibration_dir() -> Path:
 
 
 def default_path(robot_name: str) -> Path:
-    return calibration_dir() / f"{robot_name}.json"
+    """The robot's calibration file in the calibration folder. The name comes from a user's
+    profile: path separators, a leading dot (``../x``) and control characters are replaced, so the
+    file always lands in that folder."""
+    safe = "".join(c if (c.isalnum() or c in "-_.") else "_" for c in robot_name).lstrip(".") or "robot"
+    return calibration_dir() / f"{safe}.json"
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,9 @@ def save(path: str | os.PathLike, profile: RobotProfile, offsets_rad: dict[str, 
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "port": port,
         "joints": {
+            # the profile's own offset and sign too: the offset measured is relative to them
             j.name: {"servo_id": j.servo_id, "offset_rad": round(float(offsets_rad[j.name]), 9),
+                     "profile_offset_rad": round(float(j.offset_rad), 9), "sign": int(j.sign),
                      **({"present_ticks": int(present_ticks[j.name])} if present_ticks and j.name in present_ticks else {})}
             for j in profile.joints if j.name in offsets_rad
         },
@@ -125,6 +131,16 @@ def load(path: str | os.PathLike, profile: RobotProfile) -> Calibration:
             # recorded on another wiring: that offset belongs to another servo
             raise ProfileError(f"calibration file {path}: joint {name!r} was calibrated as servo {sid!r}, but robot "
                                f"{profile.name!r} drives it with servo {ids[name]}; re-run 'robodance calibrate'")
+        j = profile.joint(name)
+        was_off, was_sign = entry.get("profile_offset_rad"), entry.get("sign")
+        if (isinstance(was_off, (int, float)) and not isinstance(was_off, bool) and abs(was_off - j.offset_rad) > 1e-6) \
+                or (was_sign is not None and was_sign != j.sign):
+            # the offset was measured against the profile's offset and sign of that day; applied on
+            # top of changed ones it would move that joint's zero by the change
+            was_deg = f"{math.degrees(was_off):g}" if isinstance(was_off, (int, float)) else "?"
+            raise ProfileError(f"calibration file {path}: joint {name!r} was calibrated with offset_deg {was_deg} "
+                               f"and sign {was_sign}; the profile now has {math.degrees(j.offset_rad):g} and "
+                               f"{j.sign}; re-run 'robodance calibrate'")
         offsets[name] = v
     missing = [n for n in profile.joint_names if n not in offsets]
     if missing:
