@@ -161,3 +161,17 @@ def test_a_profile_that_leaves_out_an_actuated_joint_is_refused(tmp_path):
     traj = JointTrajectory(prof.joint_names, 50.0, np.tile(np.array(prof.stand_pose_rad), (10, 1)))
     with pytest.raises(ProfileError, match=r"actuates joints the profile does not list: \['l_el'\]"):
         simulate(traj, prof, settle_s=0.1)
+
+
+def test_a_watchdog_on_servos_without_one_is_refused_not_ignored():
+    """Feetech (and Protocol 1.0) servos have no bus watchdog: a watchdog_ms set for them was
+    silently ignored, and the user counted on a stop the servos never make."""
+    raw = _minimal(model="STS3215")
+    raw["bus"].update(kind="feetech", protocol=0, watchdog_ms=50)
+    with pytest.raises(ProfileError, match="STS3215 servos have no bus watchdog"):
+        parse_profile(raw)
+    raw["bus"]["watchdog_ms"] = 0                       # 'off' is what they do anyway
+    parse_profile(raw)
+    raw = _minimal()
+    raw["bus"]["watchdog_ms"] = 50                       # X series: kept
+    assert parse_profile(raw).bus.watchdog_ms == 50

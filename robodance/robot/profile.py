@@ -298,6 +298,14 @@ def parse_profile(raw: dict, *, source: str = "") -> RobotProfile:
                 raise ProfileError(f"{where} [bus] sit_pose_deg: {k} = {math.degrees(v):g} lies outside its limits")
         if on_stop == "sit" and not bus.sit_pose_rad:
             raise ProfileError(f"{where}: on_stop = 'sit' needs a [bus] sit_pose_deg table (joint = degrees)")
+        if bus_t.get("watchdog_ms"):
+            from robodance.hardware import tables
+
+            known = [tables.MODELS[j.servo_model] for j in joints if j.servo_model in tables.MODELS]
+            if known and not any(m.has_watchdog for m in known):
+                # set and silently ignored, the user would count on a stop the servos never make
+                raise ProfileError(f"{bw}: watchdog_ms: {', '.join(sorted({m.name for m in known}))} servos have no "
+                                   "bus watchdog; remove the key (the safe stop still ends the dance)")
         return RobotProfile(
             name=str(_req(robot, "name", f"{where} [robot]")),
             description=str(robot.get("description", "")),
