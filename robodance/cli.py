@@ -114,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=os.path.expanduser, default=None, help="verify this servo bus instead (moves nothing)")
     p.add_argument("--baud", type=_baud_rate, default=None, help="bus baud rate (default: the profile's)")
     p.add_argument("--calibration", type=user_path, default=None,
-                   help="with --port: calibration file to check against (default: the robot's)")
+                   help="calibration file to check (default: the robot's, with --port)")
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("robots", help="list the built-in robot profiles")
@@ -256,7 +256,7 @@ def cmd_play(args) -> int:
     if args.port is not None and not args.yes and not sys.stdin.isatty():
         raise InputError("refusing to move the robot without confirmation: run on a terminal or pass --yes")
     if args.port is not None:
-        _check_bus_settings(args)
+        _check_live_inputs(args)
     if args.video is not None and "MUJOCO_GL" not in os.environ and not _has_display():
         # headless rendering needs OSMesa chosen before mujoco is first imported
         os.environ["MUJOCO_GL"] = "osmesa"
@@ -310,13 +310,18 @@ def cmd_play(args) -> int:
     return EXIT_FAIL if rep.verdict == "FAIL" else EXIT_OK
 
 
-def _check_bus_settings(args) -> None:
-    """Bus settings that cannot stream (a baud the SDK will not open, a rate too fast for the baud),
-    refused before any work: the dry run must not pass what the live run would stop on."""
+def _check_live_inputs(args) -> None:
+    """What the live run would refuse, refused before any work (the dry run must not pass it): bus
+    settings that cannot stream (a baud the SDK will not open, a rate too fast for the baud) and a
+    calibration file that does not fit the robot (--calibration, or with --port the robot's own)."""
+    from robodance.hardware import calibration
     from robodance.hardware.live import check_bus_settings
     from robodance.robot.profile import load_profile
 
-    check_bus_settings(load_profile(args.robot), baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
+    profile = load_profile(args.robot)
+    check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
+    if getattr(args, "calibration", None) is not None or getattr(args, "port", None) is not None:
+        calibration.load_for(profile, getattr(args, "calibration", None))
 
 
 def cmd_check(args) -> int:
@@ -325,7 +330,7 @@ def cmd_check(args) -> int:
         from robodance.robot.profile import load_profile
 
         return check_port(args, load_profile(args.robot))
-    _check_bus_settings(args)
+    _check_live_inputs(args)
     from robodance.pipeline import simulate_dance
     from robodance.report import build_report
 

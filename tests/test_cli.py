@@ -215,3 +215,14 @@ def test_a_port_that_is_a_file_or_a_folder_is_not_a_serial_port(tmp_path):
     f.write_text("")
     for port in (f, tmp_path):
         assert_one_line_error(run("check", "--port", str(port)), 2, "is not a serial port")
+
+
+def test_check_without_a_port_still_checks_the_calibration_it_is_given(tmp_path, capsys):
+    """check SONG --calibration FILE ignored FILE (missing or corrupt: exit 0); play refuses it."""
+    from robodance.cli import main
+
+    bad = tmp_path / "cal.json"
+    bad.write_text("{ not json")
+    for cal in (bad, tmp_path / "missing.json"):
+        assert main(["check", str(tmp_path / "song.wav"), "--calibration", str(cal)]) == 2
+        assert f"calibration file {cal}" in capsys.readouterr().err
