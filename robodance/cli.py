@@ -203,11 +203,15 @@ def _print_report(rep) -> None:
 def _write_outputs(out: Path, dance, rep) -> None:
     from dataclasses import asdict
 
-    from robodance.fileio import atomic_write_json, atomic_write_npz
+    import io
+    import json
 
-    out.mkdir(parents=True, exist_ok=True)
+    import numpy as np
+
+    from robodance.fileio import atomic_write_files
+
     tr = dance.trajectory
-    atomic_write_json(out / "choreography.json", {
+    choreography = json.dumps({
         "robot": dance.profile.name,
         "joint_names": list(tr.joint_names),
         "rate_hz": tr.rate_hz,
@@ -219,13 +223,14 @@ def _write_outputs(out: Path, dance, rep) -> None:
         "seed": dance.seed,
         "draw": dance.choreography.draw,        # with the seed and the song: the seeded choices made
         "segments": [asdict(s) for s in dance.choreography.segments],
-    })
+    }, indent=1) + "\n"
     p = dance.poses
-    import numpy as np
-
-    atomic_write_npz(out / "poses.npz", positions_m=p.positions_m.astype(np.float32), fps=np.float64(p.fps),
-                     joint_names=np.array(p.joint_names), parents=np.array(p.parents, dtype=np.int64))
-    atomic_write_json(out / "report.json", rep.to_json())
+    poses = io.BytesIO()
+    np.savez_compressed(poses, positions_m=p.positions_m.astype(np.float32), fps=np.float64(p.fps),
+                        joint_names=np.array(p.joint_names), parents=np.array(p.parents, dtype=np.int64))
+    # the three files are one dance: all replaced, or (a write fails) none
+    atomic_write_files({out / "choreography.json": choreography.encode(), out / "poses.npz": poses.getvalue(),
+                        out / "report.json": (json.dumps(rep.to_json(), indent=1) + "\n").encode()})
 
 
 def _has_display() -> bool:
@@ -265,6 +270,8 @@ def cmd_play(args) -> int:
         dance = _dance(args, prog)
         sim = simulate_dance(dance, progress=prog)
         rep = build_report(dance, sim)
+        if args.out is not None:
+            _write_outputs(args.out, dance, rep)      # before the long video render: a stop there keeps them
         if args.video is not None:
             prog("video")
             from robodance.sim.video import render_video
@@ -281,8 +288,6 @@ def cmd_play(args) -> int:
                     tmp.unlink()
     finally:
         prog.close()
-    if args.out is not None:
-        _write_outputs(args.out, dance, rep)
     _print_report(rep)
     if args.out is not None:
         print(f"wrote {args.out}/choreography.json, poses.npz, report.json")
@@ -350,6 +355,14 @@ def cmd_check(args) -> int:
 
 # ---------------------------------------------------------------- entry point
 
+EXIT_TERMINATED = 143
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised from its handler (a BaseException like KeyboardInterrupt, so no ``except
+    Exception`` on the way swallows it)."""
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -358,6 +371,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE
+    import signal
+
+    def _terminate(signum, frame):
+        raise _Terminated()
+
+    # SIGTERM unwinds like Ctrl-C (partial files removed, nothing half-written), then exit 143; the
+    # live stream installs its own handlers for its safe stop and restores this one after
+    old_term = signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args.func(args) or 0)
     except RobodanceError as e:
@@ -366,6 +387,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _err("interrupted")
         return EXIT_INTERRUPT
+    except _Terminated:
+        _err("terminated")
+        return EXIT_TERMINATED
     except BrokenPipeError:  # the reader of our output went away (e.g. `| head`)
         return EXIT_OK
     except OSError as e:  # a file or device the user named cannot be read or written
@@ -377,6 +401,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _err(f"unexpected {type(e).__name__}: {e} (this is a bug in robodance; rerun with --debug and report it)")
         return EXIT_FAIL
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":

@@ -35,6 +35,60 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     return path
 
 
+def atomic_write_files(files: dict[Path, bytes]) -> None:
+    """Write several files as a set: every one to a temporary file beside it (fsync) first, then
+    all renamed onto their targets. When a write fails nothing is replaced (a folder of outputs is
+    never half old, half new) and the error names the target file, not the temporary one."""
+    temps: list[tuple[str, Path]] = []
+    backups: list[tuple[str, Path]] = []
+    try:
+        for path, data in files.items():
+            path = Path(path)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+                temps.append((tmp, path))
+                with os.fdopen(fd, "wb") as f:
+                    f.write(data)
+                    f.flush()
+                    os.fsync(f.fileno())
+                os.chmod(tmp, 0o644)
+            except OSError as e:
+                raise OSError(e.errno, e.strerror, str(path)) from None
+        # keep each old file (a hard link) until every new one is in place, to put them back if a
+        # rename fails half way (a file that cannot be replaced, e.g. immutable, fails here already)
+        for tmp, path in temps:
+            if path.exists():
+                bak = f"{tmp}.old"
+                try:
+                    os.link(path, bak)
+                except OSError as e:
+                    raise OSError(e.errno, e.strerror, str(path)) from None
+                backups.append((bak, path))
+        done: list[Path] = []
+        try:
+            for tmp, path in temps:
+                try:
+                    os.replace(tmp, path)
+                except OSError as e:
+                    raise OSError(e.errno, e.strerror, str(path)) from None
+                done.append(path)
+        except BaseException:
+            old = {path: bak for bak, path in backups}
+            for path in done:
+                if path in old:
+                    os.replace(old[path], path)
+                else:
+                    os.unlink(path)              # it did not exist before
+            raise
+    finally:
+        for tmp in [t for t, _ in temps] + [b for b, _ in backups]:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+
+
 def atomic_write_text(path: str | Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 

@@ -47,4 +47,9 @@ def model_file(name: str) -> Path | None:
 def user_path(text: str) -> Path:
     """argparse type for the user's paths: ``~`` is expanded also where the shell does not
     (``--log=~/run.json``)."""
+    if not text.strip():
+        import argparse
+
+        # Path("") is the current folder: --out '' would write over files there
+        raise argparse.ArgumentTypeError("empty path")
     return Path(os.path.expanduser(text))

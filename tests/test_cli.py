@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -226,3 +228,56 @@ def test_check_without_a_port_still_checks_the_calibration_it_is_given(tmp_path,
     for cal in (bad, tmp_path / "missing.json"):
         assert main(["check", str(tmp_path / "song.wav"), "--calibration", str(cal)]) == 2
         assert f"calibration file {cal}" in capsys.readouterr().err
+
+
+def test_output_files_are_replaced_as_a_set_or_not_at_all(tmp_path, monkeypatch):
+    """A write that fails half way left the --out folder half old, half new (QA: choreography.json
+    and poses.npz new, report.json old); now the old files are put back and new ones removed."""
+    from robodance import fileio
+
+    a, b, c = tmp_path / "choreography.json", tmp_path / "poses.npz", tmp_path / "report.json"
+    a.write_text("old a")
+    c.write_text("old c")
+    real = os.replace
+
+    def failing(src, dst):
+        if str(dst) == str(c):
+            raise PermissionError(1, "Operation not permitted")
+        return real(src, dst)
+
+    monkeypatch.setattr(fileio.os, "replace", failing)
+    with pytest.raises(OSError) as e:
+        fileio.atomic_write_files({a: b"new a", b: b"new b", c: b"new c"})
+    assert e.value.filename == str(c)                       # the target, not a temporary file
+    monkeypatch.setattr(fileio.os, "replace", real)
+    assert a.read_text() == "old a" and c.read_text() == "old c" and not b.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["choreography.json", "report.json"]
+    fileio.atomic_write_files({a: b"new a", b: b"new b", c: b"new c"})
+    assert [p.read_text() for p in (a, b, c)] == ["new a", "new b", "new c"]
+
+
+def test_an_empty_output_path_is_refused(capsys):
+    from robodance.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["play", "--out", ""])
+    assert "empty path" in capsys.readouterr().err
+
+
+def test_sigterm_during_the_video_keeps_the_dance_and_leaves_no_partial_video(tmp_path, monkeypatch, capsys):
+    import signal
+
+    from robodance.cli import main
+    from robodance.sim import video
+
+    def render(sim, profile, *, out_path, **kw):
+        Path(out_path).write_bytes(b"half an mp4")
+        os.kill(os.getpid(), signal.SIGTERM)                # as `kill PID` during the render
+
+    monkeypatch.setattr(video, "render_video", render)
+    out, mp4 = tmp_path / "dance", tmp_path / "dance.mp4"
+    assert main(["play", "--sim", "--out", str(out), "--video", str(mp4)]) == 143
+    assert "terminated" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["choreography.json", "poses.npz", "report.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dance"]
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL or callable(signal.getsignal(signal.SIGTERM))
