@@ -93,6 +93,12 @@ def handler(args) -> int:
         raise InputError(f"--hit-tolerance-s must be a finite number of seconds > 0, got {args.hit_tolerance_s}")
     if args.out is not None:
         check_writable(args.out, what="--out", folder=True)
+        # a folder written by 'play --out' has its own report.json (the dance's safety/sim
+        # report): writing the eval report there would silently replace it
+        if any((args.out / f).exists() for f in ("choreography.json", "poses.npz")):
+            raise InputError(f"--out {str(args.out)!r} is a dance folder (it holds choreography.json or poses.npz, "
+                             "written by 'robodance play --out'); its report.json would be replaced by the "
+                             "evaluation report: give another folder")
     for s in args.songs:
         if not Path(s).is_file():
             raise InputError(f"song file {s!r} does not exist")
@@ -109,7 +115,7 @@ def handler(args) -> int:
     figures = []
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        seen = set()
+        seen, files = set(), set()
         from robodance.eval.robot_fk import scale_to_height
 
         for p in pairs:
@@ -118,6 +124,12 @@ def handler(args) -> int:
             seen.add(p.song)
             robot = scale_to_height(p.robot_m, height_m=config.scale_robot_to_m) if p.robot_m is not None else None
             safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in p.song)
+            # song names are unique (run.source_names) but "a/b" and "a_b" make one file name
+            base, k = safe, 1
+            while safe in files:
+                k += 1
+                safe = f"{base}_{k}"
+            files.add(safe)
             figures.append(plot_beat_grid(args.out / f"beats_{safe}.png", human_m=p.human_m, human_fps=p.human_fps,
                                           beats_s=p.beats_s, robot_m=robot, robot_fps=p.robot_fps,
                                           title=f"{p.song} (seed {p.seed}): beat grid over motion speed"))
@@ -128,6 +140,10 @@ def handler(args) -> int:
         print(dumps(report))
     else:
         print(markdown_table(report))
+        # which robot motion the robot rows are (report.md has it in its notes; the console too)
+        src = [n for n in report.notes if n.startswith("robot side from ")]
+        if src:
+            print(src[0])
         if args.out is not None:
             print(f"wrote {md}, {js}" + (f" and {len(figures)} PNG plots" if figures else ""))
     return EXIT_OK

@@ -171,7 +171,8 @@ def test_cli_eval_on_saved_dances(tmp_path, capsys):
     js = json.loads(capsys.readouterr().out)
     assert js["rows"]["pipeline"]["human"]["n_dances"] == 2
     assert js["rows"]["pipeline"]["human"]["bas_bailando"] > js["rows"]["half_beat"]["human"]["bas_bailando"]
-    assert js["dances"][0]["seed"] == 3 and js["dances"][0]["robot_source"] == "trajectory"
+    # without --no-sim a saved dance is simulated, as 'eval SONG' does
+    assert js["dances"][0]["seed"] == 3 and js["dances"][0]["robot_source"] == "sim"
     assert (out / "report.md").is_file() and (out / "report.json").is_file()
 
 
@@ -253,3 +254,184 @@ def test_a_spread_at_float_noise_level_counts_as_zero():
     assert sep["fid_k"]["ratio"] == 0.0 and sep["fid_k"]["separated"] is False
     noisy = E.separation({"fid_k": 100.0}, {"fid_k": 100.0 + 1.4e-14}, {"fid_k": 1e-15}, {"fid_k": 0.0})
     assert noisy["fid_k"]["separated"] is False and noisy["fid_k"]["delta"] == 0.0
+
+
+# ------------------------------------------------------------------ saved dance folders (QA round 9a)
+
+@pytest.fixture(scope="module")
+def played(short_song, tmp_path_factory):
+    """A real dance folder: 'robodance play SONG --sim --out DIR'."""
+    from robodance.cli import main
+
+    out = tmp_path_factory.mktemp("played") / "dance"
+    assert main(["play", str(short_song), "--sim", "--out", str(out)]) == 0
+    return out
+
+
+def _copy_dance(src, dst, edit=None):
+    """A copy of the dance folder ``src`` with ``edit(choreography dict)`` applied (in place, or
+    the value it returns when not None)."""
+    import shutil
+
+    shutil.copytree(src, dst)
+    if edit is not None:
+        cj = dst / "choreography.json"
+        chor = json.loads(cj.read_text())
+        new = edit(chor)
+        cj.write_text(json.dumps(chor if new is None else new))          # allow_nan: NaN is written as NaN, as json does
+    return dst
+
+
+def _cut_rows(c):
+    c["positions_rad"] = [r[:5] for r in c["positions_rad"]]
+
+
+def _set(key, value):
+    return lambda c: c.__setitem__(key, value)
+
+
+def _nan_angle(c):
+    c["positions_rad"][3][2] = float("nan")
+
+
+def _times_back(c):
+    c["times_s"][5] = c["times_s"][2]
+
+
+BROKEN_CHOREOGRAPHY = {
+    "wrongshape": (_cut_rows, "positions_rad must be T >= 2 rows of 20 angles"),
+    "ratestr": (_set("rate_hz", "fast"), "rate_hz must be a finite number > 0"),
+    "rate0": (_set("rate_hz", 0), "rate_hz must be a finite number > 0"),
+    "posempty": (lambda c: c.update(positions_rad=[], times_s=[]), "positions_rad must be a list of rows"),
+    "jointnames_wrong": (lambda c: c.update(joint_names=["a"] * len(c["joint_names"])), "joint_names do not match"),
+    "nanpos": (_nan_angle, "positions_rad holds 1 NaN"),
+    "times_back": (_times_back, "times_s must start at >= 0 s and increase"),
+    "beats_text": (_set("beats_s", ["one", "two"]), "beats_s must hold only numbers"),
+    "beats_unsorted": (lambda c: c.update(beats_s=c["beats_s"][::-1]), "beats_s must be in increasing order"),
+    "robotbad": (_set("robot", "nosuch"), "unknown robot 'nosuch'"),
+    "seedstr": (_set("seed", "x"), "seed must be an integer"),
+    "nokeys": (lambda c: c.clear(), "no joint_names, rate_hz, positions_rad"),
+    "notobject": (lambda c: [1, 2], "must be a JSON object, found list"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BROKEN_CHOREOGRAPHY))
+def test_a_broken_choreography_is_an_input_error_naming_the_file(case, played, tmp_path, capsys):
+    """Every fault of choreography.json is exit 2 with '<file>: <what is wrong>', never
+    'unexpected ... this is a bug' (exit 1) or a robot-model message about the MJCF."""
+    from robodance.cli import main
+
+    edit, needle = BROKEN_CHOREOGRAPHY[case]
+    d = _copy_dance(played, tmp_path / case, edit)
+    rc = main(["eval", "--dance", str(d), "--no-sim"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert f"{d / 'choreography.json'}: " in err and needle in err, err
+    assert "bug" not in err
+
+
+def test_the_played_folder_itself_passes_the_checks(played):
+    from robodance.eval.run import load_dance_dir
+
+    p = load_dance_dir(played)
+    assert p.robot_source == "trajectory" and p.beats_s.size > 4 and p.robot_m.shape[1:] == (19, 3)
+
+
+def test_a_poses_file_that_is_not_npz_is_called_so(played, tmp_path, capsys):
+    from robodance.cli import main
+
+    d = _copy_dance(played, tmp_path / "badnpz")
+    (d / "poses.npz").write_text("garbage")
+    assert main(["eval", "--dance", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert f"{d / 'poses.npz'}: not a valid .npz file" in err
+    assert "pickle" not in err                        # numpy's advice to load it unsafely
+
+
+def test_missing_and_repeated_dance_folders(played, tmp_path, capsys):
+    from robodance.cli import main
+
+    assert main(["eval", "--dance", str(tmp_path / "nonexist")]) == 2
+    assert f"dance folder {tmp_path / 'nonexist'} does not exist" in capsys.readouterr().err
+    # the same folder twice (spelt differently) would count one dance twice
+    assert main(["eval", "--dance", str(played), "--dance", str(played) + "/", "--no-sim"]) == 2
+    assert "is given twice" in capsys.readouterr().err
+
+
+def test_sources_with_one_name_get_unique_report_names(tmp_path):
+    from robodance.eval.run import source_names
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert source_names([a / "mono16.wav", b / "mono16.wav", a / "other.wav"], []) == \
+        ["a/mono16", "b/mono16", "other"]
+    # a dance folder named like a song, and two folders "x" under parents of one name
+    assert source_names([a / "d.wav"], [b / "d", a / "x" / "p" / "x", b / "p" / "x"]) == \
+        ["a/d", "b/d", "p/x", "p/x #2"]
+    with pytest.raises(InputError, match="given twice"):
+        source_names([a / "s.wav", tmp_path / "b" / ".." / "a" / "s.wav"], [])
+
+
+def test_two_dance_folders_of_one_name_make_two_rows_and_two_plots(played, tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    from robodance.cli import main
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    _copy_dance(played, tmp_path / "a" / "d")
+    _copy_dance(played, tmp_path / "b" / "d")
+    out = tmp_path / "out"
+    assert main(["eval", "--dance", str(tmp_path / "a" / "d"), "--dance", str(tmp_path / "b" / "d"),
+                 "--no-sim", "--json", "--out", str(out)]) == 0
+    js = json.loads(capsys.readouterr().out)
+    assert [d["song"] for d in js["dances"]] == ["a/d", "b/d"]
+    assert (out / "beats_a_d.png").is_file() and (out / "beats_b_d.png").is_file()
+
+
+def test_eval_out_into_a_dance_folder_is_refused_before_any_work(played, tmp_path, capsys, monkeypatch):
+    from robodance.cli import main
+    from robodance.eval import run
+
+    d = _copy_dance(played, tmp_path / "d")
+    before = (d / "report.json").read_bytes()
+
+    def no_work(*a, **k):
+        raise AssertionError("run_eval must not start")
+
+    monkeypatch.setattr(run, "run_eval", no_work)
+    assert main(["eval", "--dance", str(d), "--out", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert "is a dance folder" in err and "give another folder" in err
+    assert (d / "report.json").read_bytes() == before and not (d / "report.md").exists()
+
+
+def test_no_beats_means_no_beat_hit_rate(played, tmp_path, capsys):
+    """beats_s null: nothing to hit, so Beat Hit Rate is '–' / null, not 0.0 %."""
+    from robodance.cli import main
+
+    d = _copy_dance(played, tmp_path / "beatsnull", _set("beats_s", None))
+    assert main(["eval", "--dance", str(d), "--no-sim", "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    for side in ("human", "robot"):
+        assert js["rows"]["pipeline"][side]["beat_hit_rate"] is None
+        assert js["dances"][0][side]["beat_hit_rate"] is None
+    # the same in the tables (console and report.md)
+    cfg = E.EvalConfig(clip_s=4.0)
+    ds = [E.evaluate_dance(human_m=_dance(), human_fps=50.0, beats_s=np.zeros(0), song="s", robot_m=0.3 * _dance(),
+                           robot_fps=50.0, robot_source="trajectory", config=cfg)]
+    rep = R.build_report(ds, reference=None, config=cfg)
+    k = 3 + [c[0] for c in R.COLUMNS].index("beat_hit_rate")
+    for line in R.markdown_table(rep).splitlines()[2:]:
+        assert line.split(" | ")[k] == "–", line
+    per_dance = R.to_markdown(rep).split("## Per dance")[1]
+    assert "0.0%" not in per_dance and "– / –" in per_dance
+
+
+def test_the_console_says_where_the_robot_side_comes_from(played, tmp_path, capsys):
+    """eval --dance simulates the saved trajectory like eval SONG, unless --no-sim; the console
+    table says which robot motion was scored (not only report.md)."""
+    from robodance.cli import main
+
+    assert main(["eval", "--dance", str(played), "--clip-s", "4"]) == 0
+    assert "robot side from MuJoCo simulation" in capsys.readouterr().out
+    assert main(["eval", "--dance", str(played), "--clip-s", "4", "--no-sim"]) == 0
+    assert "robot side from FK of the commanded joint trajectory" in capsys.readouterr().out

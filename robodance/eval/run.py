@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -98,41 +99,154 @@ def pair_from_dance(dance, *, song: str, simulate: bool, progress: Progress | No
                       robot_fps=rp.fps, robot_source=rp.source)
 
 
-def load_dance_dir(path: Path, *, robot: str | None = None) -> MotionPair:
-    """Load ``poses.npz`` + ``choreography.json`` written by ``robodance play --out DIR``.
+def _numbers(value, what: str, *, ndim: int) -> np.ndarray:
+    """``value`` (from JSON) as a finite float64 array of ``ndim`` dims, or InputError naming ``what``.
 
-    The robot side is the FK of the stored (limited) joint trajectory with the base
-    fixed in the stand pose (no simulation).
-    """
-    from robodance.eval.robot_fk import robot_poses_from_trajectory
-    from robodance.motion.pose import load_npz
-    from robodance.robot.profile import load_profile
+    np.asarray(..., dtype=float) alone would turn strings such as "1.5" into numbers and
+    raise a bare ValueError on ragged rows; both are errors in the file, so say so."""
+    try:
+        a = np.asarray(value)
+    except ValueError:
+        raise InputError(f"{what} has rows of different lengths") from None
+    if a.size and (a.dtype.kind not in "iuf"):          # str, None, bool, nested objects
+        raise InputError(f"{what} must hold only numbers")
+    a = a.astype(np.float64)
+    if a.ndim != ndim:
+        raise InputError(f"{what} must be a {'list' if ndim == 1 else 'list of rows'} of numbers, found "
+                         + ("an empty list" if a.size == 0 else f"shape {a.shape}"))
+    if not np.isfinite(a).all():
+        raise InputError(f"{what} holds {int((~np.isfinite(a)).sum())} NaN or infinite values")
+    return a
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def check_choreography(chor, *, profile):
+    """The one validation of a loaded ``choreography.json`` (what ``play --out`` writes):
+    returns (trajectory, beats_s, seed) or raises InputError saying what is wrong (the caller
+    adds the file name). Checked: a JSON object; joint_names unique strings, the profile's
+    joints exactly; rate_hz a finite number > 0; positions_rad a (T >= 2, n_joints) table of
+    finite numbers; times_s (when present) T finite numbers, increasing, starting at >= 0 and
+    spaced 1/rate_hz; beats_s absent/null (no beats) or finite numbers, non-decreasing; seed
+    an integer. Every later stage (FK, simulation, metrics) assumes these and otherwise fails
+    with a message about the robot model or an internal shape mismatch."""
     from robodance.types import JointTrajectory
 
+    if not isinstance(chor, dict):
+        raise InputError(f"must be a JSON object, found {type(chor).__name__}")
+    # play --out always writes the trajectory; the old loader silently dropped the robot side
+    # (human rows only) when one of these was missing, and '{}' passed as a dance
+    missing = [k for k in ("joint_names", "rate_hz", "positions_rad") if k not in chor]
+    if missing:
+        raise InputError(f"not a robodance choreography file: no {', '.join(missing)}")
+    names = chor["joint_names"]
+    if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+        raise InputError("joint_names must be a non-empty list of joint name strings")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    unknown = [n for n in dict.fromkeys(names) if n not in profile.joint_names]
+    absent = [n for n in profile.joint_names if n not in names]
+    if dup or unknown or absent:
+        def few(xs):
+            return ", ".join(xs[:4]) + (f" and {len(xs) - 4} more" if len(xs) > 4 else "")
+
+        raise InputError(f"joint_names do not match the {profile.n_joints} joints of robot {profile.name!r}: "
+                         + "; ".join(s for s in (f"repeated {few(dup)}" if dup else "",
+                                                 f"unknown {few(unknown)}" if unknown else "",
+                                                 f"missing {few(absent)}" if absent else "") if s))
+    rate = chor["rate_hz"]
+    if not (_is_number(rate) and rate > 0):
+        raise InputError(f"rate_hz must be a finite number > 0, found {rate!r}")
+    q = _numbers(chor["positions_rad"], "positions_rad", ndim=2)
+    if q.shape[0] < 2 or q.shape[1] != len(names):
+        raise InputError(f"positions_rad must be T >= 2 rows of {len(names)} angles (one per joint_names), "
+                         f"found shape {q.shape}")
+    t0 = 0.0
+    if chor.get("times_s") is not None:
+        t = _numbers(chor["times_s"], "times_s", ndim=1)
+        if t.size != q.shape[0]:
+            raise InputError(f"times_s has {t.size} times but positions_rad {q.shape[0]} rows")
+        # the trajectory is uniform at rate_hz (JointTrajectory): only times_s[0] is used, so
+        # times that disagree with the rate would be silently ignored (1e-4 s: they are rounded to 1 us)
+        if not (np.diff(t) > 0).all() or np.abs(np.diff(t) - 1.0 / rate).max() > 1e-4 or t[0] < 0:
+            raise InputError(f"times_s must start at >= 0 s and increase by 1/rate_hz = {1.0 / rate:g} s")
+        t0 = float(t[0])
+    beats = chor.get("beats_s")
+    beats = np.zeros(0) if beats is None else _numbers(beats, "beats_s", ndim=1)
+    if (np.diff(beats) < 0).any():
+        raise InputError("beats_s must be in increasing order")
+    seed = chor.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise InputError(f"seed must be an integer, found {seed!r}")
+    return JointTrajectory(tuple(names), float(rate), q, t0_s=t0), beats, seed
+
+
+def load_dance_dir(path: Path, *, robot: str | None = None, simulate: bool = False,
+                   progress: Progress | None = None) -> MotionPair:
+    """Load ``poses.npz`` + ``choreography.json`` written by ``robodance play --out DIR``.
+
+    The robot side: simulate=True, the stored (limited) joint trajectory played in MuJoCo
+    as ``eval SONG`` does (pipeline.simulate_dance: same seed, 1 s settle); False, the FK of
+    the trajectory with the base fixed in the stand pose (no physics). Raises InputError
+    naming the file and what is wrong for anything that is not such a folder.
+    """
+    import zipfile
+
+    from robodance.eval.robot_fk import (
+        robot_poses_from_sim,
+        robot_poses_from_trajectory,
+    )
+    from robodance.motion.pose import load_npz
+    from robodance.motion.skeleton import JOINT_NAMES
+    from robodance.robot.profile import load_profile
+
     path = Path(path)
+    if not path.exists():
+        raise InputError(f"dance folder {path} does not exist")
+    if not path.is_dir():
+        raise InputError(f"dance folder {path} is not a folder (give a folder written by 'robodance play SONG --out DIR')")
     pz, cj = path / "poses.npz", path / "choreography.json"
     if not pz.is_file() or not cj.is_file():
         raise InputError(f"dance folder {path} must hold poses.npz and choreography.json "
                          "(write one with 'robodance play SONG --out DIR')")
-    poses = load_npz(pz)
+    # np.load(allow_pickle=False) on a file that is not a zip says it "contains pickled data"
+    # and suggests loading it unsafely: wrong and dangerous advice, so check the format first
+    if not zipfile.is_zipfile(pz):
+        raise InputError(f"{pz}: not a valid .npz file (not a zip archive); rewrite it with 'robodance play SONG --out DIR'")
+    poses = load_npz(pz)                          # MotionError naming the file on bad content
+    if tuple(poses.joint_names) != tuple(JOINT_NAMES):
+        raise InputError(f"{pz}: joint_names {list(poses.joint_names)[:5]}... are not robodance's canonical "
+                         f"{len(JOINT_NAMES)}-joint skeleton in order; the metrics need it")
+    if poses.positions_m.shape[0] < 2:
+        raise InputError(f"{pz}: positions_m has {poses.positions_m.shape[0]} frame(s); a dance needs at least 2")
     try:
         chor = json.loads(cj.read_text())
-        beats = np.asarray(chor["beats_s"], dtype=np.float64)
-    except (ValueError, KeyError) as e:
+    except (ValueError, UnicodeDecodeError) as e:
         raise InputError(f"{cj}: not a robodance choreography file ({e})") from None
-    robot_m = robot_fps = None
-    source = ""
-    if "positions_rad" in chor and "joint_names" in chor:
-        prof = load_profile(robot or chor.get("robot", "op3"))
-        times = chor.get("times_s") or [0.0]
-        traj = JointTrajectory(tuple(chor["joint_names"]), float(chor["rate_hz"]),
-                               np.asarray(chor["positions_rad"], dtype=np.float64), t0_s=float(times[0]))
+    name = robot or (chor.get("robot", "op3") if isinstance(chor, dict) else "op3")
+    try:
+        if not isinstance(name, str):
+            raise InputError(f"robot must be a robot name, found {name!r}")
+        prof = load_profile(name)
+        traj, beats, seed = check_choreography(chor, profile=prof)
+    except InputError as e:                       # ProfileError included: an unknown "robot"
+        raise InputError(f"{cj}: {e}") from None
+    if round(traj.t0_s * poses.fps) >= poses.positions_m.shape[0] - 1:
+        raise InputError(f"{cj}: the trajectory starts at {traj.t0_s:g} s, after the end of {pz.name}")
+    if simulate:
+        # as pipeline.simulate_dance does for 'eval SONG' (same seed, 1 s settle), so a saved
+        # dance and a generated one are scored from the same robot motion
+        from robodance.sim.simulate import simulate as run_sim
+
+        if progress:
+            progress(f"simulation of {path.name}")
+        rp = robot_poses_from_sim(run_sim(traj, prof, seed=seed, settle_s=1.0))
+    else:
         rp = robot_poses_from_trajectory(traj, prof)
-        robot_m, robot_fps, source = np.asarray(rp.positions_m, np.float64), rp.fps, rp.source
-    hm, beats = _align(np.asarray(poses.positions_m, np.float64), poses.fps, beats, robot_m, robot_fps,
-                       float((chor.get("times_s") or [0.0])[0]))
-    return MotionPair(song=path.name, seed=int(chor.get("seed", 0)), beats_s=beats, human_m=hm,
-                      human_fps=float(poses.fps), robot_m=robot_m, robot_fps=robot_fps, robot_source=source)
+    hm, beats = _align(np.asarray(poses.positions_m, np.float64), poses.fps, beats, None, None, traj.t0_s)
+    return MotionPair(song=path.name, seed=seed, beats_s=beats, human_m=hm, human_fps=float(poses.fps),
+                      robot_m=np.asarray(rp.positions_m, np.float64), robot_fps=rp.fps, robot_source=rp.source)
 
 
 def random_options(options=None, *, beat_align: bool = True):
@@ -176,8 +290,11 @@ def generate_pairs(songs: Sequence[str | Path], *, seeds: int, robot: str = "op3
 def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict, robot: str = "op3",
                       simulate: bool = True, progress: Progress | None = None,
                       timings: dict[str, float] | None = None, sim_seeds: int = 0,
-                      sim_out: dict[str, list[MotionPair]] | None = None) -> dict[str, list[MotionPair]]:
+                      sim_out: dict[str, list[MotionPair]] | None = None,
+                      names: Sequence[str] | None = None) -> dict[str, list[MotionPair]]:
     """make_dance for every (variant, song, seed), each song analysed once.
+
+    names: the report name of each song (default its file stem; see :func:`source_names`).
 
     variants: name -> ChoreographyOptions (or None for the defaults). timings (optional):
     filled with the wall-clock seconds spent per variant (and "audio", and "simulation"
@@ -191,7 +308,7 @@ def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict
 
     out: dict[str, list[MotionPair]] = {v: [] for v in variants}
     tm = timings if timings is not None else {}
-    for song in songs:
+    for song, label in zip(songs, names or [Path(str(s)).stem for s in songs]):
         t0 = time.perf_counter()
         _, _, analysis = analyze_song(song, progress=progress)
         tm["audio"] = tm.get("audio", 0.0) + time.perf_counter() - t0
@@ -200,11 +317,11 @@ def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict
             t_sim = 0.0
             for seed in range(seeds):
                 d = make_dance(song, robot=robot, seed=seed, options=opts, analysis=analysis, progress=progress)
-                out[name].append(pair_from_dance(d, song=Path(str(song)).stem, simulate=simulate, progress=progress))
+                out[name].append(pair_from_dance(d, song=label, simulate=simulate, progress=progress))
                 if sim_out is not None and not simulate and seed < sim_seeds:
                     t1 = time.perf_counter()
                     sim_out.setdefault(name, []).append(
-                        pair_from_dance(d, song=Path(str(song)).stem, simulate=True, progress=progress))
+                        pair_from_dance(d, song=label, simulate=True, progress=progress))
                     t_sim += time.perf_counter() - t1
             tm[name] = tm.get(name, 0.0) + time.perf_counter() - t0 - t_sim
             if t_sim:
@@ -254,6 +371,32 @@ def load_reference(paths=None, *, config: EvalConfig) -> ReferenceFeatures | Non
     return reference_features(motions, config=config)
 
 
+def source_names(songs: Sequence[Path], dance_dirs: Sequence[Path]) -> list[str]:
+    """The report name of each song (file stem) and dance folder (folder name), unique.
+
+    Rows, Multimodality's per-song groups and the beats_<name>.png plots are keyed by this
+    name, so two different sources must not share one: a/mono16.wav and b/mono16.wav would
+    be scored as one song and one plot would overwrite the other. A shared name gets its
+    parent folder ("a/mono16", "b/mono16"), then a counter ("mono16 #2") if that is still
+    shared. The same file or folder given twice is refused instead: it would only count
+    the same dance twice (use --seeds for more dances of one song).
+    """
+    seen: dict[Path, str] = {}
+    for p, what in [(p, "song") for p in songs] + [(d, "dance folder") for d in dance_dirs]:
+        key = p.resolve()
+        if key in seen:
+            raise InputError(f"{what} {str(p)!r} is given twice"
+                             + (" (use --seeds N for more dances of one song)" if what == "song" else ""))
+        seen[key] = what
+    paths = list(songs) + list(dance_dirs)
+    base = [p.stem if i < len(songs) else p.resolve().name for i, p in enumerate(paths)]   # "--dance ." too
+    names = [f"{p.resolve().parent.name}/{b}" if base.count(b) > 1 else b for p, b in zip(paths, base)]
+    out: list[str] = []
+    for n in names:
+        out.append(n if n not in out else f"{n} #{sum(m == n for m in names[:len(out)]) + 1}")
+    return out
+
+
 #: Dances per song at most (seed 000's Diversity uses 40; a few seconds each per song).
 MAX_SEEDS = 1000
 
@@ -283,11 +426,16 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     generated = [c for c in controls if c not in DERIVED_CONTROLS]
     if generated and not songs:
         raise InputError(f"the control(s) {generated} generate dances: give songs")
+    names = source_names([Path(str(s)) for s in songs], [Path(d) for d in dance_dirs])
+    # the saved dances are loaded (and checked) before the songs are generated, so a broken
+    # folder fails in a second, not after minutes of generation
+    loaded = [replace(load_dance_dir(Path(d), simulate=simulate, progress=progress), song=n)
+              for d, n in zip(dance_dirs, names[len(songs):])]
     variants = {"pipeline": options}
     variants.update({c: control_options(c, options) for c in generated})
     made = generate_variants(songs, seeds=seeds, robot=robot, simulate=simulate, variants=variants,
-                             progress=progress) if songs else {"pipeline": []}
-    pairs = made["pipeline"] + [load_dance_dir(Path(d)) for d in dance_dirs]
+                             progress=progress, names=names[:len(songs)]) if songs else {"pipeline": []}
+    pairs = made["pipeline"] + loaded
     evals = evaluate_pairs(pairs, variant="pipeline", config=config)
     notes = []
     for c in controls:
