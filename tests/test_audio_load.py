@@ -2,11 +2,22 @@
 
 from __future__ import annotations
 
+import io
+import logging
+import os
+
 import numpy as np
 import pytest
 import soundfile as sf
 
-from robodance.audio.load import MIN_DURATION_S, load_audio, validate_samples
+import robodance.audio.load as load_mod
+from robodance.audio.load import (
+    MAX_DURATION_S,
+    MIN_DURATION_S,
+    MIN_SAMPLE_RATE_HZ,
+    load_audio,
+    validate_samples,
+)
 from robodance.errors import AudioError, InputError
 
 
@@ -161,3 +172,141 @@ def test_a_song_at_a_long_path_loads(tmp_path):
         sf.write(f, y, 22050, format="WAV")
     out, sr = load_audio(d / "x.wav", sample_rate_hz=22050)
     assert sr == 22050 and out.size == y.size
+
+
+# ---------------------------------------------------------------- QA round 9a
+
+class _InterruptAt(io.BufferedReader):
+    """A song file whose reads raise KeyboardInterrupt from byte ``at`` on, as a Ctrl-C landing
+    in libsndfile's read callback does (cffi swallows it there and the read comes up short)."""
+
+    at = 0
+
+    def readinto(self, b):
+        if self.tell() >= self.at:
+            raise KeyboardInterrupt
+        return super().readinto(b)
+
+
+@pytest.mark.parametrize("where", ["header", "middle"])
+def test_ctrl_c_while_reading_reaches_the_caller(tmp_path, monkeypatch, caplog, where):
+    """QA: Ctrl-C during a long read was swallowed and a shortened song analysed (exit 0)."""
+    path = tmp_path / "song.wav"
+    sf.write(path, _tone(22050, 10.0), 22050)
+    _InterruptAt.at = 0 if where == "header" else path.stat().st_size // 2
+    monkeypatch.setattr(load_mod, "open", lambda p, mode: _InterruptAt(io.FileIO(p, mode)), raising=False)
+    with caplog.at_level(logging.WARNING, logger="robodance.audio.load"), pytest.raises(KeyboardInterrupt):
+        load_audio(path, sample_rate_hz=22050)
+    assert "cut short" not in caplog.text
+    monkeypatch.undo()  # and the next read is whole again (the hook was taken down)
+    y, sr = load_audio(path, sample_rate_hz=22050)
+    assert y.size == 10 * sr
+
+
+def _wav_bytes(y: np.ndarray, sr: int) -> bytes:
+    b = io.BytesIO()
+    sf.write(b, y, sr, format="WAV", subtype="PCM_16")
+    return b.getvalue()
+
+
+def test_truncated_wav_warns_how_much_was_promised_and_found(tmp_path, caplog):
+    raw = _wav_bytes(_tone(8000, 10.0), 8000)            # 44-byte header + 2 bytes a frame
+    path = tmp_path / "cut.wav"
+    path.write_bytes(raw[:44 + 2 * 8000 * 3])            # 3 s of the 10 s the header promises
+    with caplog.at_level(logging.WARNING, logger="robodance.audio.load"):
+        y, sr = load_audio(path, sample_rate_hz=8000)
+    assert y.size == 3 * sr
+    assert "cut short" in caplog.text and "promises 10.00 s" in caplog.text and "holds 3.00 s" in caplog.text
+
+
+def test_streamed_wav_with_unknown_length_loads_without_warning(tmp_path, caplog):
+    """ffmpeg writing to a pipe puts 0xFFFFFFFF in the data size: not a truncation."""
+    raw = bytearray(_wav_bytes(_tone(8000, 3.0), 8000))
+    assert raw[36:40] == b"data"
+    raw[40:44] = b"\xff\xff\xff\xff"
+    path = tmp_path / "streamed.wav"
+    path.write_bytes(bytes(raw))
+    with caplog.at_level(logging.WARNING, logger="robodance.audio.load"):
+        y, sr = load_audio(path, sample_rate_hz=8000)
+    assert y.size == 3 * sr and caplog.text == ""
+
+
+def _no_decoding(monkeypatch):
+    def refuse(*a, **k):
+        raise AssertionError("decoded the samples before checking the header")
+    monkeypatch.setattr(sf.SoundFile, "read", refuse)
+
+
+def test_implausible_sample_rate_refused_from_the_header(tmp_path, monkeypatch):
+    """QA: a header claiming 1 Hz made a 20 s file a 5-day song: MemoryError (36 GiB)."""
+    path = tmp_path / "sr1.wav"
+    sf.write(path, _tone(1, 500.0, freq=0.1), 1)
+    _no_decoding(monkeypatch)
+    with pytest.raises(AudioError) as e:
+        load_audio(path, sample_rate_hz=22050)
+    msg = _msg(e)
+    assert "sample rate is 1 Hz" in msg and f"{MIN_SAMPLE_RATE_HZ} Hz" in msg
+
+
+def test_1khz_song_still_loads(tmp_path):
+    path = tmp_path / "sr1000.wav"
+    sf.write(path, _tone(MIN_SAMPLE_RATE_HZ, 3.0, freq=100.0), MIN_SAMPLE_RATE_HZ)
+    y, sr = load_audio(path, sample_rate_hz=22050)
+    assert sr == 22050 and abs(y.size - 3 * sr) <= 2
+
+
+def test_song_longer_than_the_maximum_refused_from_the_header(tmp_path, monkeypatch):
+    path = tmp_path / "long.wav"                          # 1 kHz keeps the file small (~3.7 MB)
+    sf.write(path, _tone(1000, MAX_DURATION_S + 60.0, freq=100.0), 1000)
+    _no_decoding(monkeypatch)
+    with pytest.raises(AudioError) as e:
+        load_audio(path, sample_rate_hz=22050)
+    msg = _msg(e)
+    assert f"{(MAX_DURATION_S + 60) / 60:.1f} min long" in msg and f"at most {MAX_DURATION_S / 60:g} min" in msg
+
+
+def test_phase_inverted_stereo_uses_the_loudest_channel(tmp_path, caplog):
+    """QA: left = song, right = -song mixed to silence and was refused as 'silent'."""
+    tone = _tone(22050, 3.0)
+    path = tmp_path / "antiphase.wav"
+    sf.write(path, np.stack([tone, -tone], axis=1), 22050, subtype="FLOAT")
+    with caplog.at_level(logging.WARNING, logger="robodance.audio.load"):
+        y, _ = load_audio(path, sample_rate_hz=22050)
+    assert "channels cancel out" in caplog.text
+    assert np.allclose(np.abs(y), np.abs(tone), atol=1e-6)
+
+
+def test_stereo_with_one_silent_channel_is_mixed_without_warning(tmp_path, caplog):
+    tone = _tone(22050, 3.0)
+    path = tmp_path / "one_side.wav"
+    sf.write(path, np.stack([tone, np.zeros_like(tone)], axis=1), 22050, subtype="FLOAT")
+    with caplog.at_level(logging.WARNING, logger="robodance.audio.load"):
+        y, _ = load_audio(path, sample_rate_hz=22050)
+    assert caplog.text == "" and np.allclose(y, 0.5 * tone, atol=1e-6)
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes here")
+def test_a_pipe_is_refused_as_a_pipe_not_as_empty(tmp_path):
+    """QA: `cat x.wav | robodance analyze /dev/stdin` said '/dev/stdin is empty (0 bytes)'."""
+    fifo = tmp_path / "song.wav"
+    os.mkfifo(fifo)
+    with pytest.raises(AudioError) as e:       # (and without blocking: nothing opens the pipe)
+        load_audio(fifo, sample_rate_hz=22050)
+    msg = _msg(e)
+    assert "is a pipe" in msg and "empty" not in msg
+
+
+@pytest.mark.parametrize("content", ["text", "bad_header"])
+def test_unreadable_file_message_names_the_users_path(tmp_path, content):
+    """QA: messages said <_io.BufferedReader name='text.wav'> instead of the path."""
+    path = tmp_path / "x.wav"
+    if content == "text":
+        path.write_text("hello this is not audio\n" * 100)
+    else:
+        raw = bytearray(_wav_bytes(_tone(8000, 3.0), 8000))
+        raw[0:4] = b"RIFX"                                   # big-endian RIFF: 'fmt ' misparsed
+        path.write_bytes(bytes(raw))
+    with pytest.raises(AudioError) as e:
+        load_audio(path, sample_rate_hz=22050)
+    msg = _msg(e)
+    assert msg.startswith(f"{path} is not an audio file") and "BufferedReader" not in msg and "<" not in msg

@@ -2,14 +2,21 @@
 
 Reads wav/flac/ogg (and mp3 with libsndfile >= 1.1) through ``soundfile``, at any
 input rate and channel count; falls back to ``librosa``/``audioread`` for formats
-libsndfile cannot decode. Every problem a user can cause (missing file, not audio,
-empty, too short, silent, non-finite samples) raises :class:`AudioError` with one
-line that says what was found and what to do.
+libsndfile cannot decode. Every problem a user can cause (missing file, a pipe,
+not audio, empty, an implausible sample rate, too short, too long, silent,
+non-finite samples) raises :class:`AudioError` with one line that says what was
+found and what to do. A file shorter than its header promises, and stereo whose
+channels cancel out in the mono mix, load with a warning.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import re
+import stat
+import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -20,19 +27,108 @@ log = logging.getLogger(__name__)
 
 #: Shortest song robodance analyses: beat tracking needs a few beats.
 MIN_DURATION_S = 2.0
+#: Longest song robodance analyses. A dance is one song; 30 min covers extended mixes, and
+#: analysis memory grows with length (about 1 GB for 15 min), so longer input is refused
+#: from the header before anything is decoded.
+MAX_DURATION_S = 30 * 60.0
+#: Lowest plausible sample rate (Hz): 1 kHz still carries kick drums; a header claiming less
+#: is damaged (a 1 Hz header made a 20 s file a 5-day song and a 36 GiB resample).
+MIN_SAMPLE_RATE_HZ = 1000
 #: Peak level below which a song counts as silent (dBFS).
 SILENCE_PEAK_DBFS = -60.0
+#: A mono mix this far (dB) below the loudest channel means the channels cancel
+#: (e.g. one is phase-inverted): the loudest channel is used instead.
+MONO_CANCEL_DB = 20.0
+#: Fraction of the header's length a read may fall short by without a warning
+#: (mp3 lengths without a Xing header are estimates, ~0.3 % off).
+SHORT_READ_TOLERANCE = 0.01
+
+# libsndfile cuts a header length that does not fit the file to what is there and logs it,
+# e.g. "data : 882000 (should be 293970)" (RIFF/data: wav, FORM/SSND: aiff, riff: w64).
+_LOGGED_LENGTH = re.compile(
+    r"^\s*(?:RIFF|RIFX|riff|Riff size|data|FORM|SSND)\s*:\s*(\d+)\s*\(should be (\d+)\)", re.MULTILINE)
+# claimed lengths this large are the "unknown length" placeholders of streaming writers
+# (ffmpeg to a pipe writes 0xFFFFFFFF), not a promise
+_PLACEHOLDER_LENGTH = 0x7FFFF000
+_READ_LOCK = threading.Lock()  # one song read at a time: the sys.unraisablehook swap below is global
+
+
+@contextlib.contextmanager
+def _raise_callback_errors():
+    """Re-raise, on exit, any exception this thread raised inside a cffi callback.
+
+    soundfile reads a Python file object through libsndfile's virtual IO, i.e. cffi
+    callbacks, and cffi cannot pass an exception from a callback up through C: it
+    hands it to sys.unraisablehook ("Exception ignored from cffi callback") and the
+    read just returns fewer bytes. A Ctrl-C nearly always lands there (the callback
+    is the first Python code run after the C decoder), so it used to be swallowed
+    and the song silently cut short; here it reaches the caller instead.
+    """
+    caught: list[BaseException] = []
+    me, prev = threading.get_ident(), sys.unraisablehook
+
+    def hook(u):
+        if threading.get_ident() == me and u.exc_value is not None:
+            caught.append(u.exc_value)
+        else:
+            prev(u)
+
+    with _READ_LOCK:
+        sys.unraisablehook = hook
+        try:
+            yield
+        finally:
+            sys.unraisablehook = prev
+            if caught:
+                raise caught[0]
+
+
+def _check_rate_and_length(path: Path, rate_hz: int, frames: int) -> None:
+    """Refuse an implausible sample rate or a song longer than MAX_DURATION_S (from the header)."""
+    if rate_hz < MIN_SAMPLE_RATE_HZ:
+        raise AudioError(
+            f"{path}: the header says the sample rate is {rate_hz} Hz, below any real recording "
+            f"(robodance needs at least {MIN_SAMPLE_RATE_HZ} Hz); the file is damaged: re-export it"
+        )
+    if frames / rate_hz > MAX_DURATION_S:
+        raise AudioError(
+            f"{path} is {frames / rate_hz / 60:.1f} min long; robodance dances to songs of at most "
+            f"{MAX_DURATION_S / 60:g} min: cut it (e.g. ffmpeg -i IN -t {MAX_DURATION_S:g} OUT.wav)"
+        )
+
+
+def _header_frames(snd) -> int:
+    """Frames the file's header promises: libsndfile's count, or more if it cut the header's length."""
+    frames = snd.frames
+    for claimed, actual in _LOGGED_LENGTH.findall(snd.extra_info):
+        claimed, actual = int(claimed), int(actual)
+        if 0 < actual < claimed < _PLACEHOLDER_LENGTH:
+            frames = max(frames, round(snd.frames * claimed / actual))
+    return frames
 
 
 def _read_soundfile(path: Path) -> tuple[np.ndarray, int]:
-    """(N, C) float32 samples and the file's rate via libsndfile."""
+    """(N, C) float32 samples and the file's rate via libsndfile.
+
+    Rate and length are checked from the header before decoding. Frames read are
+    compared with the header's count in this one place: fewer means a truncated file
+    (warning) - a Ctrl-C or read error inside libsndfile is re-raised before that.
+    """
     import soundfile as sf
 
     # through a Python file object: libsndfile refuses paths longer than its own buffer (~1 KB)
     # that the OS opens fine
-    with open(path, "rb") as f:
-        data, rate = sf.read(f, dtype="float32", always_2d=True)
-    return data, int(rate)
+    with _raise_callback_errors(), open(path, "rb") as f, sf.SoundFile(f) as snd:
+        rate = int(snd.samplerate)
+        _check_rate_and_length(path, rate, snd.frames)
+        promised = _header_frames(snd)
+        data = snd.read(dtype="float32", always_2d=True)
+    n = data.shape[0]
+    if n < promised * (1.0 - SHORT_READ_TOLERANCE):
+        log.warning("%s is cut short: its header promises %.2f s of audio, the file holds %.2f s; "
+                    "using what is there (re-download or re-export the song for all of it)",
+                    path, promised / rate, n / rate)
+    return data, rate
 
 
 def _read_fallback(path: Path) -> tuple[np.ndarray, int]:
@@ -98,9 +194,13 @@ def load_audio(path: str | Path, *, sample_rate_hz: int) -> tuple[np.ndarray, in
     Returns ``(samples, sample_rate_hz)``: samples is (N,) float32, full scale +-1,
     the channel mean of the file resampled to the requested rate.
 
-    Raises AudioError for a missing path, a directory, a file that is not audio,
-    an empty file, audio shorter than MIN_DURATION_S, silence (peak below
-    SILENCE_PEAK_DBFS) and non-finite samples.
+    Raises AudioError for a missing path, a directory or pipe, a file that is not
+    audio, an empty file, a header rate below MIN_SAMPLE_RATE_HZ or length above
+    MAX_DURATION_S (both before decoding), audio shorter than MIN_DURATION_S,
+    silence (peak below SILENCE_PEAK_DBFS) and non-finite samples. Warns (and goes
+    on) for a file shorter than its header and for channels that cancel in the
+    mix (then the loudest channel is used). A KeyboardInterrupt while reading
+    always propagates: never a shortened song.
     """
     if int(sample_rate_hz) <= 0:
         raise AudioError(f"sample rate must be a positive number of Hz, got {sample_rate_hz!r}")
@@ -110,22 +210,33 @@ def load_audio(path: str | Path, *, sample_rate_hz: int) -> tuple[np.ndarray, in
         raise AudioError(f"song file {p} does not exist; check the path")
     if p.is_dir():
         raise AudioError(f"{p} is a directory, not a song file; give a .wav/.mp3/.ogg/.flac file")
-    if p.stat().st_size == 0:
+    st = p.stat()
+    if not stat.S_ISREG(st.st_mode):  # a pipe's size is 0 and it cannot be seeked: say what it is
+        kind = "a pipe" if stat.S_ISFIFO(st.st_mode) else "not a regular file"
+        raise AudioError(f"{p} is {kind}; robodance reads songs from files: save the song to a file "
+                         "(e.g. cat ... > song.wav) and give that path")
+    if st.st_size == 0:
         raise AudioError(f"{p} is empty (0 bytes); give a real audio file")
 
     try:
         data, file_rate = _read_soundfile(p)
+    except AudioError:  # rate/length refused from the header: no fallback
+        raise
     except Exception as sf_err:  # soundfile raises LibsndfileError/RuntimeError/TypeError
-        sf_msg = str(sf_err).strip().splitlines()[0] if str(sf_err).strip() else type(sf_err).__name__
+        # LibsndfileError's str() names the file object (<_io.BufferedReader name=...>): use its bare
+        # message, the path is ours
+        sf_msg = getattr(sf_err, "error_string", None) or str(sf_err).strip()
+        sf_msg = sf_msg.splitlines()[0] if sf_msg else type(sf_err).__name__
         if p.suffix.lower() in (".mp3", ".m4a", ".aac", ".mp4", ".wma"):
             try:
                 data, file_rate = _read_fallback(p)
             except Exception as fb_err:
                 raise AudioError(
                     f"{p} is not an audio file soundfile can read: {sf_msg}; "
-                    f"the librosa/audioread fallback failed too: {fb_err}"
+                    f"the librosa/audioread fallback failed too: {str(fb_err) or type(fb_err).__name__}"
                 ) from fb_err
             log.info("loaded %s through the librosa/audioread fallback", p)
+            _check_rate_and_length(p, file_rate, data.shape[0])
         else:
             raise AudioError(
                 f"{p} is not an audio file soundfile can read: {sf_msg}; "
@@ -134,7 +245,24 @@ def load_audio(path: str | Path, *, sample_rate_hz: int) -> tuple[np.ndarray, in
 
     if data.shape[0] == 0:
         raise AudioError(f"{p} is empty (0 audio samples); give a song of at least {MIN_DURATION_S:g} s")
-    mono = data.mean(axis=1, dtype=np.float64) if data.shape[1] > 1 else data[:, 0].astype(np.float64)
+    n_channels = data.shape[1]
+    if n_channels > 1:
+        mono = data.mean(axis=1, dtype=np.float64).astype(np.float32)
+        # Loud channels that cancel in the mix (one phase-inverted) would look silent: use the
+        # loudest channel. Peaks via max/min avoid an |data| copy of the whole song.
+        ch_peak = np.maximum(data.max(axis=0), -data.min(axis=0))
+        loud = int(np.argmax(ch_peak))
+        mix_peak = float(np.max(np.abs(mono)))
+        audible = ch_peak[loud] >= 10 ** (SILENCE_PEAK_DBFS / 20)  # else it is plain silence: say so below
+        if audible and mix_peak < ch_peak[loud] * 10 ** (-MONO_CANCEL_DB / 20):
+            mix_db = 20 * np.log10(mix_peak) if mix_peak > 0 else -np.inf
+            log.warning("%s: the channels cancel out when mixed to mono (mix peak %.1f dBFS, channel %d "
+                        "peak %.1f dBFS; one is probably phase-inverted); using channel %d alone",
+                        p, mix_db, loud + 1, 20 * np.log10(ch_peak[loud]), loud + 1)
+            mono = np.ascontiguousarray(data[:, loud])
+    else:
+        mono = data[:, 0]
+    del data
     if not np.all(np.isfinite(mono)):
         validate_samples(mono, sample_rate_hz=file_rate, source=str(p))
     duration_s = mono.size / float(file_rate)
@@ -143,8 +271,8 @@ def load_audio(path: str | Path, *, sample_rate_hz: int) -> tuple[np.ndarray, in
             f"{p} is too short: {duration_s:.2f} s of audio, robodance needs at least "
             f"{MIN_DURATION_S:g} s to find beats"
         )
-    y = resample(mono.astype(np.float32), from_rate_hz=file_rate, to_rate_hz=sample_rate_hz)
+    y = resample(mono, from_rate_hz=file_rate, to_rate_hz=sample_rate_hz)
     y = validate_samples(y, sample_rate_hz=sample_rate_hz, source=str(p))
-    log.debug("loaded %s: %d ch at %d Hz -> mono %d Hz, %.2f s", p, data.shape[1], file_rate,
+    log.debug("loaded %s: %d ch at %d Hz -> mono %d Hz, %.2f s", p, n_channels, file_rate,
               sample_rate_hz, y.size / sample_rate_hz)
     return y, sample_rate_hz
