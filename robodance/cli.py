@@ -149,7 +149,8 @@ def cmd_analyze(args) -> int:
     _, _, a = analyze_song(args.song, tracker=args.tracker)
     out = {
         "duration_s": round(float(a.duration_s), 4),
-        "tempo_bpm": round(float(a.tempo_bpm), 3),
+        # no beat, no tempo: the estimate of a beatless sound is nothing to dance to
+        "tempo_bpm": round(float(a.tempo_bpm), 3) if len(a.beats_s) >= 2 else None,
         "beats_s": [round(float(b), 4) for b in a.beats_s],
         "downbeats_s": [round(float(b), 4) for b in a.downbeats_s],
         "beats_per_bar": int(a.beats_per_bar),
@@ -159,7 +160,10 @@ def cmd_analyze(args) -> int:
         print(json.dumps(out))
     else:
         print(f"duration  {out['duration_s']:.2f} s")
-        print(f"tempo     {out['tempo_bpm']:.1f} bpm, {out['beats_per_bar']} beats per bar")
+        if out["tempo_bpm"] is None:
+            print("tempo     none: no steady beat found")
+        else:
+            print(f"tempo     {out['tempo_bpm']:.1f} bpm, {out['beats_per_bar']} beats per bar")
         print(f"beats     {len(out['beats_s'])}, first at {out['beats_s'][0] if out['beats_s'] else '-'} s")
         print(f"downbeats {len(out['downbeats_s'])}")
     return EXIT_OK

@@ -67,6 +67,15 @@ def test_click_track_fixed_tempo(bpm):
     assert a.tempo_bpm == pytest.approx(bpm, rel=0.02)
 
 
+def test_the_tempo_ignores_a_silent_gap_between_two_passages():
+    """8 s of 120 bpm, 10 s of silence, 8 s more: the beats are 0.5 s apart, so is the tempo (the
+    mean over the whole span, gap included, said 74 bpm)."""
+    truth = np.concatenate([np.arange(0.3, 8.0, 0.5), np.arange(18.3, 26.0, 0.5)])
+    a = analyze(render_clicks(truth, total_s=26.5), sample_rate_hz=SR)
+    assert not ((a.beats_s > 8.3) & (a.beats_s < 18.0)).any()          # none in the silence
+    assert a.tempo_bpm == pytest.approx(120.0, rel=0.02)
+
+
 def test_click_track_changing_tempo():
     # Accelerando 100 -> 130 bpm over 20 s.
     t = [0.3]

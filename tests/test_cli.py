@@ -281,3 +281,15 @@ def test_sigterm_during_the_video_keeps_the_dance_and_leaves_no_partial_video(tm
     assert sorted(p.name for p in out.iterdir()) == ["choreography.json", "poses.npz", "report.json"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dance"]
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL or callable(signal.getsignal(signal.SIGTERM))
+
+
+def test_a_song_without_beats_has_no_tempo_either(tmp_path):
+    """White noise: 0 beats, and analyze printed a tempo of 151.8 bpm beside them."""
+    path = tmp_path / "noise.wav"
+    sf.write(path, (0.3 * np.random.default_rng(1).standard_normal(22050 * 12)).astype(np.float32), 22050)
+    r = run("analyze", str(path), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["beats_s"] == [] and out["tempo_bpm"] is None
+    r = run("analyze", str(path))
+    assert "no steady beat" in r.stdout

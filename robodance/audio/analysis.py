@@ -222,8 +222,12 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
         db_idx, beats_per_bar = bt.estimate_downbeats(beat_frames, bass_chroma=bass_chroma, onset_low=onset_low)
     tempo_bpm = result.tempo.tempo_bpm
     if beats_s.size >= 2:
-        # Mean beat rate over the tracked beats (not the frame-quantised median interval).
-        tempo_bpm = float(60.0 * (beats_s.size - 1) / (beats_s[-1] - beats_s[0]))
+        # Mean beat rate over the tracked beats (not the frame-quantised median interval), over
+        # the intervals of the grid: a silent gap between two beats is no beat interval (a 10 s
+        # gap in 117 bpm music reported 74 bpm)
+        ibi = np.diff(beats_s)
+        steady = ibi[ibi <= 1.5 * np.median(ibi)]
+        tempo_bpm = float(60.0 / steady.mean())
     log.info("analysed %.1f s: %.1f bpm, %d beats, %d/bar, periodicity %.2f (significance %.1f), phase "
              "correction %s", duration_s, tempo_bpm, beats_s.size, beats_per_bar, result.tempo.confidence,
              result.tempo.significance, result.phase_correction)
