@@ -187,7 +187,7 @@ def _print_report(rep) -> None:
     from rich.table import Table
 
     colour = {"PASS": "green", "WARN": "yellow", "FAIL": "red"}
-    t = Table(title=f"robodance check: {rep.extra.get('robot')} - {rep.extra.get('song')}")
+    t = Table(title=f"safety check: {rep.extra.get('robot')} - {rep.extra.get('song')}")
     for col in ("check", "status", "value", "limit"):
         t.add_column(col)
     for c in rep.checks:

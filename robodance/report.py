@@ -144,6 +144,16 @@ def build_report(dance, sim_result=None) -> CheckReport:
         "tempo_bpm": round(float(dance.analysis.tempo_bpm), 2),
         "n_beats": int(len(dance.analysis.beats_s)),
     }
+    src = getattr(dance.choreography, "beat_source", "analysis")
+    if src != "analysis":
+        # the song gave no beat grid: say so where the user looks (it was only a log line, and a
+        # constant hum danced a full routine on a made-up grid with every check PASS)
+        grid = dance.choreography.beats_s
+        what = (f"a steady grid at the song's tempo estimate ({60.0 / np.median(np.diff(grid)):.0f} bpm)"
+                if src == "tempo" and len(grid) >= 2 else "no grid: the robot only sways")
+        checks.insert(0, Check("beats_found", "WARN", int(len(dance.analysis.beats_s)), 2,
+                               f"the song has no steady beat; the dance follows {what}"))
+    extra["beat_source"] = src
     if sim_result is not None:
         checks.extend(sim_result.checks)
         rtf = getattr(sim_result, "realtime_factor", None)

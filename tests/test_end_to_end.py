@@ -20,6 +20,7 @@ def test_check_json_on_a_short_song_passes(robot, short_song, capsys):
     names = {c["name"] for c in rep["checks"]}
     assert {"fall", "self_collision", "torque_saturation", "position_limits", "velocity_limits",
             "arm_range_fraction", "bars_without_motion"} <= names
+    assert "beats_found" not in names                        # its beats are the song's
     for c in rep["checks"]:
         assert set(c) >= {"name", "status", "value", "limit"}
         assert c["status"] in ("PASS", "WARN", "FAIL")
@@ -85,3 +86,18 @@ def test_a_dance_whose_arms_sweep_too_little_is_drawn_again(short_song, monkeypa
     assert draws == list(range(pipeline.MAX_REDRAWS + 1))
     p = first.profile
     assert joint_groups_range(widest.trajectory, p)["arms"] >= joint_groups_range(first.trajectory, p)["arms"]
+
+
+def test_a_song_without_a_beat_says_so_in_the_report(tmp_path, capsys):
+    """A constant hum danced a full routine on a made-up grid with every check PASS; the only sign
+    was a log line. The report now carries it (WARN), and on a song with beats it is absent."""
+    import soundfile as sf
+
+    path = tmp_path / "hum.wav"
+    t = np.arange(22050 * 10) / 22050
+    sf.write(path, (0.3 * np.sin(2 * np.pi * 110 * t)).astype(np.float32), 22050)
+    assert main(["check", str(path), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    found = [c for c in rep["checks"] if c["name"] == "beats_found"]
+    assert found and found[0]["status"] == "WARN" and "no steady beat" in found[0]["detail"]
+    assert rep["verdict"] == "WARN"
