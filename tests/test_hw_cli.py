@@ -364,3 +364,31 @@ def test_the_calibration_file_of_any_robot_name_stays_in_the_calibration_folder(
         assert path.parent == tmp_path / "cal" and not path.name.startswith("."), (name, path)
     assert calibration.default_path("ü-bot").name == "ü-bot.json"
     assert calibration.default_path("op3").name == "op3.json"
+
+
+def test_the_emulated_servos_do_not_answer_at_another_baud(capsys):
+    """The emulator answered at any baud, so a profile whose baud differs from the robot's could not
+    be caught against it; like real servos it now hears only garbage at another rate."""
+    p = load_profile("op3")
+    emu, factory, clock = _inproc(p)
+    assert check_port(SimpleNamespace(port="emulated", baud=2000000), p, serial_factory=factory, clock=clock) == 3
+    assert "no servo answered" in capsys.readouterr().out
+    emu, factory, clock = _inproc(p)
+    assert check_port(SimpleNamespace(port="emulated", baud=None), p, serial_factory=factory, clock=clock) == 0
+
+
+def test_the_pseudo_terminal_knows_the_baud_the_host_set():
+    import os
+    import termios
+
+    from robodance.hardware.emulator import _pty_baud
+
+    master, slave = os.openpty()
+    try:
+        attrs = termios.tcgetattr(slave)
+        attrs[4] = attrs[5] = termios.B115200
+        termios.tcsetattr(slave, termios.TCSANOW, attrs)
+        assert _pty_baud(slave) == 115200 and _pty_baud(master) == 115200
+    finally:
+        os.close(master)
+        os.close(slave)

@@ -861,6 +861,10 @@ class EmulatedSerial:
     def write(self, data) -> int:
         self._check()
         data = bytes(data)
+        if int(self.baudrate) != self.bus.baud:
+            # servos at another baud hear only garbage and answer nothing, as on a real bus
+            self.bytes_written += len(data)
+            return len(data)
         self.bus.host_write(data)
         self.bytes_written += len(data)
         if len(self.tx_log) < 10000:
@@ -899,6 +903,24 @@ class EmulatedSerial:
 # pseudo-terminal server
 
 
+def _pty_baud(fd: int) -> int | None:
+    """The baud rate the host set on the pseudo-terminal (master and slave share one termios),
+    None when it is not a standard rate termios names (pyserial sets others with termios2)."""
+    import termios
+
+    global _TERMIOS_RATES
+    if _TERMIOS_RATES is None:
+        _TERMIOS_RATES = {getattr(termios, n): int(n[1:]) for n in dir(termios) if n[:1] == "B" and n[1:].isdigit()}
+    try:
+        speed = termios.tcgetattr(fd)[5]
+    except termios.error:
+        return None
+    return _TERMIOS_RATES.get(speed) or None
+
+
+_TERMIOS_RATES: dict[int, int] | None = None
+
+
 def serve_pty(bus: EmulatedBus, *, on_ready=None, stop=None) -> None:
     """Serve ``bus`` on a new pseudo-terminal until ``stop()`` is true or the port vanishes.
 
@@ -932,8 +954,8 @@ def serve_pty(bus: EmulatedBus, *, on_ready=None, stop=None) -> None:
                     data = os.read(master, 4096)
                 except OSError:
                     data = b""
-                if data:
-                    bus.host_write(data)
+                if data and _pty_baud(slave) in (None, bus.baud):
+                    bus.host_write(data)          # at another baud the servos hear only garbage
             out = bus.host_read(1 << 16)
             if out:
                 os.write(master, out)

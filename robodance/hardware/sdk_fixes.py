@@ -66,6 +66,7 @@ def make_port_handler(sdk_port_handler_cls, port_name: str, *, serial_factory=No
                 self.closePort()
             if serial_factory is not None:
                 self.ser = serial_factory(self.port_name, self.baudrate)
+                self.ser.baudrate = self.baudrate          # as serial.Serial would be (the emulator checks it)
             else:
                 self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate,
                                          bytesize=serial.EIGHTBITS, timeout=0)
