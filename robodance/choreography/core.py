@@ -206,6 +206,7 @@ def song_fingerprint(analysis: MusicAnalysis) -> int:
     same analysis gives the same number (a beat that moved across a half millisecond would
     change it)."""
     ms = np.round(np.concatenate([[float(analysis.duration_s)], np.asarray(analysis.beats_s, np.float64)]) * 1000.0)
+    ms = np.nan_to_num(ms, nan=-1.0, posinf=-2.0, neginf=-3.0)     # garbage beats: a defined integer each
     digest = hashlib.blake2b(ms.astype("<i8").tobytes(), digest_size=8).digest()
     return int.from_bytes(digest, "little")
 
