@@ -826,3 +826,12 @@ def test_pseudo_terminals_are_recognised(tmp_path):
     f.write_text("x")
     assert not is_pseudo_terminal(str(f)) and not is_pseudo_terminal("/dev/null")
     assert not is_pseudo_terminal("/dev/ttyUSB-that-is-not-there")
+
+
+def test_a_silent_servo_after_a_late_tick_mentions_the_host():
+    """Under host load a servo 'stopped answering ... check its cable' when the replies were lost to a
+    late tick (QA): the message now says the tick was late."""
+    from robodance.hardware.live import LiveRun
+
+    assert "6.0 ms late" in LiveRun._late_hint(SimpleNamespace(last_late_s=0.006, dt=0.01))
+    assert LiveRun._late_hint(SimpleNamespace(last_late_s=0.0005, dt=0.01)) == ""

@@ -511,6 +511,7 @@ class LiveRun:
         self.off_track = np.zeros(self.n, dtype=np.int64)
         self._jit = getattr(bus, "_jit", None)      # the compiled stream kernels, if the bus loaded them
         self.tick_index = 0
+        self.last_late_s = 0.0                    # how late the current tick started (s)
         self.missed = 0
         self.t_run0 = clock.now_s()
         self.next_deadline = None
@@ -613,15 +614,15 @@ class LiveRun:
                     raise _Stop("servo_silent",
                                 f"no servo answered on {self.bus.port_name} twice in a row (tick {self.tick_index}): "
                                 "the bus lost power or its adapter delivers replies later than the control period "
-                                "(USB latency timer: see 'robodance check --port')", EXIT_HARDWARE)
+                                "(USB latency timer: see 'robodance check --port')" + self._late_hint(), EXIT_HARDWARE)
                 if got.missing:
                     sid = got.missing[0]
                     self.silent.add(sid)
                     self.detect_t = self.now()
                     raise _Stop("servo_silent",
                                 f"servo {sid} ({self.names[sid]}) stopped answering on {self.bus.port_name} "
-                                f"(no reply twice in a row at tick {self.tick_index}); check its cable and power",
-                                EXIT_HARDWARE)
+                                f"(no reply twice in a row at tick {self.tick_index}); check its cable and power"
+                                + self._late_hint(), EXIT_HARDWARE)
             names = ", ".join(f"{sid} ({self.names[sid]})" for sid in missing)
             self._fault("missed_reply", f"servo{'s' if len(missing) > 1 else ''} {names} missed one reply "
                         "(recovered on retry)", missing[0] if len(missing) == 1 else None)
@@ -637,6 +638,14 @@ class LiveRun:
             raise _Stop("hardware_error", f"servo {sid} ({self.names[sid]}) reports {what}{extra}; "
                         "let it cool down / check the supply and the load, then power-cycle or reboot it",
                         EXIT_HARDWARE)
+
+    def _late_hint(self) -> str:
+        """A silent servo right after a late tick may be the host, not the servo: say so."""
+        late = getattr(self, "last_late_s", 0.0)
+        if late > 0.25 * self.dt:
+            return (f"; this tick started {1000 * late:.1f} ms late: a busy or stalled host also loses replies "
+                    "(close other programs; see the run log's late_s)")
+        return ""
 
     def _health_group(self, t_write_s: float) -> int:
         """How many position reads leave room for a status read before the next tick (at most
@@ -701,6 +710,7 @@ class LiveRun:
         """One control tick. ``goal_fn() -> (song_s, motion_s, goal_rad)``, when given, is called
         after the wait and the reads, just before the clamp, so the pose matches the song at the write."""
         late = self._wait_tick()
+        self.last_late_s = late
         t_start = self.now()
         c0 = time.thread_time()
         b0 = time.perf_counter()
