@@ -292,6 +292,7 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
                 print(f"Pose {profile.name} in its zero pose: every joint at 0 deg as in its model {mjcf.name}"
                       f"{looks}.", flush=True)
                 if not _confirm(ask, "Press Enter to record the offsets: "):
+                    _err("calibration aborted; nothing was written; torque is OFF on every servo (the robot is limp)")
                     return 130
             r = bus.read_positions_rad()
             if r.missing:

@@ -392,3 +392,20 @@ def test_the_pseudo_terminal_knows_the_baud_the_host_set():
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_calibrate_aborted_after_torque_off_says_the_robot_is_limp(capsys):
+    p = load_profile("sts_kit")
+    answers = iter([""])
+
+    def ask(prompt):                                        # Enter once, then the input ends
+        try:
+            return next(answers)
+        except StopIteration:
+            raise EOFError from None
+
+    emu, factory, clock = _inproc(p)
+    args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=None, yes=False)
+    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=ask) == 130
+    assert "torque is OFF on every servo" in capsys.readouterr().err
+    assert not calibration.default_path("sts_kit").exists()

@@ -175,3 +175,15 @@ def test_a_watchdog_on_servos_without_one_is_refused_not_ignored():
     raw = _minimal()
     raw["bus"]["watchdog_ms"] = 50                       # X series: kept
     assert parse_profile(raw).bus.watchdog_ms == 50
+
+
+def test_a_byte_order_mark_is_no_error_and_a_misplaced_key_is_named(tmp_path):
+    src = (REPO / "hardware" / "op3.toml").read_text()
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + src.encode())           # some editors save one: 'not valid TOML (line 1)'
+    assert load_profile(p).name == "op3"
+    raw = _minimal()
+    raw["bus"]["joints"] = 5                                 # 'joints = 5' written under [bus]
+    del raw["joints"]
+    with pytest.raises(ProfileError, match=r"\[bus\]: unknown key 'joints'"):
+        parse_profile(raw)

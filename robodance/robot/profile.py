@@ -113,7 +113,7 @@ def load_profile(name_or_path: str | Path) -> RobotProfile:
     if not path.is_file():
         raise ProfileError(f"robot profile {s!r} not found")
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))     # an editor's byte-order mark is no error
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ProfileError(f"robot profile {path} is not valid TOML: {e}") from None
     except OSError as e:
@@ -210,6 +210,10 @@ def parse_profile(raw: dict, *, source: str = "") -> RobotProfile:
         _known(raw, {"robot", "bus", "joints"}, where)
         robot = _req(raw, "robot", where)
         bus_t = _req(raw, "bus", where)
+        # unknown keys first: 'joints = ...' under [robot] or [bus] is a misplaced key, not a missing one
+        for t, keys, w in ((robot, ROBOT_KEYS, f"{where} [robot]"), (bus_t, BUS_KEYS, f"{where} [bus]")):
+            if isinstance(t, dict):
+                _known(t, keys, w)
         joints_t = _req(raw, "joints", where)
         if not isinstance(joints_t, list) or not joints_t:
             raise ProfileError(f"{where}: [[joints]] must list at least one joint")
