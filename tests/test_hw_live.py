@@ -376,6 +376,9 @@ def test_calibration_is_applied(tmp_path):
     sv = rig.emu.servo(p.joint("l_knee").servo_id)
     expected_ticks = 2048 + (traj.positions_rad[-1][p.joint_names.index("l_knee")] + math.radians(4.0)) * 4096 / (2 * math.pi)
     assert abs(sv.present - expected_ticks) <= 1.0
+    meta = rig.runlog()["meta"]                      # the log says what its angles were relative to
+    assert meta["calibration_offsets_rad"]["l_knee"] == pytest.approx(math.radians(4.0))
+    assert meta["profile"] == p.source
 
 
 class _StallingPlayer(ClockPlayer):

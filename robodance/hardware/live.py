@@ -953,6 +953,11 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
     say = on_progress or (lambda msg: log.info("%s", msg))
     jmap = JointMap.from_profile(profile, calibration_rad=calibration_rad)
     runlog = RunLog(profile, rate_hz=rate, port=bus.port_name, baud=bus.baud) if log_path else None
+    if runlog is not None:
+        # what the angles in the log were relative to (QA: the log did not say which calibration ran)
+        runlog.meta["profile"] = profile.source or profile.name
+        runlog.meta["calibration_offsets_rad"] = ({k: round(float(v), 9) for k, v in calibration_rad.items()}
+                                                  if calibration_rad else None)
     result: LiveResult | None = None
     run = None
     armed = 0                           # the watchdog timeout once armed, ms
