@@ -194,6 +194,13 @@ def _print_report(rep) -> None:
         t.add_row(c.name, f"[{colour.get(c.status, 'white')}]{c.status}[/]", str(c.value), str(c.limit))
     con = Console()
     con.print(t)
+    from robodance.paths import asset_dir
+
+    prof = rep.extra.get("profile")
+    if prof and Path(prof).parent.resolve() != asset_dir("hardware").resolve():
+        # a user's profile: say which model was simulated (a relative mjcf not found beside the
+        # profile falls back to the built-in of that name)
+        con.print(f"robot model simulated: {rep.extra.get('model')}", highlight=False)
     mr = ", ".join(f"{k} {v:.0%}" for k, v in rep.motion_range.items())
     con.print(f"motion range swept: {mr}")
     con.print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in rep.timings_s.items())

@@ -154,6 +154,8 @@ def build_report(dance, sim_result=None) -> CheckReport:
         checks.insert(0, Check("beats_found", "WARN", int(len(dance.analysis.beats_s)), 2,
                                f"the song has no steady beat; the dance follows {what}"))
     extra["beat_source"] = src
+    extra["profile"] = dance.profile.source
+    extra["model"] = str(dance.profile.mjcf_path())     # which MJCF was simulated (a user's, or a built-in)
     if sim_result is not None:
         checks.extend(sim_result.checks)
         rtf = getattr(sim_result, "realtime_factor", None)

@@ -101,3 +101,17 @@ def test_a_song_without_a_beat_says_so_in_the_report(tmp_path, capsys):
     found = [c for c in rep["checks"] if c["name"] == "beats_found"]
     assert found and found[0]["status"] == "WARN" and "no steady beat" in found[0]["detail"]
     assert rep["verdict"] == "WARN"
+
+
+def test_a_users_profile_is_told_which_model_was_simulated(short_song, tmp_path, capsys):
+    """A copied profile whose mjcf is not beside it simulates the built-in model of that name; the
+    report said nothing of it (QA: an edited op3.xml in the working folder was silently ignored)."""
+    from tests.conftest import REPO
+
+    mine = tmp_path / "my.toml"
+    mine.write_text((REPO / "hardware" / "op3.toml").read_text())
+    assert main(["check", str(short_song), "--robot", str(mine)]) in (0, 1)
+    out = capsys.readouterr().out
+    assert "robot model simulated:" in out and "sim/op3.xml" in out
+    assert main(["check", str(short_song)]) in (0, 1)
+    assert "robot model simulated" not in capsys.readouterr().out          # the built-in profile
