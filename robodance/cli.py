@@ -335,7 +335,10 @@ def _check_live_inputs(args) -> None:
     from robodance.robot.profile import load_profile
 
     profile = load_profile(args.robot)
-    check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
+    warnings = check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
+    if getattr(args, "port", None) is not None:
+        for w in warnings:
+            print(f"robodance: warning: {w}", file=sys.stderr, flush=True)
     if getattr(args, "calibration", None) is not None or getattr(args, "port", None) is not None:
         calibration.load_for(profile, getattr(args, "calibration", None))
 

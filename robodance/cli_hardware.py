@@ -236,7 +236,8 @@ def check_port(args, profile, *, serial_factory=None, clock=None) -> int:
         from robodance.sim.simulate import check_model
 
         check_model(profile)              # what play would refuse is refused here too, before the port
-        check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
+        for w in check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None)):
+            _warn(w)
         report = check_bus(profile, args.port, baud=getattr(args, "baud", None), serial_factory=serial_factory,
                            clock=clock, calibration_path=getattr(args, "calibration", None))
     except RobodanceError as e:

@@ -272,12 +272,27 @@ def test_bus_settings_that_cannot_work_are_found_without_hardware():
     with pytest.raises(ProfileError, match="feetech-servo-sdk opens only"):
         check_bus_settings(sts, baud=2000000)
     # 20 goals at 115200 baud take longer than a 10 ms period
-    with pytest.raises(ProfileError, match=r"too slow for streaming at 100 Hz: the goal write .* stream at --rate-hz 30"):
+    with pytest.raises(ProfileError, match=r"too slow for streaming at 100 Hz: the goal write .* stream at --rate-hz 50"):
         check_bus_settings(op3, baud=115200)
-    # fits, but each servo would be read only every 180 ms (one or two replies per tick)
-    with pytest.raises(ProfileError, match="read only every 180 ms"):
-        check_bus_settings(sts, baud=115200)
+    # fits, but each servo is read only every 180 ms (one or two replies per tick): a warning
+    assert "read only every 180 ms" in check_bus_settings(sts, baud=115200)[0]
+    assert check_bus_settings(op3, rate_hz=5.0)[0].startswith("each servo is read only every 200 ms")
+    assert check_bus_settings(op3) == [] and check_bus_settings(op3, rate_hz=250.0) == []
     check_bus_settings(op3, baud=9600, streaming=False)      # calibrate: the SDK opens 9600
+    # one read per tick on Protocol 1.0: 20 AX-12A stream at 100 Hz (with the warning), as the emulator shows
+    import dataclasses
+
+    ax = dataclasses.replace(op3, bus=dataclasses.replace(op3.bus, protocol=1.0),
+                             joints=tuple(dataclasses.replace(j, servo_model="AX-12A",
+                                                              max_velocity_rad_s=min(j.max_velocity_rad_s, 5.0))
+                                          for j in op3.joints))
+    w = check_bus_settings(ax)
+    assert w and "one servo's position can be read per tick" in w[0]
+    # the profile's Return Delay Time counts: 500 us per reply does not fit at 400 Hz
+    slow = dataclasses.replace(op3, bus=dataclasses.replace(op3.bus, return_delay_us=500))
+    check_bus_settings(op3, rate_hz=400.0)
+    with pytest.raises(ProfileError, match="too slow for streaming at 400 Hz"):
+        check_bus_settings(slow, rate_hz=400.0)
 
 
 @pytest.mark.parametrize("command", ["check", "play"])

@@ -447,47 +447,51 @@ def read_group_size(bus: SdkBus, rate_hz: float, *, bus_share: float = 0.7) -> i
     return max(1, min(g, bus.max_read_group()))
 
 
-#: Every servo's position is read at least this often while streaming (a silent servo is found
-#: within it); at high rates or low bauds the reads are spread over several ticks (round robin).
+#: Below this read cycle (s) the live path warns: a servo that stops answering is found only when
+#: its position is next read (round robin at high rates, low bauds, one read per tick on P1.0/SCS).
 READ_CYCLE_MAX_S = 0.1
 
 
 def check_bus_settings(profile: RobotProfile, *, baud: int | None = None, rate_hz: float | None = None,
-                       streaming: bool = True) -> None:
+                       streaming: bool = True) -> list[str]:
     """Bus settings that cannot work, found without hardware, before anything moves (``check SONG``,
     ``play``, ``check --port``, ``calibrate``): a baud the vendor SDK will not open, and a stream rate
-    whose goal write and position reads do not fit in the period at that baud (the dance would stop
-    on its first ticks as 'servo N stopped answering'). Raises ProfileError (exit 2)."""
+    whose goal write and one position reply do not fit in the period at that baud (the dance would
+    stop on its first ticks as 'servo N stopped answering'). Raises ProfileError (exit 2).
+
+    Returns warnings for what works but is weaker: each servo read less often than every
+    READ_CYCLE_MAX_S (a servo that stops answering is found that late; one read per tick on
+    Protocol 1.0 and SCS buses, or a low rate)."""
     bus = open_profile_bus(profile, "(none)", baud=baud)          # made, not opened
+    # the Return Delay Time the stream configures (configure_for_streaming), 2 us a unit
+    bus.reply_delay_s = 2e-6 * round(profile.bus.return_delay_us / 2)
     where = "--baud" if baud else f"robot profile {profile.source or profile.name}: baud"
     if not bus.sdk_accepts_baud():
         raise ProfileError(f"{where} {bus.baud}: the {bus.sdk_name} opens only "
                            f"{', '.join(str(b) for b in bus.sdk_bauds())} baud")
     if not streaming:
-        return
+        return []
     rate = float(rate_hz or profile.bus.rate_hz)
     if not (math.isfinite(rate) and rate > 0):
-        return                                   # make_dance refuses it, with its range
+        return []                                # make_dance refuses it, with its range
     write_s, per_servo_s = wire_times(bus)
     n = len(bus.ids)
+    if write_s + per_servo_s > 0.7 / rate:
+        # the fastest rate that fits (the rule only gets easier as the rate falls)
+        best = next((r for r in (1000, 500, 400, 333, 250, 200, 150, 125, 100, 80, 60, 50, 40, 30, 25, 20, 15, 10, 5,
+                                 2, 1) if write_s + per_servo_s <= 0.7 / r), 0)
+        hint = f"stream at --rate-hz {best:g} or less, or " if best else ""
+        raise ProfileError(f"{where} {bus.baud} is too slow for streaming at {rate:g} Hz: the goal write to {n} "
+                           f"servos and one position reply take {1000 * (write_s + per_servo_s):.1f} ms of the "
+                           f"{1000 / rate:g} ms period; {hint}raise the baud rate (in the servos and the profile)")
     group = read_group_size(bus, rate)
     cycle_s = math.ceil(n / group) / rate if n else 0.0
-    fits = write_s + per_servo_s <= 0.7 / rate
-    if fits and cycle_s <= READ_CYCLE_MAX_S:
-        return
-    # the fastest rate that works at this baud (both rules), for the message
-    best = 0.0
-    for r in (1000, 500, 400, 333, 250, 200, 150, 125, 100, 80, 60, 50, 40, 30, 25, 20, 15, 10, 5):
-        if write_s + per_servo_s <= 0.7 / r and math.ceil(n / read_group_size(bus, r)) / r <= READ_CYCLE_MAX_S:
-            best = r
-            break
-    why = (f"the goal write to {n} servos and one position reply take {1000 * (write_s + per_servo_s):.1f} ms "
-           f"of the {1000 / rate:g} ms period" if not fits else
-           f"each servo would be read only every {1000 * cycle_s:.0f} ms (at most {1000 * READ_CYCLE_MAX_S:g} ms, "
-           "so that a servo that stops answering is found in time)")
-    hint = f"stream at --rate-hz {best:g} or less, or " if best else ""
-    raise ProfileError(f"{where} {bus.baud} is too slow for streaming at {rate:g} Hz: {why}; {hint}"
-                       "raise the baud rate (in the servos and the profile)")
+    if cycle_s > READ_CYCLE_MAX_S:
+        why = ("one servo's position can be read per tick on this bus" if bus.max_read_group() == 1
+               else f"{group} of the {n} positions fit in a tick at {bus.baud} baud")
+        return [f"each servo is read only every {1000 * cycle_s:.0f} ms while streaming at {rate:g} Hz ({why}): "
+                "a servo that stops answering is found that late"]
+    return []
 
 
 class LiveRun:
