@@ -838,3 +838,20 @@ def test_a_silent_servo_after_a_late_tick_mentions_the_host():
 
     assert "6.0 ms late" in LiveRun._late_hint(SimpleNamespace(last_late_s=0.006, dt=0.01))
     assert LiveRun._late_hint(SimpleNamespace(last_late_s=0.0005, dt=0.01)) == ""
+
+
+@pytest.mark.parametrize("rate", [5.0, 10.0, 100.0])
+def test_a_jammed_servo_is_found_at_any_stream_rate(rate, tmp_path):
+    """A servo that does not move must stop the dance at slow rates too (a tolerance widened by one
+    velocity-limit step hid a 35 deg jam at 5 and 10 Hz; review)."""
+    from robodance.robot.limits import enforce_limits
+
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    sv = rig.emu.servo(p.joint("l_sho_pitch").servo_id)
+    sv.speed_ticks_s = lambda: 0.0                           # the horn is stuck where it is
+    traj, _ = enforce_limits(wave(p, seconds=6.0, rate=rate, amp_rad=0.8, freq_hz=0.25), p,
+                             beats_s=np.arange(0.5, 6.0, 0.5), rate_hz=rate)
+    assert rig.play(traj, rate_hz=rate) == 3
+    s = rig.runlog()["summary"]
+    assert s["reason"] == "tracking_error" and "servo 2 (l_sho_pitch)" in s["message"]

@@ -59,9 +59,10 @@ EXIT_SIGTERM = 143
 PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
 
 # A servo whose present position stays this far from its command for TRACKING_TICKS ticks
-# does not follow (jammed, overloaded, browned out, or its bus watchdog tripped). The reply read
-# after a write shows the servo still near the previous command: one step at the joint's velocity
-# limit is added per run (LiveRun.track_tol_rad), so a slow rate (5 Hz: 38 deg a step) is no fault.
+# does not follow (jammed, overloaded, browned out, or its bus watchdog tripped). The position is
+# read right after a write, so it is compared with the command before that one, which the servo
+# had a whole period to reach (against the latest, a slow rate looked like a fault: 38 deg a
+# step at 5 Hz).
 TRACKING_ERROR_RAD = math.radians(20.0)
 TRACKING_TICKS = 3
 # The clamp's step after missed deadlines covers at most this many periods (see LiveRun.tick):
@@ -509,6 +510,7 @@ class LiveRun:
         self.limits = JointLimits.from_profile(profile)
         self.n = profile.n_joints
         self.prev = np.zeros(self.n)
+        self.prev2 = np.zeros(self.n)             # the command before prev (what the last reply shows)
         self.prev_v = np.zeros(self.n)
         self.prev_goal = None                     # last tick's goal: the clamp follows a moving goal
         self.present = np.full(self.n, np.nan)
@@ -523,7 +525,6 @@ class LiveRun:
         self.tick_periods = 1                     # control periods since the last tick (> 1 after missed ones)
         self.prev_step_s = self.dt                # time between the last two commands
         self.group = read_group_size(bus, self.rate_hz)
-        self.track_tol_rad = TRACKING_ERROR_RAD + float(np.max(self.limits.max_velocity_rad_s, initial=0.0)) * self.dt
         self._rr = 0
         self.pending = False
         self.health_every = max(1, int(round(self.rate_hz / health_hz)))
@@ -581,14 +582,14 @@ class LiveRun:
         if self._jit is not None:
             # compiled: the numpy lines below in one call, in place (stream_jit.track); present
             # and off_track are this run's own arrays (the log takes copies)
-            k = self._jit.track(r.servo_rad, self.jmap.offset_rad, self.jmap.sign, self.present, self.prev,
-                                self.off_track, self.track_tol_rad, TRACKING_TICKS)
+            k = self._jit.track(r.servo_rad, self.jmap.offset_rad, self.jmap.sign, self.present, self.prev2,
+                                self.off_track, TRACKING_ERROR_RAD, TRACKING_TICKS)
         else:
             k = -1
             fin = np.isfinite(r.servo_rad)
             if fin.any():
                 self.present = np.where(fin, self.jmap.servo_rad_to_joint(r.servo_rad), self.present)
-                off = fin & (np.abs(self.present - self.prev) > self.track_tol_rad)
+                off = fin & (np.abs(self.present - self.prev2) > TRACKING_ERROR_RAD)
                 self.off_track = np.where(off, self.off_track + 1, np.where(fin, 0, self.off_track))
                 bad = np.flatnonzero(self.off_track >= TRACKING_TICKS)
                 if bad.size:
@@ -598,7 +599,7 @@ class LiveRun:
             self.detect_t = self.now()
             raise _Stop("tracking_error",
                         f"servo {j.servo_id} ({j.name}) does not follow its command: at "
-                        f"{math.degrees(self.present[k]):.1f} deg, commanded {math.degrees(self.prev[k]):.1f} deg, "
+                        f"{math.degrees(self.present[k]):.1f} deg, commanded {math.degrees(self.prev2[k]):.1f} deg, "
                         f"for {TRACKING_TICKS} ticks; it is jammed, overloaded, short of power, or its bus "
                         "watchdog tripped (the host stalled)", EXIT_HARDWARE)
         missing = [sid for sid in r.missing if sid not in self.silent]
@@ -761,6 +762,7 @@ class LiveRun:
         bus_s += time.perf_counter() - b1
         if health:
             self._health_request(t_write, health)
+        self.prev2 = self.prev                    # the command the next reply is compared with
         self.prev, self.prev_v = sc.command_rad, sc.velocity_rad_s
         if phase == PHASE_STOP and self.stop_t is None:
             self.stop_t = self.now()
@@ -802,6 +804,7 @@ class LiveRun:
         if failed:
             raise ServoSilentError("servos " + ", ".join(str(i) for i in failed) + " did not acknowledge torque on")
         self.prev = pose_rad.astype(np.float64).copy()
+        self.prev2 = self.prev.copy()
         self.prev_v = np.zeros(self.n)
 
     def ramp(self, target_rad: np.ndarray, *, phase: int) -> None:
