@@ -267,6 +267,9 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
         check_model(profile)              # a profile play refuses gets no calibration file
         check_bus_settings(profile, baud=args.baud, streaming=False)      # a baud the SDK will not open
         out = Path(args.output) if args.output else calibration.default_path(profile.name)
+        from robodance.fileio import check_writable
+
+        check_writable(out, what="--output" if args.output else "the calibration file")   # before torque goes off
         jm = JointMap.from_profile(profile)
         bus = open_profile_bus(profile, args.port, baud=args.baud, serial_factory=serial_factory, clock=clock, jmap=jm)
         bus.open()

@@ -377,8 +377,21 @@ def test_the_calibration_file_of_any_robot_name_stays_in_the_calibration_folder(
     for name in ("../escaped", "", "lab/bot1", ".hidden", "ü-bot"):
         path = calibration.default_path(name)
         assert path.parent == tmp_path / "cal" and not path.name.startswith("."), (name, path)
-    assert calibration.default_path("ü-bot").name == "ü-bot.json"
-    assert calibration.default_path("op3").name == "op3.json"
+    # names that worked before keep their file (review: 'OP3 lab.json' was looked up as 'OP3_lab.json')
+    for name in ("ü-bot", "op3", "OP3 lab", "bot (v2)"):
+        assert calibration.default_path(name).name == f"{name}.json"
+
+
+def test_a_calibration_written_under_an_old_file_name_is_still_found(tmp_path, monkeypatch):
+    import dataclasses
+
+    monkeypatch.setenv("ROBODANCE_CALIBRATION_DIR", str(tmp_path / "cal"))
+    p = dataclasses.replace(load_profile("sts_kit"), name="lab/bot1")
+    old = tmp_path / "cal" / "lab" / "bot1.json"                # where the subfolder name put it
+    old.parent.mkdir(parents=True)
+    calibration.save(old, p, {n: 0.01 for n in p.joint_names})
+    cal = calibration.load_for(p)
+    assert cal is not None and cal.source == str(old.resolve())
 
 
 def test_the_emulated_servos_do_not_answer_at_another_baud(capsys):
@@ -424,3 +437,12 @@ def test_calibrate_aborted_after_torque_off_says_the_robot_is_limp(capsys):
     assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=ask) == 130
     assert "torque is OFF on every servo" in capsys.readouterr().err
     assert not calibration.default_path("sts_kit").exists()
+
+
+def test_calibrate_checks_its_output_before_the_robot_goes_limp(tmp_path, capsys):
+    """A bad --output failed only at the write, after torque off and the posing (review)."""
+    (tmp_path / "f").write_text("")
+    p = load_profile("sts_kit")
+    code, emu = _calibrate(p, np.zeros(p.n_joints), out=str(tmp_path / "f" / "cal.json"))
+    assert code == 2 and "is a file, not a folder" in capsys.readouterr().err
+    assert all(sv.last_rx_s is None for sv in emu.servos.values())       # the bus was never opened

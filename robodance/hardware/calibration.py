@@ -44,8 +44,17 @@ def default_path(robot_name: str) -> Path:
     """The robot's calibration file in the calibration folder. The name comes from a user's
     profile: path separators, a leading dot (``../x``) and control characters are replaced, so the
     file always lands in that folder."""
-    safe = "".join(c if (c.isalnum() or c in "-_.") else "_" for c in robot_name).lstrip(".") or "robot"
+    # only what could leave the folder or hide the file: names that worked before keep their file
+    safe = "".join("_" if (c in "/\\" or ord(c) < 32) else c for c in robot_name).lstrip(".") or "robot"
     return calibration_dir() / f"{safe}.json"
+
+
+def _legacy_path(robot_name: str) -> Path | None:
+    """Where releases before the name check wrote the file ('lab/bot1' -> a subfolder), when that
+    is inside the calibration folder; None otherwise."""
+    root = calibration_dir().resolve()
+    p = (calibration_dir() / f"{robot_name}.json").resolve()
+    return p if root in p.parents else None
 
 
 @dataclass(frozen=True)
@@ -155,4 +164,8 @@ def load_for(profile: RobotProfile, path: str | os.PathLike | None = None) -> Ca
     if path is not None:
         return load(path, profile)
     p = default_path(profile.name)
+    if not p.exists():
+        old = _legacy_path(profile.name)
+        if old is not None and old.exists() and old != p:
+            p = old                               # written before the name check: still this robot's
     return load(p, profile) if p.exists() else None
