@@ -392,7 +392,11 @@ def main(argv: list[str] | None = None) -> int:
 
     # SIGTERM unwinds like Ctrl-C (partial files removed, nothing half-written), then exit 143; the
     # live stream installs its own handlers for its safe stop and restores this one after
-    old_term = signal.signal(signal.SIGTERM, _terminate)
+    import threading
+
+    # (signal handlers can only be set in the main thread: main() called from another runs without)
+    in_main = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, _terminate) if in_main else None
     try:
         return int(args.func(args) or 0)
     except RobodanceError as e:
@@ -416,7 +420,8 @@ def main(argv: list[str] | None = None) -> int:
         _err(f"unexpected {type(e).__name__}: {e} (this is a bug in robodance; rerun with --debug and report it)")
         return EXIT_FAIL
     finally:
-        signal.signal(signal.SIGTERM, old_term)
+        if in_main:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":

@@ -57,16 +57,22 @@ def atomic_write_files(files: dict[Path, bytes]) -> None:
                 raise OSError(e.errno, e.strerror, str(path)) from None
         # keep each old file (a hard link) until every new one is in place, to put them back if a
         # rename fails half way (a file that cannot be replaced, e.g. immutable, fails here already)
-        for tmp, path in temps:
-            if path.exists():
-                bak = f"{tmp}.old"
-                try:
-                    os.link(path, bak)
-                except OSError as e:
-                    raise OSError(e.errno, e.strerror, str(path)) from None
-                backups.append((bak, path))
+        moved: list[Path] = []                   # old files renamed aside (no hard links there)
         done: list[Path] = []
         try:
+            for tmp, path in temps:
+                if path.exists():
+                    bak = f"{tmp}.old"
+                    try:
+                        os.link(path, bak)
+                    except OSError:
+                        # FAT, exFAT and many network mounts have no hard links: rename it aside
+                        try:
+                            os.replace(path, bak)
+                        except OSError as e:
+                            raise OSError(e.errno, e.strerror, str(path)) from None
+                        moved.append(path)
+                    backups.append((bak, path))
             for tmp, path in temps:
                 try:
                     os.replace(tmp, path)
@@ -80,6 +86,9 @@ def atomic_write_files(files: dict[Path, bytes]) -> None:
                     os.replace(old[path], path)
                 else:
                     os.unlink(path)              # it did not exist before
+            for path in moved:
+                if path not in done:
+                    os.replace(old[path], path)  # renamed aside, its new file never came
             raise
     finally:
         for tmp in [t for t, _ in temps] + [b for b, _ in backups]:

@@ -74,6 +74,13 @@ def test_the_tempo_ignores_a_silent_gap_between_two_passages():
     a = analyze(render_clicks(truth, total_s=26.5), sample_rate_hz=SR)
     assert not ((a.beats_s > 8.3) & (a.beats_s < 18.0)).any()          # none in the silence
     assert a.tempo_bpm == pytest.approx(120.0, rel=0.02)
+    # a half-time section is no gap: 70 bpm then 140 bpm averages the intervals of both halves
+    # (review: a cut at 1.5 x the global median dropped the slow half and said 137)
+    from robodance.audio.analysis import grid_tempo_bpm
+
+    slow_fast = np.concatenate([np.arange(0.0, 20.0, 60 / 70), 20.0 + np.arange(0.0, 20.0, 60 / 140)])
+    assert grid_tempo_bpm(slow_fast) == pytest.approx(60.0 / np.diff(slow_fast).mean(), rel=1e-9)
+    assert grid_tempo_bpm(np.array([0.0, 0.5, 1.0, 11.0, 11.5, 12.0])) == pytest.approx(120.0)
 
 
 def test_click_track_changing_tempo():

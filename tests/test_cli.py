@@ -276,11 +276,22 @@ def test_sigterm_during_the_video_keeps_the_dance_and_leaves_no_partial_video(tm
 
     monkeypatch.setattr(video, "render_video", render)
     out, mp4 = tmp_path / "dance", tmp_path / "dance.mp4"
+    before = signal.getsignal(signal.SIGTERM)
     assert main(["play", "--sim", "--out", str(out), "--video", str(mp4)]) == 143
     assert "terminated" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == ["choreography.json", "poses.npz", "report.json"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dance"]
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL or callable(signal.getsignal(signal.SIGTERM))
+    assert signal.getsignal(signal.SIGTERM) is before                     # restored (review)
+
+
+def test_main_runs_outside_the_main_thread(capsys):
+    import threading
+
+    codes = []
+    t = threading.Thread(target=lambda: codes.append(main(["robots"])))
+    t.start()
+    t.join()
+    assert codes == [0] and "op3" in capsys.readouterr().out
 
 
 def test_a_song_without_beats_has_no_tempo_either(tmp_path):
@@ -293,3 +304,36 @@ def test_a_song_without_beats_has_no_tempo_either(tmp_path):
     assert out["beats_s"] == [] and out["tempo_bpm"] is None
     r = run("analyze", str(path))
     assert "no steady beat" in r.stdout
+
+
+@pytest.mark.parametrize("fail_at", [None, "report.json"])
+def test_output_files_as_a_set_without_hard_links(fail_at, tmp_path, monkeypatch):
+    """FAT, exFAT and many network mounts refuse hard links (review: rewriting an --out folder
+    there failed): the old files are renamed aside instead, and put back when a rename fails."""
+    from robodance import fileio
+
+    files = [tmp_path / n for n in ("choreography.json", "poses.npz", "report.json")]
+    for f in files:
+        f.write_text(f"old {f.name}")
+
+    def no_link(src, dst):
+        raise PermissionError(1, "Operation not permitted")
+
+    real = os.replace
+
+    def replace(src, dst):
+        if fail_at and str(dst).endswith(fail_at) and not str(src).endswith(".old"):
+            raise PermissionError(1, "Operation not permitted")
+        return real(src, dst)
+
+    monkeypatch.setattr(fileio.os, "link", no_link)
+    monkeypatch.setattr(fileio.os, "replace", replace)
+    new = {f: f"new {f.name}".encode() for f in files}
+    if fail_at:
+        with pytest.raises(OSError):
+            fileio.atomic_write_files(new)
+        assert [f.read_text() for f in files] == [f"old {f.name}" for f in files]
+    else:
+        fileio.atomic_write_files(new)
+        assert [f.read_text() for f in files] == [f"new {f.name}" for f in files]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in files)

@@ -221,8 +221,14 @@ def test_foot_slip_is_the_furthest_a_planted_foot_moved_not_its_jitter():
     flicker = np.ones((200, 2), bool)
     flicker[::7, 0] = False                              # one tick off the floor now and then
     assert _stance_slip(flicker, drag)[0] == pytest.approx(0.03, abs=1e-3)
+    chatter = np.ones((400, 2), bool)                    # dragged 8 cm, off the floor 30 ms every 250 ms
+    drag8 = np.zeros((400, 2, 2))
+    drag8[:, 0, 0] = np.linspace(0.0, 0.08, 400)
+    for k in range(25, 400, 25):
+        chatter[k:k + 3, 0] = False
+    assert _stance_slip(chatter, drag8, bridge=15)[0] == pytest.approx(0.08, abs=2e-3)
     step = np.zeros((300, 2, 2))
     step[150:, 1, 0] = 0.10
     lift = np.ones((300, 2), bool)
     lift[100:150, 1] = False                             # half a second in the air, then lands 10 cm on
-    assert _stance_slip(lift, step)[1] == pytest.approx(0.0)
+    assert _stance_slip(lift, step, bridge=15)[1] == pytest.approx(0.0)

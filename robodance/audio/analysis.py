@@ -93,6 +93,21 @@ TRACKERS = ("auto", "learned", "dsp", "committee")
 AUTO_TRACKER = "dsp"
 
 
+def grid_tempo_bpm(beats_s: np.ndarray) -> float:
+    """Mean beat rate (bpm) over the intervals of a beat grid of 2 or more beats (not the
+    frame-quantised median interval). A gap, an interval more than 1.5 x both its neighbours (a
+    silence between two passages), is not a beat interval: 10 s of silence in 117 bpm music made
+    the mean over the span 74 bpm. A half-time section is a run of long intervals, each beside
+    long ones: it stays in the mean."""
+    ibi = np.diff(np.asarray(beats_s, dtype=np.float64))
+    gap = np.zeros(ibi.size, bool)
+    if ibi.size > 1:
+        left = np.concatenate([ibi[1:2], ibi[:-1]])           # the first interval's one neighbour
+        right = np.concatenate([ibi[1:], ibi[-2:-1]])         # the last's
+        gap = ibi > 1.5 * np.maximum(left, right)
+    return float(60.0 / ibi[~gap].mean())
+
+
 def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") -> MusicAnalysis:
     """Analyse a mono song.
 
@@ -222,12 +237,7 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
         db_idx, beats_per_bar = bt.estimate_downbeats(beat_frames, bass_chroma=bass_chroma, onset_low=onset_low)
     tempo_bpm = result.tempo.tempo_bpm
     if beats_s.size >= 2:
-        # Mean beat rate over the tracked beats (not the frame-quantised median interval), over
-        # the intervals of the grid: a silent gap between two beats is no beat interval (a 10 s
-        # gap in 117 bpm music reported 74 bpm)
-        ibi = np.diff(beats_s)
-        steady = ibi[ibi <= 1.5 * np.median(ibi)]
-        tempo_bpm = float(60.0 / steady.mean())
+        tempo_bpm = grid_tempo_bpm(beats_s)
     log.info("analysed %.1f s: %.1f bpm, %d beats, %d/bar, periodicity %.2f (significance %.1f), phase "
              "correction %s", duration_s, tempo_bpm, beats_s.size, beats_per_bar, result.tempo.confidence,
              result.tempo.significance, result.phase_correction)

@@ -651,7 +651,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     # the furthest a planted foot moved from where it touched down; the path summed over the
     # song was mostly contact jitter and grew with the song's length (0.8 cm per minute:
     # every dance of 8 minutes failed, its largest net move being 1.5 mm)
-    slip = _stance_slip(foot_on[active], foot_xy[active])
+    slip = _stance_slip(foot_on[active], foot_xy[active], bridge=max(3, int(round(STANCE_BRIDGE_S / dt))))
     fs = int(np.argmax(slip))
     smax = float(slip[fs])
     st = FAIL if smax > th.foot_slip_fail_m else WARN if smax > th.foot_slip_warn_m else PASS
@@ -699,11 +699,16 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     return res
 
 
+#: Contact gaps shorter than this (s) are chatter, not a step: a stance goes on across them.
+STANCE_BRIDGE_S = 0.15
+
+
 def _stance_slip(on: np.ndarray, xy: np.ndarray, *, bridge: int = 3) -> np.ndarray:
     """Per foot (2,): the largest horizontal distance the foot moved from where it touched down,
     while it stayed in floor contact (max over its stances). on: (K, 2) bool, xy: (K, 2, 2) m.
-    Gaps of fewer than ``bridge`` ticks between contacts are contact flicker, not a step: a foot
-    sliding while it chatters on the floor must not restart its stance at every chatter."""
+    Gaps of up to ``bridge`` ticks between contacts are contact chatter, not a step: a foot
+    sliding while it chatters on the floor must not restart its stance at every chatter (the
+    caller passes STANCE_BRIDGE_S in ticks: a real step lifts the foot for longer)."""
     net = np.zeros(2)
     for f in range(2):
         c = on[:, f].copy()
