@@ -95,7 +95,9 @@ def cmd_emulate(args) -> int:
     def handler(signum, frame):
         stop.set()
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    # handlers only in the main thread (main() may run in another; then stop it by killing the process)
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     try:
         serve_pty(bus, on_ready=lambda path: print(path, flush=True), stop=stop.is_set)
     finally:

@@ -7,12 +7,15 @@ onto the target (atomic on POSIX and Windows).
 from __future__ import annotations
 
 import io
+import logging
 import json
 import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -37,10 +40,16 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 
 def atomic_write_files(files: dict[Path, bytes]) -> None:
     """Write several files as a set: every one to a temporary file beside it (fsync) first, then
-    all renamed onto their targets. When a write fails nothing is replaced (a folder of outputs is
-    never half old, half new) and the error names the target file, not the temporary one."""
+    all renamed onto their targets. When a write or a rename fails (or Ctrl-C comes) the old files
+    are put back and new ones removed, so a folder of outputs is never half old, half new; the
+    error names the target file, not a temporary one. Each old file stays where it is until its
+    new one replaces it; its backup is a hard link, or a copy where links are refused (FAT,
+    exFAT, many network mounts)."""
+    import shutil
+
     temps: list[tuple[str, Path]] = []
-    backups: list[tuple[str, Path]] = []
+    backups: dict[Path, str] = {}
+    kept: list[str] = []                          # backups a failed put-back leaves for the user
     try:
         for path, data in files.items():
             path = Path(path)
@@ -53,45 +62,39 @@ def atomic_write_files(files: dict[Path, bytes]) -> None:
                     f.flush()
                     os.fsync(f.fileno())
                 os.chmod(tmp, 0o644)
-            except OSError as e:
-                raise OSError(e.errno, e.strerror, str(path)) from None
-        # keep each old file (a hard link) until every new one is in place, to put them back if a
-        # rename fails half way (a file that cannot be replaced, e.g. immutable, fails here already)
-        moved: list[Path] = []                   # old files renamed aside (no hard links there)
-        done: list[Path] = []
-        try:
-            for tmp, path in temps:
                 if path.exists():
                     bak = f"{tmp}.old"
+                    backups[path] = bak           # recorded first: a Ctrl-C below leaves nothing unknown
                     try:
                         os.link(path, bak)
                     except OSError:
-                        # FAT, exFAT and many network mounts have no hard links: rename it aside
-                        try:
-                            os.replace(path, bak)
-                        except OSError as e:
-                            raise OSError(e.errno, e.strerror, str(path)) from None
-                        moved.append(path)
-                    backups.append((bak, path))
+                        shutil.copy2(path, bak)
+            except OSError as e:
+                raise OSError(e.errno, e.strerror, str(path)) from None
+        done: list[Path] = []
+        try:
             for tmp, path in temps:
+                done.append(path)                 # before the rename: a Ctrl-C right after it is undone too
                 try:
                     os.replace(tmp, path)
                 except OSError as e:
+                    done.pop()                    # a rename that failed did not happen
                     raise OSError(e.errno, e.strerror, str(path)) from None
-                done.append(path)
         except BaseException:
-            old = {path: bak for bak, path in backups}
-            for path in done:
-                if path in old:
-                    os.replace(old[path], path)
-                else:
-                    os.unlink(path)              # it did not exist before
-            for path in moved:
-                if path not in done:
-                    os.replace(old[path], path)  # renamed aside, its new file never came
+            for path in done:                     # each put back on its own: one failure stops none
+                try:
+                    if path in backups:
+                        os.replace(backups.pop(path), path)
+                    else:
+                        path.unlink(missing_ok=True)      # it did not exist before
+                except OSError:
+                    bak = backups.pop(path, None)
+                    if bak is not None:
+                        kept.append(bak)
+                    log.error("could not put back %s%s", path, f"; its previous content is in {bak}" if bak else "")
             raise
     finally:
-        for tmp in [t for t, _ in temps] + [b for b, _ in backups]:
+        for tmp in [t for t, _ in temps] + [b for b in backups.values() if b not in kept]:
             try:
                 os.unlink(tmp)
             except FileNotFoundError:

@@ -80,7 +80,14 @@ def test_the_tempo_ignores_a_silent_gap_between_two_passages():
 
     slow_fast = np.concatenate([np.arange(0.0, 20.0, 60 / 70), 20.0 + np.arange(0.0, 20.0, 60 / 140)])
     assert grid_tempo_bpm(slow_fast) == pytest.approx(60.0 / np.diff(slow_fast).mean(), rel=1e-9)
-    assert grid_tempo_bpm(np.array([0.0, 0.5, 1.0, 11.0, 11.5, 12.0])) == pytest.approx(120.0)
+    grid = np.concatenate([np.arange(0.0, 8.0, 0.5), 18.0 + np.arange(0.0, 8.0, 0.5)])
+    assert grid_tempo_bpm(grid) == pytest.approx(120.0)
+    stray = np.sort(np.append(grid, 13.03))                  # one beat in the silence (review: 75 bpm)
+    assert grid_tempo_bpm(stray) == pytest.approx(120.0)
+    missed = np.delete(np.arange(0.0, 20.0, 0.5), [10, 11])   # two beats missed in a row
+    assert grid_tempo_bpm(missed) == pytest.approx(120.0)
+    assert grid_tempo_bpm(np.array([0.0, 0.5])) == pytest.approx(120.0)
+    assert grid_tempo_bpm(np.array([0.0, 0.5, 1.0])) == pytest.approx(120.0)
 
 
 def test_click_track_changing_tempo():

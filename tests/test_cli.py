@@ -337,3 +337,42 @@ def test_output_files_as_a_set_without_hard_links(fail_at, tmp_path, monkeypatch
         fileio.atomic_write_files(new)
         assert [f.read_text() for f in files] == [f"new {f.name}" for f in files]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in files)
+
+
+def test_output_files_survive_a_ctrl_c_right_after_a_rename_and_a_failed_put_back(tmp_path, monkeypatch):
+    """Review: a Ctrl-C just after a rename left the folder mixed; a failed put-back deleted the
+    only copy of an old file. Now the rename is undone too, and a backup that could not be put back
+    is left on disk."""
+    from robodance import fileio
+
+    files = [tmp_path / n for n in ("choreography.json", "poses.npz", "report.json")]
+    for f in files:
+        f.write_text(f"old {f.name}")
+    real = os.replace
+
+    def replace_then_interrupt(src, dst):
+        real(src, dst)
+        if str(dst).endswith("poses.npz") and not str(src).endswith(".old"):
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(fileio.os, "replace", replace_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        fileio.atomic_write_files({f: b"new" for f in files})
+    monkeypatch.setattr(fileio.os, "replace", real)
+    assert [f.read_text() for f in files] == [f"old {f.name}" for f in files]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in files)
+
+    def fail_new_report_and_one_put_back(src, dst):
+        if str(dst).endswith("report.json") and not str(src).endswith(".old"):
+            raise PermissionError(1, "Operation not permitted")
+        if str(dst).endswith("choreography.json") and str(src).endswith(".old"):
+            raise PermissionError(1, "Operation not permitted")
+        return real(src, dst)
+
+    monkeypatch.setattr(fileio.os, "replace", fail_new_report_and_one_put_back)
+    with pytest.raises(OSError):
+        fileio.atomic_write_files({f: b"new" for f in files})
+    monkeypatch.setattr(fileio.os, "replace", real)
+    left = [p for p in tmp_path.iterdir() if p.name.endswith(".old")]
+    assert len(left) == 1 and left[0].read_text() == "old choreography.json"     # not lost
+    assert files[1].read_text() == "old poses.npz" and files[2].read_text() == "old report.json"

@@ -207,28 +207,29 @@ def test_commanding_ahead_by_the_profiles_lead_puts_the_robot_on_time(profile):
 
 def test_foot_slip_is_the_furthest_a_planted_foot_moved_not_its_jitter():
     """A foot jittering on the floor for a long song has not slipped (the summed path did and grew
-    with the song's length: every 8-minute dance failed); a foot dragged 3 cm has, through
-    contact flicker; a foot that steps (lifts, lands elsewhere) has not."""
+    with the song's length: every 8-minute dance failed); a foot dragged 8 cm has, also when its
+    contact chatters 30 ms at a time (restarting the stance at each chatter hid it: review); a foot
+    that steps, quick (120 ms in the air) or slow, has not."""
     from robodance.sim.simulate import _stance_slip
 
+    dt = 0.01
     rng = np.random.default_rng(0)
     k = 48000                                            # 8 minutes at 100 Hz
     on = np.ones((k, 2), bool)
     xy = 0.0005 * rng.standard_normal((k, 2, 2))
-    assert _stance_slip(on, xy).max() < 0.004
-    drag = np.zeros((200, 2, 2))
-    drag[:, 0, 0] = np.linspace(0.0, 0.03, 200)
-    flicker = np.ones((200, 2), bool)
-    flicker[::7, 0] = False                              # one tick off the floor now and then
-    assert _stance_slip(flicker, drag)[0] == pytest.approx(0.03, abs=1e-3)
+    assert _stance_slip(on, xy, dt=dt).max() < 0.004
     chatter = np.ones((400, 2), bool)                    # dragged 8 cm, off the floor 30 ms every 250 ms
-    drag8 = np.zeros((400, 2, 2))
-    drag8[:, 0, 0] = np.linspace(0.0, 0.08, 400)
-    for k in range(25, 400, 25):
-        chatter[k:k + 3, 0] = False
-    assert _stance_slip(chatter, drag8, bridge=15)[0] == pytest.approx(0.08, abs=2e-3)
-    step = np.zeros((300, 2, 2))
-    step[150:, 1, 0] = 0.10
-    lift = np.ones((300, 2), bool)
-    lift[100:150, 1] = False                             # half a second in the air, then lands 10 cm on
-    assert _stance_slip(lift, step, bridge=15)[1] == pytest.approx(0.0)
+    drag = np.zeros((400, 2, 2))
+    drag[:, 0, 0] = np.linspace(0.0, 0.08, 400)
+    for i in range(25, 400, 25):
+        chatter[i:i + 3, 0] = False
+    assert 0.06 < _stance_slip(chatter, drag, dt=dt)[0] <= 0.08      # the drift on the floor, not in the air
+    for air in (12, 50):                                 # a tap (120 ms) and a step (0.5 s), landing 6 cm on
+        step = np.zeros((300, 2, 2))
+        step[100 + air:, 1, 0] = 0.06
+        lift = np.ones((300, 2), bool)
+        lift[100:100 + air, 1] = False
+        assert _stance_slip(lift, step, dt=dt)[1] == pytest.approx(0.0)
+    # the bridge is in seconds: at 50 Hz the same 30 ms chatter (2 rows) is still bridged
+    half = _stance_slip(chatter[::2], drag[::2], dt=0.02)[0]
+    assert half > 0.05

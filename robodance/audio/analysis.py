@@ -95,17 +95,15 @@ AUTO_TRACKER = "dsp"
 
 def grid_tempo_bpm(beats_s: np.ndarray) -> float:
     """Mean beat rate (bpm) over the intervals of a beat grid of 2 or more beats (not the
-    frame-quantised median interval). A gap, an interval more than 1.5 x both its neighbours (a
-    silence between two passages), is not a beat interval: 10 s of silence in 117 bpm music made
-    the mean over the span 74 bpm. A half-time section is a run of long intervals, each beside
-    long ones: it stays in the mean."""
+    frame-quantised median interval). A gap, an interval more than 1.5 x the median of the nine
+    intervals around it (a silence between two passages, even with a stray beat in it; missed
+    beats), is not a beat interval: 10 s of silence in 117 bpm music made the mean over the span
+    74 bpm. A half-time section is a run of long intervals: the local median is long there, and
+    it stays in the mean (a cut at the global median dropped it)."""
     ibi = np.diff(np.asarray(beats_s, dtype=np.float64))
-    gap = np.zeros(ibi.size, bool)
-    if ibi.size > 1:
-        left = np.concatenate([ibi[1:2], ibi[:-1]])           # the first interval's one neighbour
-        right = np.concatenate([ibi[1:], ibi[-2:-1]])         # the last's
-        gap = ibi > 1.5 * np.maximum(left, right)
-    return float(60.0 / ibi[~gap].mean())
+    local = np.array([np.median(ibi[max(0, i - 4):i + 5]) for i in range(ibi.size)])
+    keep = ibi <= 1.5 * local
+    return float(60.0 / ibi[keep].mean())
 
 
 def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") -> MusicAnalysis:

@@ -52,6 +52,7 @@ def default_path(robot_name: str) -> Path:
 def _legacy_path(robot_name: str) -> Path | None:
     """Where releases before the name check wrote the file ('lab/bot1' -> a subfolder), when that
     is inside the calibration folder; None otherwise."""
+    # ('..' in a name can reach another robot's file here; load() then refuses it by its robot name)
     root = calibration_dir().resolve()
     p = (calibration_dir() / f"{robot_name}.json").resolve()
     return p if root in p.parents else None

@@ -488,8 +488,9 @@ def check_bus_settings(profile: RobotProfile, *, baud: int | None = None, rate_h
     group = read_group_size(bus, rate)
     cycle_s = math.ceil(n / group) / rate if n else 0.0
     if cycle_s > READ_CYCLE_MAX_S:
-        why = ("one servo's position can be read per tick on this bus" if bus.max_read_group() == 1
-               else f"{group} of the {n} positions fit in a tick at {bus.baud} baud")
+        why = ("one servo's position can be read per tick on this bus" if bus.max_read_group() == 1 and n > 1
+               else f"{group} of the {n} positions fit in a tick at {bus.baud} baud" if group < n
+               else "the rate is that low")
         return [f"each servo is read only every {1000 * cycle_s:.0f} ms while streaming at {rate:g} Hz ({why}): "
                 "a servo that stops answering is found that late"]
     return []

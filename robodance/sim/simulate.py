@@ -651,7 +651,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     # the furthest a planted foot moved from where it touched down; the path summed over the
     # song was mostly contact jitter and grew with the song's length (0.8 cm per minute:
     # every dance of 8 minutes failed, its largest net move being 1.5 mm)
-    slip = _stance_slip(foot_on[active], foot_xy[active], bridge=max(3, int(round(STANCE_BRIDGE_S / dt))))
+    slip = _stance_slip(foot_on[active], foot_xy[active], dt=dt)
     fs = int(np.argmax(slip))
     smax = float(slip[fs])
     st = FAIL if smax > th.foot_slip_fail_m else WARN if smax > th.foot_slip_warn_m else PASS
@@ -699,32 +699,33 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     return res
 
 
-#: Contact gaps shorter than this (s) are chatter, not a step: a stance goes on across them.
+#: Contact gaps up to this long (s) are chatter, not a step: the drift a foot made on the floor
+#: before the gap carries on after it (its motion in the air does not count); longer gaps end the stance.
 STANCE_BRIDGE_S = 0.15
 
 
-def _stance_slip(on: np.ndarray, xy: np.ndarray, *, bridge: int = 3) -> np.ndarray:
-    """Per foot (2,): the largest horizontal distance the foot moved from where it touched down,
-    while it stayed in floor contact (max over its stances). on: (K, 2) bool, xy: (K, 2, 2) m.
-    Gaps of up to ``bridge`` ticks between contacts are contact chatter, not a step: a foot
-    sliding while it chatters on the floor must not restart its stance at every chatter (the
-    caller passes STANCE_BRIDGE_S in ticks: a real step lifts the foot for longer)."""
+def _stance_slip(on: np.ndarray, xy: np.ndarray, *, dt: float) -> np.ndarray:
+    """Per foot (2,): the largest horizontal distance a foot moved while in floor contact since it
+    touched down (max over its stances). on: (K, 2) bool, xy: (K, 2, 2) m, dt: s per row.
+
+    Only motion between two rows that both have contact counts, so a step (lift, land elsewhere)
+    adds nothing. Gaps of at most STANCE_BRIDGE_S keep the stance going: a foot dragged across the
+    floor while its contact chatters adds up its drift (restarting at every chatter hid an 8 cm
+    drag), and a quick tap (lifted 120 ms, landing 6 cm on) still adds nothing."""
+    bridge = max(1, int(math.floor(STANCE_BRIDGE_S / dt + 1e-9)))
     net = np.zeros(2)
     for f in range(2):
-        c = on[:, f].copy()
+        c = on[:, f]
         if not c.any():
             continue
+        step = np.diff(xy[:, f], axis=0)                   # (K-1, 2) motion row to row
+        step[~(c[1:] & c[:-1])] = 0.0                      # only on the floor
+        cum = np.vstack([np.zeros((1, 2)), np.cumsum(step, axis=0)])   # floor drift up to each row
         idx = np.flatnonzero(c)
-        for a, b in zip(idx[:-1], idx[1:]):
-            if 1 < b - a <= bridge:
-                c[a:b] = True
-        p = xy[:, f]
-        # stance starts: contact frames whose previous frame had none (or the first frame)
-        starts = np.flatnonzero(c & ~np.concatenate([[False], c[:-1]]))
-        stance_id = np.cumsum(c & ~np.concatenate([[False], c[:-1]])) - 1
-        anchor = p[starts[np.clip(stance_id, 0, None)]]
-        d = np.hypot(*(p - anchor).T)
-        net[f] = float(d[c].max())
+        new = np.concatenate([[True], np.diff(idx) - 1 > bridge])       # a real step: a new stance
+        start = np.maximum.accumulate(np.where(new, np.arange(idx.size), 0))
+        rel = cum[idx] - cum[idx[start]]
+        net[f] = float(np.hypot(rel[:, 0], rel[:, 1]).max())
     return net
 
 
