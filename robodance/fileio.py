@@ -18,8 +18,9 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    path = Path(path)
+def _write_temp(path: Path, data: bytes) -> str:
+    """``data`` in a new temporary file beside ``path`` (its folder made if missing), fsynced;
+    returns its name. On failure the temporary file is removed and the error raised."""
     path.parent.mkdir(parents=True, exist_ok=True)   # check_writable leaves missing folders to the write
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -28,6 +29,16 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp makes 0600; the user's files are world-readable as usual
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return tmp
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    path = Path(path)
+    tmp = _write_temp(path, data)
+    try:
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -54,14 +65,8 @@ def atomic_write_files(files: dict[Path, bytes]) -> None:
         for path, data in files.items():
             path = Path(path)
             try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+                tmp = _write_temp(path, data)
                 temps.append((tmp, path))
-                with os.fdopen(fd, "wb") as f:
-                    f.write(data)
-                    f.flush()
-                    os.fsync(f.fileno())
-                os.chmod(tmp, 0o644)
                 if path.exists():
                     bak = f"{tmp}.old"
                     backups[path] = bak           # recorded first: a Ctrl-C below leaves nothing unknown
