@@ -337,8 +337,10 @@ def _check_live_inputs(args) -> None:
     profile = load_profile(args.robot)
     warnings = check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
     if getattr(args, "port", None) is not None:
+        from robodance.cli_hardware import _warn
+
         for w in warnings:
-            print(f"robodance: warning: {w}", file=sys.stderr, flush=True)
+            _warn(w)
     if getattr(args, "calibration", None) is not None or getattr(args, "port", None) is not None:
         calibration.load_for(profile, getattr(args, "calibration", None))
 

@@ -323,11 +323,16 @@ def tripped_watchdogs(bus: SdkBus) -> list[int]:
 class RunLog:
     """Per-tick record of a live run, written atomically as one JSON file."""
 
-    def __init__(self, profile: RobotProfile, *, rate_hz: float, port: str, baud: int) -> None:
+    def __init__(self, profile: RobotProfile, *, rate_hz: float, port: str, baud: int,
+                 calibration_rad: dict[str, float] | None = None) -> None:
         self.meta = {"robot": profile.name, "joints": list(profile.joint_names),
                      "servo_ids": [j.servo_id for j in profile.joints], "rate_hz": rate_hz, "port": port,
                      "baud": baud, "command_lead_s": profile.bus.command_lead_s,
-                     "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+                     "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                     # what the angles in the log are relative to
+                     "profile": profile.source or profile.name,
+                     "calibration_offsets_rad": ({k: round(float(v), 9) for k, v in calibration_rad.items()}
+                                                 if calibration_rad else None)}
         self.rows_t: list[float] = []
         self.rows_phase: list[int] = []
         self.rows_song: list[float] = []
@@ -960,12 +965,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
         raise ProfileError(f"control rate {rate} Hz is outside 1-1000 Hz")
     say = on_progress or (lambda msg: log.info("%s", msg))
     jmap = JointMap.from_profile(profile, calibration_rad=calibration_rad)
-    runlog = RunLog(profile, rate_hz=rate, port=bus.port_name, baud=bus.baud) if log_path else None
-    if runlog is not None:
-        # what the angles in the log were relative to (QA: the log did not say which calibration ran)
-        runlog.meta["profile"] = profile.source or profile.name
-        runlog.meta["calibration_offsets_rad"] = ({k: round(float(v), 9) for k, v in calibration_rad.items()}
-                                                  if calibration_rad else None)
+    runlog = (RunLog(profile, rate_hz=rate, port=bus.port_name, baud=bus.baud, calibration_rad=calibration_rad)
+              if log_path else None)
     result: LiveResult | None = None
     run = None
     armed = 0                           # the watchdog timeout once armed, ms
