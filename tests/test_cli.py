@@ -219,6 +219,13 @@ def test_a_port_that_is_a_file_or_a_folder_is_not_a_serial_port(tmp_path):
         assert_one_line_error(run("check", "--port", str(port)), 2, "is not a serial port")
 
 
+def test_a_port_that_does_not_exist_is_named_with_the_ports_that_do(tmp_path):
+    """A missing device node said "cannot open ...: [Errno 2] ...; check the cable, ... permission"."""
+    r = run("check", "--port", str(tmp_path / "ttyUSB9"))
+    assert_one_line_error(r, 3, "does not exist", "plugged in")
+    assert "Serial ports present" in r.stderr or "No serial port" in r.stderr
+
+
 def test_check_without_a_port_still_checks_the_calibration_it_is_given(tmp_path, capsys):
     """check SONG --calibration FILE ignored FILE (missing or corrupt: exit 0); play refuses it."""
     from robodance.cli import main

@@ -123,6 +123,19 @@ class PortLostError(HardwareError):
     """The serial port failed or disappeared."""
 
 
+def _present_ports() -> str:
+    """The serial ports pyserial sees, for a message about a port that is not there."""
+    try:
+        from serial.tools import list_ports
+
+        found = sorted(p.device for p in list_ports.comports())
+    except Exception:  # listing is advice only; never let it hide the real error
+        return "(could not list the serial ports)"
+    if not found:
+        return "No serial port is present."
+    return "Serial ports present: " + ", ".join(found) + "."
+
+
 class ServoSilentError(HardwareError):
     """A servo stopped answering."""
 
@@ -262,6 +275,10 @@ class SdkBus:
             # a file or a folder: pyserial's error would be an ioctl failure, with cable advice
             raise InputError(f"{self.port_name} is not a serial port (not a character device); give the robot's "
                              "adapter, e.g. /dev/ttyUSB0 (see 'ls /dev/serial/by-id/')")
+        if self._serial_factory is None and os.path.isabs(self.port_name) and not os.path.exists(self.port_name):
+            # an adapter unplugged, or a typo: say which serial ports there are (a hardware fault, exit 3)
+            raise PortLostError(f"{self.port_name} does not exist: is the robot's USB adapter plugged in? "
+                                f"{_present_ports()}")
         sdk = self._sdk()
         self.port = sdk_fixes.make_port_handler(
             sdk.PortHandler, self.port_name, serial_factory=self._serial_factory, clock=self._clock,
