@@ -67,13 +67,13 @@ def main(argv=None) -> int:
                 err = r.joint_positions_rad[:-1] - q_plan[1:]
                 rms = float(np.degrees(np.sqrt(np.mean(err ** 2))))
                 rows[lead].append((rms, *beat_scores(robot_poses_from_sim(r), beats), r.verdict != "FAIL"))
-        pl = np.mean(np.array(plan, float), axis=0)
+        pl = np.nanmean(np.array(plan, float), axis=0)   # BAS and BHR are NaN for a song without beats
         print(f"\n{robot}: {len(songs)} songs, profile command_lead_ms = {1000 * profile.bus.command_lead_s:.0f} "
               f"({time.perf_counter() - t0:.0f} s)")
         print(f"{'lead ms':>8} {'track rms deg':>14} {'BAS Bail':>9} {'BAS FACT':>9} {'BHR':>7} {'sim ok':>7}")
         best = min(args.leads, key=lambda lead: np.mean([x[0] for x in rows[lead]]))
         for lead in args.leads:
-            a = np.array([x[:4] for x in rows[lead]], float).mean(axis=0)
+            a = np.nanmean(np.array([x[:4] for x in rows[lead]], float), axis=0)
             ok = sum(x[4] for x in rows[lead])
             mark = "  <- least tracking error" if lead == best else ""
             print(f"{lead:8d} {a[0]:14.3f} {a[1]:9.3f} {a[2]:9.3f} {100 * a[3]:6.1f}% {ok:4d}/{len(songs)}{mark}")

@@ -270,6 +270,14 @@ def test_beat_hit_rate_on_and_off_beat():
     assert B.beat_hit_rate(off, beats, fps=50.0, tolerance_s=0.3).hit_rate == 1.0
 
 
+def test_beat_hit_rate_is_undefined_without_music_beats():
+    """No music beat in the motion's span: nothing to hit (it was 0.0, "never on the beat")."""
+    m = on_beat_motion(fps=50.0, period_s=0.5, duration_s=10.0)
+    for beats in (np.array([]), np.array([30.0])):
+        h = B.beat_hit_rate(m, beats, fps=50.0)
+        assert h.n_motion_beats == 19 and h.n_music_beats == 0 and math.isnan(h.hit_rate)
+
+
 def test_shift_beats():
     np.testing.assert_allclose(B.shift_beats(np.array([0.0, 1.0, 3.0])), [0.5, 2.0, 4.0])
 

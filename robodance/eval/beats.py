@@ -216,7 +216,8 @@ def beat_hit_rate(positions_m: np.ndarray, beats_s: np.ndarray, *, fps: float, t
     robodance uses ±0.1 s by default and reports it with the number.
 
     positions_m: (T, J, 3) metres at ``fps``; beats_s: (B,) seconds. Only music beats
-    inside the motion's time span count for B_M. hit_rate is NaN with no motion beat.
+    inside the motion's time span count for B_M. hit_rate is NaN with no motion beat, and with
+    no music beat in the span (there was no beat to hit: 0 would read as "never on the beat").
     """
     p = _poses(positions_m)
     motion_t = (kinematic_beats(p, fps=fps, smooth_s=smooth_s) + 0.5) / float(fps)
@@ -230,7 +231,7 @@ def beat_hit_rate(positions_m: np.ndarray, beats_s: np.ndarray, *, fps: float, t
         n_al = 0
     k = int(motion_t.size)
     return BeatHit(
-        hit_rate=float(n_al / k) if k else float("nan"),
+        hit_rate=float(n_al / k) if k and music.size else float("nan"),
         coverage=float(k / music.size) if music.size else float("nan"),
         n_music_beats=int(music.size), n_motion_beats=k, n_aligned=n_al, tolerance_s=float(tolerance_s),
     )

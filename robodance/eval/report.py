@@ -16,7 +16,7 @@ import json
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -123,22 +123,9 @@ class EvalReport:
         }
 
 
-def _undefined_without_music_beats(d: DanceEval) -> DanceEval:
-    """``d`` with Beat Hit Rate NaN (shown "–", JSON null) on a side with no music beat in its
-    span. beats.beat_hit_rate gives n_aligned / n_motion_beats = 0 / k = 0.0 there, which reads
-    as "the dance never hits a beat" when there was no beat to hit (BAS is already NaN then)."""
-    def fix(m):
-        if m is None or m.beat_hit.n_music_beats > 0:
-            return m
-        return replace(m, beat_hit=replace(m.beat_hit, hit_rate=float("nan")))
-
-    return replace(d, human=fix(d.human), robot=fix(d.robot))
-
-
 def build_report(dances: Sequence[DanceEval], *, reference: ReferenceFeatures | None,
                  config: EvalConfig = EvalConfig(), notes: Sequence[str] = ()) -> EvalReport:  # noqa: B008
     """Aggregate per-variant, per-side metrics over ``dances``."""
-    dances = [_undefined_without_music_beats(d) for d in dances]
     rows: dict[str, dict[str, dict[str, float]]] = {}
     spread: dict[str, dict[str, dict[str, float]]] = {}
     method: dict[str, dict[str, dict[str, str]]] = {}
