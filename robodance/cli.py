@@ -201,6 +201,8 @@ def _print_report(rep) -> None:
         # a user's profile: say which model was simulated (a relative mjcf not found beside the
         # profile falls back to the built-in of that name)
         con.print(f"robot model simulated: {rep.extra.get('model')}", highlight=False)
+    if rep.extra.get("torque_limits"):
+        con.print(f"servo torque: {rep.extra['torque_limits']}", highlight=False)
     mr = ", ".join(f"{k} {v:.0%}" for k, v in rep.motion_range.items())
     con.print(f"motion range swept: {mr}")
     con.print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in rep.timings_s.items())

@@ -161,6 +161,8 @@ def build_report(dance, sim_result=None) -> CheckReport:
         rtf = getattr(sim_result, "realtime_factor", None)
         if rtf is not None:
             extra["sim_realtime_factor"] = round(float(rtf), 1)
+        if getattr(sim_result, "torque_note", ""):
+            extra["torque_limits"] = sim_result.torque_note   # the servos' stall torque against the model's
     return CheckReport(
         verdict=verdict(checks), checks=tuple(checks), timings_s=dict(dance.timings_s),
         duration_s=float(dance.analysis.duration_s), motion_range=ranges,

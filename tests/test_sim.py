@@ -233,3 +233,23 @@ def test_foot_slip_is_the_furthest_a_planted_foot_moved_not_its_jitter():
     # the bridge is in seconds: at 50 Hz the same 30 ms chatter (2 rows) is still bridged
     half = _stance_slip(chatter[::2], drag[::2], dt=0.02)[0]
     assert half > 0.05
+
+
+def test_servos_weaker_than_the_model_limit_the_simulated_torque():
+    """An AX-12A (1.5 N*m) profile on the OP3 model (4.1 N*m actuators) was simulated with the
+    model's torque and passed torque checks its servos would fail."""
+    p = load_profile("op3")
+    ax = replace(p, joints=tuple(replace(j, servo_model="AX-12A") for j in p.joints))
+    traj = arm_dance(p, duration_s=6.0, rate_hz=RATE_HZ, tempo_bpm=120.0)
+    strong = simulate(traj, p, settle_s=0.5)
+    weak = simulate(traj, ax, settle_s=0.5)
+    assert strong.torque_note == ""
+    assert "all 20 joints limited to the AX-12A stall torque, 1.5 N*m" in weak.torque_note
+    sat_strong, sat_weak = strong.check("torque_saturation").value, weak.check("torque_saturation").value
+    assert sat_weak > sat_strong + 0.05, (sat_strong, sat_weak)
+    assert load_model(p).actuator_forcerange.max() == pytest.approx(4.1)      # the shared model is unchanged
+    w210 = replace(p, joints=tuple(replace(j, servo_model="XM430-W210") if j.group == "head" else j
+                                   for j in p.joints))
+    note = simulate(hold(p, duration_s=1.0, rate_hz=RATE_HZ), w210, settle_s=0.2).torque_note
+    assert note == "the XM430-W210 stall torque is not in robodance's servo tables: head_pan, head_tilt keep " \
+                   "the model's torque limit"

@@ -245,6 +245,21 @@ MODELS: dict[str, ServoModel] = {
     )
 }
 
+#: Stall torque (N*m) at each model's recommended voltage, from the datasheets (ROBOTIS e-Manual
+#: specification tables; Feetech's STS3215 12 V spec, 30 kg*cm; ../shared/reference/retargeting-and-safety.md
+#: section 6 for XM430, XL330, XL430 and STS3215). The simulation's actuators may be no stronger than this
+#: (sim/simulate.py). Models missing here are not in those sources: the simulation keeps the MJCF's limit
+#: and says so.
+STALL_TORQUE_NM: dict[str, float] = {
+    "XM430-W350": 4.1,     # 12 V
+    "XL430-W250": 1.4,     # 11.1 V
+    "XL330-M288": 0.52,    # 5 V
+    "XL330-M077": 0.215,   # 5 V
+    "AX-12A": 1.5,         # 12 V
+    "MX-28": 2.5,          # 12 V
+    "STS3215": 2.94,       # 12 V (C018)
+}
+
 # Hardware error flags, per protocol: bit -> name.
 # X series Hardware Error Status (70) bits; the status-packet error byte carries 0x80 (alert).
 DXL2_HW_ERROR_BITS = {0: "input voltage", 2: "overheating", 3: "motor encoder", 4: "electrical shock", 5: "overload"}

@@ -34,6 +34,7 @@ also the settle phase); tracking covers the playback only.
 
 from __future__ import annotations
 
+import copy
 import functools
 import logging
 import math
@@ -115,6 +116,7 @@ class SimResult:
     wall_time_s: float
     mjcf_path: str
     command_lead_s: float = 0.0    # the commands led the trajectory by this (whole ticks)
+    torque_note: str = ""          # actuators limited to the servos' stall torque, or stall torques unknown
 
     @property
     def realtime_factor(self) -> float:
@@ -257,6 +259,45 @@ def _index(model, profile: RobotProfile) -> _Index:
         foot_geoms=(np.flatnonzero(foot == 1), np.flatnonzero(foot == 2)),
         collision_geoms=np.flatnonzero(geom_robot & collides),
     )
+
+
+def _servo_strength(model, profile: RobotProfile, act: np.ndarray):
+    """(the model with no actuator stronger than its servo's stall torque, a note for the report).
+
+    The MJCF's forcerange is the model author's servo; a profile may put weaker servos on the same
+    model (an AX-12A, 1.5 N*m, on the OP3's 4.1 N*m joints), and the torque and tracking checks would
+    then pass a dance the real servos cannot hold. The shared compiled model is never changed: a copy
+    is returned when a limit is lowered."""
+    from robodance.hardware.tables import STALL_TORQUE_NM
+
+    limited = model.actuator_forcelimited[act].astype(bool)
+    lo = np.where(limited, model.actuator_forcerange[act, 0], -np.inf)
+    hi = np.where(limited, model.actuator_forcerange[act, 1], np.inf)
+    lowered: dict[str, list[str]] = {}
+    unknown: dict[str, list[str]] = {}
+    new_lo, new_hi = lo.copy(), hi.copy()
+    for i, j in enumerate(profile.joints):
+        stall = STALL_TORQUE_NM.get(j.servo_model)
+        if stall is None:
+            unknown.setdefault(j.servo_model, []).append(j.name)
+        elif hi[i] > 1.01 * stall or lo[i] < -1.01 * stall:
+            new_lo[i], new_hi[i] = max(lo[i], -stall), min(hi[i], stall)
+            lowered.setdefault(j.servo_model, []).append(j.name)
+    notes = []
+    if lowered:
+        model = copy.copy(model)
+        model.actuator_forcelimited[act] = 1
+        model.actuator_forcerange[act, 0] = new_lo
+        model.actuator_forcerange[act, 1] = new_hi
+        notes += [f"{_joints(names, profile)} limited to the {m} stall torque, {STALL_TORQUE_NM[m]:g} N*m "
+                  "(the model allowed more)" for m, names in lowered.items()]
+    notes += [f"the {m} stall torque is not in robodance's servo tables: {_joints(names, profile)} keep the "
+              "model's torque limit" for m, names in unknown.items()]
+    return model, "; ".join(notes)
+
+
+def _joints(names: list[str], profile: RobotProfile) -> str:
+    return f"all {len(names)} joints" if len(names) == profile.n_joints else ", ".join(names)
 
 
 def _lowest_z(model, data, geoms: np.ndarray) -> float:
@@ -433,6 +474,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
         raise SimulationError(f"settle_s must be a finite number >= 0, found {settle_s}")
     n_sub, timestep = _check_rates(float(traj.rate_hz), float(load_model(profile).opt.timestep))
     model = load_model(profile, timestep=timestep)
+    model, torque_note = _servo_strength(model, profile, _index(model, profile).act)
     idx = _index(model, profile)
     goals = _reorder(traj, profile)
     dt = 1.0 / float(traj.rate_hz)
@@ -692,7 +734,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
         commanded_rad=cmd_h[play].copy(), state_times_s=state_times, qpos=qpos_h,
         torso_height_m=height_h, torso_tilt_rad=tilt, n_preroll=n_pre, settle_s=n_settle * dt,
         ramp_s=n_ramp * dt, stand_height_m=stand_height, safety_changes=safety, sim_time_s=sim_time,
-        wall_time_s=wall, mjcf_path=str(profile.mjcf_path()), command_lead_s=n_lead * dt,
+        wall_time_s=wall, mjcf_path=str(profile.mjcf_path()), command_lead_s=n_lead * dt, torque_note=torque_note,
     )
     log.info("simulated %s: %.1f s in %.2f s (%.0fx real time), verdict %s", profile.name, sim_time, wall,
              res.realtime_factor, res.verdict)
