@@ -310,3 +310,97 @@ def test_unreadable_file_message_names_the_users_path(tmp_path, content):
         load_audio(path, sample_rate_hz=22050)
     msg = _msg(e)
     assert msg.startswith(f"{path} is not an audio file") and "BufferedReader" not in msg and "<" not in msg
+
+
+# ---------------------------------------------------------------- QA round 10c
+
+_MP3_KBPS = (0, 32, 40, 48, 56, 64, 80, 96, 112, 128, 160, 192, 224, 256, 320)  # MPEG-1 layer III
+
+
+def _mp3_without_length_tag(y: np.ndarray, sr: int, *, vbr: bool = True) -> bytes:
+    """An mp3 by libsndfile (LAME) with its first frame - the Xing/Info tag holding the exact
+    frame count - cut off, as many encoders and stream rippers write them."""
+    b = io.BytesIO()
+    sf.write(b, y, sr, format="MP3", subtype="MPEG_LAYER_III", bitrate_mode="VARIABLE" if vbr else "CONSTANT")
+    raw = b.getvalue()
+    assert raw[:2] == b"\xff\xfb" and (b"Xing" in raw[:64] or b"Info" in raw[:64])  # MPEG-1 L3, tag first
+    tag_len = 144 * 1000 * _MP3_KBPS[raw[2] >> 4] // sr + (raw[2] >> 1 & 1)
+    assert raw[tag_len] == 0xFF and raw[tag_len + 1] & 0xE0 == 0xE0  # the next frame starts there
+    return raw[tag_len:]
+
+
+def _needs_mp3():
+    if "MP3" not in sf.available_formats():
+        pytest.skip("this libsndfile has no MP3 support")
+
+
+@pytest.mark.parametrize("start", ["loud", "silent"])
+def test_vbr_mp3_without_xing_header_loads_whole(tmp_path, caplog, start):
+    """QA: libsndfile guesses such an mp3's length from the first frame's bitrate and stops there:
+    a loud start read a 10 s song as 1.3 s (exit 0, the dance ended before the music); a silent
+    start guessed 19 s and warned the whole file was 'cut short'."""
+    _needs_mp3()
+    sr = 44100
+    t = np.arange(10 * sr) / sr
+    noise = np.random.default_rng(0).uniform(-0.5, 0.5, t.size)
+    tone = 0.3 * np.sin(2 * np.pi * 440 * t)
+    y = np.where(t < 0.5, noise, tone) if start == "loud" else np.where(t < 0.5, 0.0, noise)
+    path = tmp_path / "vbr.mp3"
+    path.write_bytes(_mp3_without_length_tag(y.astype(np.float32), sr))
+    guess = sf.info(path).duration  # the defect is libsndfile's: make sure this file shows it
+    assert guess < 5.0 if start == "loud" else guess > 15.0
+    with caplog.at_level(logging.WARNING, logger="robodance.audio.load"):
+        out, out_sr = load_audio(path, sample_rate_hz=22050)
+    assert abs(out.size / out_sr - 10.0) < 0.1   # (+ ~30 ms of encoder delay and padding)
+    assert caplog.text == ""
+
+
+def test_mp3_without_length_tag_longer_than_the_maximum_is_refused(tmp_path):
+    """Its header length is a guess, so it is decoded - and refused once past the maximum."""
+    _needs_mp3()
+    sr = 32000
+    one = _mp3_without_length_tag(_tone(sr, 10.0), sr, vbr=False)
+    path = tmp_path / "long.mp3"
+    path.write_bytes(one * int(MAX_DURATION_S / 10 + 6))  # 31 min of 10 s songs back to back
+    with pytest.raises(AudioError) as e:
+        load_audio(path, sample_rate_hz=22050)
+    assert f"at most {MAX_DURATION_S / 60:g} min" in _msg(e)
+
+
+def _flac_bytes(y: np.ndarray, sr: int) -> tuple[bytes, int]:
+    """FLAC bytes and where the audio frames start (after "fLaC" and the metadata blocks)."""
+    b = io.BytesIO()
+    sf.write(b, y, sr, format="FLAC", subtype="PCM_16")
+    raw, pos = b.getvalue(), 4
+    while True:  # block header: last-block flag + type (1 byte), length (3 bytes)
+        last, length = raw[pos] & 0x80, int.from_bytes(raw[pos + 1:pos + 4], "big")
+        pos += 4 + length
+        if last:
+            return raw, pos
+
+
+def test_truncated_flac_loads_what_is_there_with_a_warning(tmp_path, caplog):
+    """QA: a FLAC cut short (an interrupted download) was 'not an audio file ... lost sync'.
+    Like a WAV shorter than its header it loads what is there, with a warning."""
+    sr = 8000
+    y = _tone(sr, 10.0) + 0.05 * np.random.default_rng(1).standard_normal(10 * sr).astype(np.float32)
+    raw, _ = _flac_bytes(y, sr)
+    path = tmp_path / "cut.flac"
+    path.write_bytes(raw[:len(raw) // 2])
+    with caplog.at_level(logging.WARNING, logger="robodance.audio.load"):
+        out, out_sr = load_audio(path, sample_rate_hz=sr)
+    assert 4.0 < out.size / out_sr < 5.1
+    assert f"{path} is cut short or damaged" in caplog.text and "promises 10.00 s" in caplog.text
+    whole, _ = sf.read(io.BytesIO(raw), dtype="float32")  # what decodes is the song's start, exactly
+    assert np.array_equal(out, whole[:out.size])
+
+
+@pytest.mark.parametrize("where", ["metadata", "first_frame"])
+def test_flac_cut_before_any_audio_is_refused_as_cut_short(tmp_path, where):
+    raw, audio_start = _flac_bytes(_tone(8000, 10.0), 8000)
+    path = tmp_path / "cut.flac"
+    path.write_bytes(raw[:30] if where == "metadata" else raw[:audio_start + 10])
+    with pytest.raises(AudioError) as e:
+        load_audio(path, sample_rate_hz=8000)
+    msg = _msg(e)
+    assert msg.startswith(f"{path} is ") and "cut short or damaged" in msg and "not an audio file" not in msg

@@ -6,14 +6,19 @@ libsndfile cannot decode. Every problem a user can cause (missing file, a pipe,
 not audio, empty, an implausible sample rate, too short, too long, silent,
 non-finite samples) raises :class:`AudioError` with one line that says what was
 found and what to do. A file shorter than its header promises, and stereo whose
-channels cancel out in the mono mix, load with a warning.
+channels cancel out in the mono mix, load with a warning; so does a file whose decoder
+fails part-way (a FLAC cut short: libsndfile says "lost sync"), with what decodes before the
+damage. An mp3 without a Xing/Info/VBRI tag is decoded to its end: libsndfile only estimates
+its length and would stop at the estimate.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import re
+import shutil
 import stat
 import sys
 import threading
@@ -50,6 +55,12 @@ _LOGGED_LENGTH = re.compile(
 # claimed lengths this large are the "unknown length" placeholders of streaming writers
 # (ffmpeg to a pipe writes 0xFFFFFFFF), not a promise
 _PLACEHOLDER_LENGTH = 0x7FFFF000
+# an mp3 frame header starts with 11 set bits (frame sync)
+_MP3_SYNC = re.compile(rb"\xff[\xe0-\xff]")
+#: Frames per read when salvaging a file whose decoder fails part-way: the failing read's frames
+#: are lost (soundfile raises instead of returning them), so this bounds what is dropped before
+#: the damage (~23 ms at 44.1 kHz).
+_SALVAGE_BLOCK = 1024
 _READ_LOCK = threading.Lock()  # one song read at a time: the sys.unraisablehook swap below is global
 
 
@@ -107,24 +118,133 @@ def _header_frames(snd) -> int:
     return frames
 
 
-def _read_soundfile(path: Path) -> tuple[np.ndarray, int]:
-    """(N, C) float32 samples and the file's rate via libsndfile.
+def _sf_message(err: BaseException) -> str:
+    """libsndfile's one-line reason, without soundfile's file-object repr or the "Error : " prefix."""
+    msg = getattr(err, "error_string", None) or str(err).strip()
+    msg = msg.splitlines()[0] if msg else type(err).__name__
+    return msg.removeprefix("Error : ").rstrip(".")
 
-    Rate and length are checked from the header before decoding. Frames read are
-    compared with the header's count in this one place: fewer means a truncated file
-    (warning) - a Ctrl-C or read error inside libsndfile is re-raised before that.
+
+def _mp3_length_is_exact(path: Path) -> bool:
+    """Whether an mp3's first frame is a Xing/Info/VBRI tag, i.e. carries the exact frame count.
+
+    Without one, libsndfile (mpg123) estimates the length from the file size and the first
+    frame's bitrate - far off for VBR (a loud first frame: a 10 s song read as 1.3 s) - and
+    never reads past the estimate.
+    """
+    with open(path, "rb") as f:
+        head = f.read(10)
+        start = 0
+        if len(head) == 10 and head[:3] == b"ID3":  # skip an ID3v2 tag: 4 x 7-bit size (+ a footer)
+            size = sum((b & 0x7F) << (7 * (3 - i)) for i, b in enumerate(head[6:10]))
+            start = 10 + size + (10 if head[5] & 0x10 else 0)
+        f.seek(start)
+        buf = f.read(4096)
+    sync = _MP3_SYNC.search(buf)
+    if sync is None:
+        return False
+    # the tag follows the 4-byte header and the side info (<= 32 bytes, + 2 with CRC)
+    window = buf[sync.start() + 4:sync.start() + 44]
+    return any(tag in window for tag in (b"Xing", b"Info", b"VBRI"))
+
+
+def _read_to_eof(path: Path, max_duration_s: float) -> tuple[np.ndarray, int]:
+    """(N, C) float32 samples and the rate, decoded by libsndfile to the end of the data.
+
+    libsndfile never reads past the length it reports; on a pipe mpg123 cannot estimate one,
+    so libsndfile reports none and decodes until the data ends: the file is fed through a pipe.
+    Decoding stops a block past ``max_duration_s`` (the caller refuses the song) so memory
+    stays bounded. No cffi callbacks here, so a Ctrl-C surfaces after the current block.
     """
     import soundfile as sf
 
+    src = open(path, "rb")  # here, not in the thread: an error opening it reaches the caller
+    r, w = os.pipe()
+
+    def feed():
+        try:
+            with src, open(w, "wb") as dst:
+                shutil.copyfileobj(src, dst)
+        except OSError:  # EPIPE: the reader stopped early (refused, failed or interrupted)
+            pass
+
+    feeder = threading.Thread(target=feed, name="robodance-song-feed", daemon=True)
+    feeder.start()
+    blocks, n = [], 0
+    try:
+        with sf.SoundFile(r, closefd=False) as snd:
+            rate, channels = int(snd.samplerate), snd.channels
+            while n <= max_duration_s * rate:
+                block = snd.read(1 << 16, dtype="float32", always_2d=True)
+                if not len(block):
+                    break
+                blocks.append(block)
+                n += len(block)
+    finally:
+        os.close(r)  # a feeder still writing gets EPIPE and ends
+        feeder.join()
+    return (np.concatenate(blocks) if blocks else np.zeros((0, channels), np.float32)), rate
+
+
+def _salvage(path: Path, frames: int, channels: int) -> np.ndarray:
+    """(N, C) float32: what decodes of ``path`` before its decoder fails, read in small blocks."""
+    import soundfile as sf
+
+    out = np.empty((frames, channels), dtype=np.float32)
+    n = 0
+    with _raise_callback_errors(), open(path, "rb") as f, sf.SoundFile(f) as snd:
+        with contextlib.suppress(sf.LibsndfileError):
+            while n < frames:
+                got = snd.read(dtype="float32", always_2d=True, out=out[n:n + _SALVAGE_BLOCK])
+                if not len(got):
+                    break
+                n += len(got)
+    return out[:n]
+
+
+def _read_soundfile(path: Path) -> tuple[np.ndarray, int]:
+    """(N, C) float32 samples and the file's rate via libsndfile.
+
+    Rate and length are checked from the header before decoding (an mp3 without a length
+    tag: its length after decoding to the end, the header's is a guess). Frames read are
+    compared with the header's count in this one place: fewer means a truncated file
+    (warning), as does a decoder failing part-way (what decoded before is kept; nothing:
+    AudioError) - a Ctrl-C or read error inside libsndfile is re-raised before that.
+    """
+    import soundfile as sf
+
+    failed = None
     # through a Python file object: libsndfile refuses paths longer than its own buffer (~1 KB)
     # that the OS opens fine
     with _raise_callback_errors(), open(path, "rb") as f, sf.SoundFile(f) as snd:
-        rate = int(snd.samplerate)
-        _check_rate_and_length(path, rate, snd.frames)
+        rate, channels, guessed = int(snd.samplerate), snd.channels, snd.frames
+        to_eof = snd.format == "MP3" and not _mp3_length_is_exact(path)
+        _check_rate_and_length(path, rate, 0 if to_eof else snd.frames)
         promised = _header_frames(snd)
-        data = snd.read(dtype="float32", always_2d=True)
+        if not to_eof:
+            try:
+                data = snd.read(dtype="float32", always_2d=True)
+            except sf.LibsndfileError as err:  # salvaged below, once a swallowed Ctrl-C is re-raised
+                failed = err
+    if to_eof:  # nothing is promised: whatever decodes to the end is the song
+        data, rate = _read_to_eof(path, MAX_DURATION_S)
+        n = data.shape[0]
+        # decoding stopped just past the maximum: the header's guess, if longer, says how long it is
+        _check_rate_and_length(path, rate, max(n, guessed) if n > MAX_DURATION_S * rate else n)
+        return data, rate
+    if failed is not None:
+        data = _salvage(path, guessed, channels)
+        if data.shape[0] == 0:
+            raise AudioError(
+                f"{path} is cut short or damaged: its header promises {promised / rate:.2f} s of audio but "
+                f"none of it decodes ({_sf_message(failed)}); re-download or re-export the song"
+            ) from failed
     n = data.shape[0]
-    if n < promised * (1.0 - SHORT_READ_TOLERANCE):
+    if failed is not None:
+        log.warning("%s is cut short or damaged: its header promises %.2f s of audio, %.2f s decode before "
+                    "the damage (%s); using what is there (re-download or re-export the song for all of it)",
+                    path, promised / rate, n / rate, _sf_message(failed))
+    elif n < promised * (1.0 - SHORT_READ_TOLERANCE):
         log.warning("%s is cut short: its header promises %.2f s of audio, the file holds %.2f s; "
                     "using what is there (re-download or re-export the song for all of it)",
                     path, promised / rate, n / rate)
@@ -141,6 +261,11 @@ def _read_fallback(path: Path) -> tuple[np.ndarray, int]:
         warnings.simplefilter("ignore")
         y, rate = librosa.load(str(path), sr=None, mono=True)
     return np.asarray(y, dtype=np.float32)[:, None], int(rate)
+
+
+def _starts_with(path: Path, magic: bytes) -> bool:
+    with open(path, "rb") as f:
+        return f.read(len(magic)) == magic
 
 
 def resample(samples: np.ndarray, *, from_rate_hz: int, to_rate_hz: int) -> np.ndarray:
@@ -198,7 +323,8 @@ def load_audio(path: str | Path, *, sample_rate_hz: int) -> tuple[np.ndarray, in
     audio, an empty file, a header rate below MIN_SAMPLE_RATE_HZ or length above
     MAX_DURATION_S (both before decoding), audio shorter than MIN_DURATION_S,
     silence (peak below SILENCE_PEAK_DBFS) and non-finite samples. Warns (and goes
-    on) for a file shorter than its header and for channels that cancel in the
+    on) for a file shorter than its header, for one whose decoder fails part-way
+    (what decodes before the damage is used) and for channels that cancel in the
     mix (then the loudest channel is used). A KeyboardInterrupt while reading
     always propagates: never a shortened song.
     """
@@ -225,8 +351,7 @@ def load_audio(path: str | Path, *, sample_rate_hz: int) -> tuple[np.ndarray, in
     except Exception as sf_err:  # soundfile raises LibsndfileError/RuntimeError/TypeError
         # LibsndfileError's str() names the file object (<_io.BufferedReader name=...>): use its bare
         # message, the path is ours
-        sf_msg = getattr(sf_err, "error_string", None) or str(sf_err).strip()
-        sf_msg = sf_msg.splitlines()[0] if sf_msg else type(sf_err).__name__
+        sf_msg = _sf_message(sf_err)
         if p.suffix.lower() in (".mp3", ".m4a", ".aac", ".mp4", ".wma"):
             try:
                 data, file_rate = _read_fallback(p)
@@ -237,6 +362,9 @@ def load_audio(path: str | Path, *, sample_rate_hz: int) -> tuple[np.ndarray, in
                 ) from fb_err
             log.info("loaded %s through the librosa/audioread fallback", p)
             _check_rate_and_length(p, file_rate, data.shape[0])
+        elif _starts_with(p, b"fLaC"):  # a FLAC cut inside its metadata fails to open, not to read
+            raise AudioError(f"{p} is a FLAC file cut short or damaged ({sf_msg}); "
+                             "re-download or re-export the song") from sf_err
         else:
             raise AudioError(
                 f"{p} is not an audio file soundfile can read: {sf_msg}; "
