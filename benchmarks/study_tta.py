@@ -10,7 +10,11 @@ each view set can be scored on the dev sets. Registered rule and results: models
     e.g. python benchmarks/study_tta.py S --sets devr --devr-soundfont chip --trackers robodance --quiet
 
 VARIANT: base (identity only), S (+-2 mel bands), T (+-12 dB tilt), ST (both), S1 (+-1 band),
-Sw (identity weighted 1/2, +-2 bands 1/4 each).
+Sw (identity weighted 1/2, +-2 bands 1/4 each); session 10: G (S only where the views disagree:
+d = 1 - the mean Pearson correlation of the shifted views' beat activation with the identity's,
+S when d > GATE_TAU, else the identity alone) and probe (identity only, prints each song's d and
+their percentiles: how GATE_TAU was set, on the composed dev set). Registered rule and results:
+models/beatnet.md, "Session 10".
 """
 
 from __future__ import annotations
@@ -31,7 +35,20 @@ VIEWS = {
     "ST": [(0, 0.0, 1.0), (2, 0.0, 1.0), (-2, 0.0, 1.0), (0, 12.0, 1.0), (0, -12.0, 1.0)],
     "S1": [(0, 0.0, 1.0), (1, 0.0, 1.0), (-1, 0.0, 1.0)],
     "Sw": [(0, 0.0, 2.0), (2, 0.0, 1.0), (-2, 0.0, 1.0)],
+    "G": [(0, 0.0, 1.0), (2, 0.0, 1.0), (-2, 0.0, 1.0)],
+    "probe": [(0, 0.0, 1.0), (2, 0.0, 1.0), (-2, 0.0, 1.0)],
 }
+
+#: G's threshold on d: the 75th percentile of d over the composed dev set (``probe --sets dev``),
+#: fixed before G was scored (session 10)
+GATE_TAU = 0.0386
+
+
+def disagreement(acts: list[np.ndarray]) -> float:
+    """1 - the mean Pearson correlation of the other views' beat activation with the first's."""
+    a0 = acts[0][0].astype(np.float64)
+    rs = [np.corrcoef(a0, a[0].astype(np.float64))[0, 1] for a in acts[1:]]
+    return float(1.0 - np.mean(np.nan_to_num(rs, nan=0.0)))
 
 
 def view(mel_db: np.ndarray, shift: int, tilt_db: float) -> np.ndarray:
@@ -53,13 +70,22 @@ def view(mel_db: np.ndarray, shift: int, tilt_db: float) -> np.ndarray:
 def main() -> None:
     if len(sys.argv) < 2 or sys.argv[1] not in VIEWS:
         raise SystemExit(f"usage: study_tta.py {{{','.join(VIEWS)}}} [bench_beats.py arguments]")
-    views = VIEWS[sys.argv[1]]
+    variant = sys.argv[1]
+    views = VIEWS[variant]
     one = beatnet.beat_activations
+    if variant == "G" and GATE_TAU is None:
+        raise SystemExit("set GATE_TAU from a probe run of the composed dev set first")
+    ds: list[float] = []
 
     def averaged(mel_db, *, model=None):
         acts = [one(view(mel_db, s, t), model=model) for s, t, _ in views]
         if acts[0] is None:
             return None
+        if variant in ("G", "probe"):
+            d = disagreement(acts)
+            ds.append(d)
+            if variant == "probe" or d <= GATE_TAU:
+                return acts[0]
         w = np.array([w for _, _, w in views])
         return (np.tensordot(w / w.sum(), np.stack(acts), axes=1)).astype(np.float32)
 
@@ -68,7 +94,16 @@ def main() -> None:
     here = Path(__file__).resolve().parent
     sys.argv = ["bench_beats.py"] + sys.argv[2:]
     sys.path.insert(0, str(here))
-    runpy.run_path(str(here / "bench_beats.py"), run_name="__main__")
+    try:
+        runpy.run_path(str(here / "bench_beats.py"), run_name="__main__")
+    finally:
+        if ds:
+            q = np.percentile(ds, [25, 50, 75, 90])
+            opened = sum(d > GATE_TAU for d in ds) if GATE_TAU is not None else "-"
+            print(f"\nviews' disagreement d over {len(ds)} activations: p25 {q[0]:.4f} p50 {q[1]:.4f} "
+                  f"p75 {q[2]:.4f} p90 {q[3]:.4f}; gate (d > {GATE_TAU}) opened on {opened}")
+            if variant == "probe":
+                print("d per activation, in order (the first may be a warm-up):", " ".join(f"{d:.4f}" for d in ds))
 
 
 if __name__ == "__main__":
