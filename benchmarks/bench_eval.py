@@ -47,8 +47,8 @@ def _report(out_dir: Path, evals, *, ref, cfg, notes, title: str):
     rep = build_report(evals, reference=ref, config=cfg, notes=notes)
     t_rep = time.perf_counter() - t0
     out_dir.mkdir(parents=True, exist_ok=True)
-    figs = [plot_metrics_per_song(out_dir / "metrics_per_song.png", rep)]
-    write_report(out_dir, rep, figures=[f for f in figs if f is not None])
+    png = plot_metrics_per_song(rep)
+    write_report(out_dir, rep, figures={"metrics_per_song.png": png} if png is not None else {})
     print(f"\n## {title}\n")
     print(markdown_table(rep))
     print("\nseparated from the pipeline (|delta| > 2 x spread):")

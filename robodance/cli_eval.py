@@ -112,7 +112,7 @@ def handler(args) -> int:
     report, pairs = run_eval(args.songs, seeds=args.seeds, dance_dirs=args.dance, robot=args.robot,
                              simulate=not args.no_sim, options=_options(args), controls=args.controls,
                              reference_paths=args.reference, config=config, progress=progress)
-    figures = []
+    figures: dict[str, bytes] = {}
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         seen, files = set(), set()
@@ -130,11 +130,11 @@ def handler(args) -> int:
                 k += 1
                 safe = f"{base}_{k}"
             files.add(safe)
-            figures.append(plot_beat_grid(args.out / f"beats_{safe}.png", human_m=p.human_m, human_fps=p.human_fps,
-                                          beats_s=p.beats_s, robot_m=robot, robot_fps=p.robot_fps,
-                                          title=f"{p.song} (seed {p.seed}): beat grid over motion speed"))
-        figures.append(plot_metrics_per_song(args.out / "metrics_per_song.png", report))
-        figures = [f for f in figures if f is not None]
+            figures[f"beats_{safe}.png"] = plot_beat_grid(
+                human_m=p.human_m, human_fps=p.human_fps, beats_s=p.beats_s, robot_m=robot, robot_fps=p.robot_fps,
+                title=f"{p.song} (seed {p.seed}): beat grid over motion speed")
+        figures["metrics_per_song.png"] = plot_metrics_per_song(report)
+        figures = {name: png for name, png in figures.items() if png is not None}
         md, js = write_report(args.out, report, figures=figures)
     if args.json:
         print(dumps(report))

@@ -93,13 +93,14 @@ def test_report_markdown_json_and_plots(tmp_path):
     assert js["rows"]["half_beat"]["human"]["bas_bailando"] < 0.1
     assert js["config"]["legacy"] is True
     pytest.importorskip("matplotlib")
-    f1 = R.plot_beat_grid(tmp_path / "b.png", human_m=_dance(), human_fps=50.0, beats_s=BEATS,
+    f1 = R.plot_beat_grid(human_m=_dance(), human_fps=50.0, beats_s=BEATS,
                           robot_m=_dance(), robot_fps=50.0, title="t", window_s=8.0)
-    f2 = R.plot_metrics_per_song(tmp_path / "m.png", rep)
+    f2 = R.plot_metrics_per_song(rep)
     for f in (f1, f2):
-        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    md_path, js_path = R.write_report(tmp_path, rep, figures=[f1, f2])
+        assert f[:8] == b"\x89PNG\r\n\x1a\n"
+    md_path, js_path = R.write_report(tmp_path, rep, figures={"b.png": f1, "m.png": f2})
     assert "![b](b.png)" in md_path.read_text()
+    assert (tmp_path / "m.png").read_bytes() == f2
     assert json.loads(js_path.read_text())["reference_clips"]
 
 
@@ -435,3 +436,26 @@ def test_the_console_says_where_the_robot_side_comes_from(played, tmp_path, caps
     assert "robot side from MuJoCo simulation" in capsys.readouterr().out
     assert main(["eval", "--dance", str(played), "--clip-s", "4", "--no-sim"]) == 0
     assert "robot side from FK of the commanded joint trajectory" in capsys.readouterr().out
+
+
+def test_eval_out_is_written_as_one_set(played, tmp_path, monkeypatch):
+    """A Ctrl-C while eval --out wrote its plots left a truncated PNG beside the old report.md and
+    report.json (the plots were saved straight onto their targets, the reports one by one)."""
+    from robodance import fileio
+    from robodance.cli import main
+
+    out = tmp_path / "ev"
+    assert main(["eval", "--dance", str(played), "--no-sim", "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert {"report.md", "report.json", "metrics_per_song.png"} <= set(before)
+    assert any(n.startswith("beats_") for n in before)
+    real = fileio._write_temp
+
+    def interrupted(path, data):
+        if path.name == "report.json":        # the last of the set: every plot is already on disk
+            raise KeyboardInterrupt
+        return real(path, data)
+
+    monkeypatch.setattr(fileio, "_write_temp", interrupted)
+    assert main(["eval", "--dance", str(played), "--no-sim", "--clip-s", "3", "--out", str(out)]) == 130
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before

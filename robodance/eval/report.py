@@ -12,10 +12,11 @@ ones are written into the report itself.
 
 from __future__ import annotations
 
+import io
 import json
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -263,11 +264,21 @@ def to_markdown(report: EvalReport, *, figures: Sequence[str] = ()) -> str:
 
 # ------------------------------------------------------------------ plots
 
-def plot_beat_grid(path: Path, *, human_m: np.ndarray, human_fps: float, beats_s: np.ndarray,
+def _png(fig) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def plot_beat_grid(*, human_m: np.ndarray, human_fps: float, beats_s: np.ndarray,
                    robot_m: np.ndarray | None = None, robot_fps: float | None = None, title: str = "",
-                   window_s: float = 20.0) -> Path | None:
-    """PNG: the music beat grid over the motion speed (mean joint speed, smoothed as
-    Bailando does) with the detected kinematic beats; human and robot. None without matplotlib."""
+                   window_s: float = 20.0) -> bytes | None:
+    """PNG bytes: the music beat grid over the motion speed (mean joint speed, smoothed as
+    Bailando does) with the detected kinematic beats; human and robot; the first ``window_s``
+    seconds of the dance (all of a shorter one). None without matplotlib."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -295,22 +306,25 @@ def plot_beat_grid(path: Path, *, human_m: np.ndarray, human_fps: float, beats_s
         ax.plot(t, s, color=col, lw=1.2, label=f"{label} speed")
         kb = (kinematic_beats(p, fps=fps) + 0.5) / fps
         ax.plot(kb, np.interp(kb, t, s), "v", color=col, ms=5, label=f"{label} kinematic beats")
-    for b in np.asarray(beats_s):
-        if b <= window_s:
-            ax.axvline(b, color="0.6", lw=0.6, zorder=0)
-    ax.set_xlim(0, window_s)
-    ax.set_xlabel("time (s); grey lines: music beats")
+    dance_s = (human_m.shape[0] - 1) / float(human_fps)
+    shown = min(float(window_s), dance_s)
+    beats = np.asarray(beats_s, dtype=np.float64)
+    for b in beats[beats <= shown]:
+        ax.axvline(b, color="0.6", lw=0.6, zorder=0)
+    ax.set_xlim(0, shown)
+    span = f"the first {shown:g} s of the {dance_s:.1f} s dance" if shown < dance_s else f"the whole {dance_s:.1f} s dance"
+    grid = "grey lines: music beats" if beats.size else "no music beats found in the song"
+    ax.set_xlabel(f"time (s), {span}; {grid}")
     ax.set_ylabel("mean joint speed (m/s)")
     ax.set_title(title)
     ax.legend(loc="upper right", fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _png(fig)
 
 
-def plot_metrics_per_song(path: Path, report: EvalReport, *, variant: str = "pipeline") -> Path | None:
-    """PNG: BAS (Bailando), BAS (FACT) and Beat Hit Rate per song, human vs robot."""
+def plot_metrics_per_song(report: EvalReport, *, variant: str = "pipeline") -> bytes | None:
+    """PNG bytes: BAS (Bailando), BAS (FACT) and Beat Hit Rate per song, human vs robot
+    (a metric undefined for a song, e.g. without music beats, is labelled so: its empty bar is not a 0)."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -334,25 +348,30 @@ def plot_metrics_per_song(path: Path, report: EvalReport, *, variant: str = "pip
                 v = [x for x in v if x is not None and math.isfinite(x)]
                 vals.append(np.mean(v) if v else np.nan)
             ax.barh(y + (k - 0.5) * 0.38, vals, height=0.38, color=col, label=side)
+            for yi, v in zip(y, vals):
+                if k == 0 and not np.isfinite(v):
+                    ax.text(0.02, yi, "undefined (no beats)", va="center", fontsize=7, color="0.4")
         ax.set_title(name, fontsize=9)
         ax.set_xlim(0, 1)
     axes[0].set_yticks(y, [s[:28] for s in songs], fontsize=7)
-    axes[0].invert_yaxis()
+    axes[0].set_ylim(len(songs) - 0.5, -0.5)      # first song on top; rows without bars keep their room
     axes[-1].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _png(fig)
 
 
-def write_report(out_dir: Path, report: EvalReport, *, figures: Sequence[Path] = ()) -> tuple[Path, Path]:
-    """Write ``report.md`` and ``report.json`` into ``out_dir`` (must exist). Returns both paths."""
-    from robodance.fileio import atomic_write_json, atomic_write_text
+def write_report(out_dir: Path, report: EvalReport, *, figures: Mapping[str, bytes] = {}) -> tuple[Path, Path]:  # noqa: B006
+    """Write ``report.md``, ``report.json`` and the PNG ``figures`` (file name -> bytes) into
+    ``out_dir`` (must exist) as one set (fileio.atomic_write_files): a Ctrl-C or a full disk
+    leaves the old report whole, never a truncated plot beside it. Returns the two report paths."""
+    from robodance.fileio import atomic_write_files
 
     md = out_dir / "report.md"
     js = out_dir / "report.json"
-    atomic_write_text(md, to_markdown(report, figures=[str(f) for f in figures if f is not None]))
-    atomic_write_json(js, report.to_json())
+    files = {out_dir / name: data for name, data in figures.items()}
+    files[md] = to_markdown(report, figures=list(figures)).encode("utf-8")
+    files[js] = (json.dumps(report.to_json(), indent=1) + "\n").encode("utf-8")
+    atomic_write_files(files)
     return md, js
 
 
