@@ -201,6 +201,12 @@ def _print_report(rep) -> None:
         # a user's profile: say which model was simulated (a relative mjcf not found beside the
         # profile falls back to the built-in of that name)
         con.print(f"robot model simulated: {rep.extra.get('model')}", highlight=False)
+    from robodance.choreography import ChoreographyOptions
+
+    how = rep.extra.get("choreography")
+    if how and how != ChoreographyOptions().ablation():
+        con.print(f"ablation: method {how['method']}, seam {how['seam']}, beat alignment "
+                  f"{'on' if how['beat_align'] else 'off'}", highlight=False)
     if rep.extra.get("torque_limits"):
         con.print(f"servo torque: {rep.extra['torque_limits']}", highlight=False)
     mr = ", ".join(f"{k} {v:.0%}" for k, v in rep.motion_range.items())
@@ -235,6 +241,8 @@ def _write_outputs(out: Path, dance, rep) -> None:
         "downbeats_s": [round(float(b), 6) for b in dance.choreography.downbeats_s],
         "seed": dance.seed,
         "draw": dance.choreography.draw,        # with the seed and the song: the seeded choices made
+        "song": str(dance.song_path) if dance.song_path is not None else "(demo song)",
+        "options": dance.choreography.options.ablation(),     # how it was made (the ablation switches)
         "segments": [asdict(s) for s in dance.choreography.segments],
     }, indent=1) + "\n"
     p = dance.poses

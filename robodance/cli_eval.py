@@ -37,7 +37,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "default: the dance clips in ../shared/data/motion when present")
     p.add_argument("--out", type=user_path, default=None, help="write report.md, report.json and PNG plots here")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--robot", type=os.path.expanduser, default="op3", help="robot profile (default op3)")
+    p.add_argument("--robot", type=os.path.expanduser, default=None,
+                   help="robot profile for the SONGs' dances (default op3; a --dance folder names its own)")
     p.add_argument("--no-sim", action="store_true",
                    help="robot side from the commanded trajectory (base fixed) instead of the MuJoCo simulation")
     p.add_argument("--controls", nargs="+", default=[], choices=list(CONTROL_NAMES), metavar="CONTROL",
@@ -100,8 +101,18 @@ def handler(args) -> int:
                              "written by 'robodance play --out'); its report.json would be replaced by the "
                              "evaluation report: give another folder")
     for s in args.songs:
+        if Path(s).is_dir():
+            raise InputError(f"{s!r} is a folder, not a song; a dance folder written by 'robodance play --out' "
+                             "is given with --dance DIR (repeat --dance for each)")
         if not Path(s).is_file():
             raise InputError(f"song file {s!r} does not exist")
+    if args.dance and not args.songs:
+        # a saved dance is made already, for the robot its choreography.json names: these would be ignored
+        given = [o for o, v in (("--method", args.method), ("--seam", args.seam), ("--robot", args.robot),
+                                ("--no-beat-align", args.no_beat_align or None)) if v is not None]
+        if given:
+            raise InputError(f"{', '.join(given)} choose how a dance is made; the --dance folders are made already "
+                             "(for the robot their choreography.json names): give SONGs to make new dances")
     config = EvalConfig(legacy=not args.modern, clip_s=args.clip_s, hit_tolerance_s=args.hit_tolerance_s,
                         fid_public=args.fid_public)
 
@@ -109,7 +120,7 @@ def handler(args) -> int:
         if not args.json:
             print(f"  {stage}...", file=sys.stderr, flush=True)
 
-    report, pairs = run_eval(args.songs, seeds=args.seeds, dance_dirs=args.dance, robot=args.robot,
+    report, pairs = run_eval(args.songs, seeds=args.seeds, dance_dirs=args.dance, robot=args.robot or "op3",
                              simulate=not args.no_sim, options=_options(args), controls=args.controls,
                              reference_paths=args.reference, config=config, progress=progress)
     figures: dict[str, bytes] = {}

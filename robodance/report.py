@@ -154,6 +154,7 @@ def build_report(dance, sim_result=None) -> CheckReport:
         checks.insert(0, Check("beats_found", "WARN", int(len(dance.analysis.beats_s)), 2,
                                f"the song has no steady beat; the dance follows {what}"))
     extra["beat_source"] = src
+    extra["choreography"] = dance.choreography.options.ablation()
     extra["profile"] = dance.profile.source
     extra["model"] = str(dance.profile.mjcf_path())     # which MJCF was simulated (a user's, or a built-in)
     if sim_result is not None:

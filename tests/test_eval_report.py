@@ -459,3 +459,43 @@ def test_eval_out_is_written_as_one_set(played, tmp_path, monkeypatch):
     monkeypatch.setattr(fileio, "_write_temp", interrupted)
     assert main(["eval", "--dance", str(played), "--no-sim", "--clip-s", "3", "--out", str(out)]) == 130
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_how_a_dance_was_made_is_recorded_and_reported(played, tmp_path, capsys):
+    """The ablation switches and the robot were recorded nowhere: not in choreography.json,
+    report.json, check --json or the eval report; --method with --dance was silently ignored."""
+    from robodance.cli import main
+
+    chor = json.loads((played / "choreography.json").read_text())
+    assert chor["options"] == {"method": "rule", "seam": "blend", "beat_align": True}
+    assert chor["song"].endswith("click120.wav")
+    assert json.loads((played / "report.json").read_text())["choreography"]["method"] == "rule"
+    assert main(["eval", "--dance", str(played), "--no-sim", "--json"]) == 0
+    notes = json.loads(capsys.readouterr().out)["notes"]
+    assert "pipeline dances (1): robot op3; choreography beat_align=True, method=rule, seam=blend." in notes
+    # a folder written before the options were recorded
+    old = _copy_dance(played, tmp_path / "old", lambda c: c.pop("options") and None)
+    assert main(["eval", "--dance", str(old), "--no-sim", "--json"]) == 0
+    assert any("choreography not recorded" in n for n in json.loads(capsys.readouterr().out)["notes"])
+    for opt in (["--method", "random"], ["--seam", "none"], ["--no-beat-align"], ["--robot", "sts_kit"]):
+        assert main(["eval", "--dance", str(played), "--no-sim", *opt]) == 2
+        assert "the --dance folders are made already" in capsys.readouterr().err
+    assert main(["eval", str(played), "--no-sim"]) == 2
+    assert "is a folder, not a song" in capsys.readouterr().err
+
+
+def test_a_bad_song_fails_before_any_dance_is_made(short_song, tmp_path, monkeypatch):
+    """One unreadable song among several was found only after the songs before it were danced and
+    simulated (minutes), and nothing was written."""
+    import robodance.pipeline as P
+    from robodance.errors import RobodanceError
+    from robodance.eval.run import run_eval
+
+    bad = tmp_path / "bad.wav"
+    bad.write_bytes(b"not audio at all" * 100)
+    made = []
+    real = P.make_dance
+    monkeypatch.setattr(P, "make_dance", lambda *a, **k: made.append(a) or real(*a, **k))
+    with pytest.raises(RobodanceError, match="bad.wav"):
+        run_eval([short_song, bad], simulate=False)
+    assert made == []

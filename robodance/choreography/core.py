@@ -86,6 +86,11 @@ class ChoreographyOptions:
     def __post_init__(self) -> None:
         self.validate()
 
+    def ablation(self) -> dict:
+        """The ablation switches (the CLI's --method, --seam, --no-beat-align), for the files and
+        reports that say how a dance was made."""
+        return {"method": self.method, "seam": self.seam, "beat_align": self.beat_align}
+
     def validate(self) -> None:
         """Raise InputError for an unknown method/seam or an out-of-range number."""
         if self.method not in METHODS:

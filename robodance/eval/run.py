@@ -64,6 +64,8 @@ class MotionPair:
     robot_m: np.ndarray | None     # (T', 19, 3) robot-scale keypoints, same clock
     robot_fps: float | None
     robot_source: str
+    robot: str = ""                # the robot profile's name
+    options: dict | None = None    # ChoreographyOptions.ablation() of the dance (None: not recorded)
 
 
 def _robot_side(dance, *, simulate: bool, progress: Progress | None):
@@ -96,7 +98,8 @@ def pair_from_dance(dance, *, song: str, simulate: bool, progress: Progress | No
                        dance.analysis.beats_s, rp.positions_m, rp.fps, t0)
     return MotionPair(song=song, seed=int(dance.seed), beats_s=np.asarray(beats, dtype=np.float64),
                       human_m=hm, human_fps=float(dance.poses.fps), robot_m=np.asarray(rp.positions_m, np.float64),
-                      robot_fps=rp.fps, robot_source=rp.source)
+                      robot_fps=rp.fps, robot_source=rp.source, robot=dance.profile.name,
+                      options=dance.choreography.options.ablation())
 
 
 def _numbers(value, what: str, *, ndim: int) -> np.ndarray:
@@ -245,8 +248,11 @@ def load_dance_dir(path: Path, *, robot: str | None = None, simulate: bool = Fal
     else:
         rp = robot_poses_from_trajectory(traj, prof)
     hm, beats = _align(np.asarray(poses.positions_m, np.float64), poses.fps, beats, None, None, traj.t0_s)
+    opts = chor.get("options")
+    opts = opts if isinstance(opts, dict) and set(opts) == {"method", "seam", "beat_align"} else None
     return MotionPair(song=path.name, seed=seed, beats_s=beats, human_m=hm, human_fps=float(poses.fps),
-                      robot_m=np.asarray(rp.positions_m, np.float64), robot_fps=rp.fps, robot_source=rp.source)
+                      robot_m=np.asarray(rp.positions_m, np.float64), robot_fps=rp.fps, robot_source=rp.source,
+                      robot=prof.name, options=opts)
 
 
 def random_options(options=None, *, beat_align: bool = True):
@@ -292,7 +298,8 @@ def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict
                       timings: dict[str, float] | None = None, sim_seeds: int = 0,
                       sim_out: dict[str, list[MotionPair]] | None = None,
                       names: Sequence[str] | None = None) -> dict[str, list[MotionPair]]:
-    """make_dance for every (variant, song, seed), each song analysed once.
+    """make_dance for every (variant, song, seed), each song analysed once, all of them before any
+    dance is made (a song that cannot be read fails in seconds, not after the others' dances).
 
     names: the report name of each song (default its file stem; see :func:`source_names`).
 
@@ -308,10 +315,12 @@ def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict
 
     out: dict[str, list[MotionPair]] = {v: [] for v in variants}
     tm = timings if timings is not None else {}
-    for song, label in zip(songs, names or [Path(str(s)).stem for s in songs]):
+    analyses = []
+    for song in songs:
         t0 = time.perf_counter()
-        _, _, analysis = analyze_song(song, progress=progress)
+        analyses.append(analyze_song(song, progress=progress)[2])
         tm["audio"] = tm.get("audio", 0.0) + time.perf_counter() - t0
+    for song, label, analysis in zip(songs, names or [Path(str(s)).stem for s in songs], analyses):
         for name, opts in variants.items():
             t0 = time.perf_counter()
             t_sim = 0.0
@@ -441,6 +450,14 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     for c in controls:
         evals += evaluate_control(pairs, c, config=config, generated=made)
         notes.append(f"{c}: {CONTROLS[c]}.")
+    made_with: dict[tuple, int] = {}
+    for p in pairs:
+        key = (p.robot, None if p.options is None else tuple(sorted(p.options.items())))
+        made_with[key] = made_with.get(key, 0) + 1
+    for (rob, opts), n in made_with.items():
+        how = ("choreography not recorded (a dance folder written before robodance recorded it)" if opts is None
+               else "choreography " + ", ".join(f"{k}={v}" for k, v in opts))
+        notes.append(f"pipeline dances ({n}): robot {rob}; {how}.")
     src = {p.robot_source for p in pairs if p.robot_m is not None}
     if src:
         notes.append("robot side from " + ", ".join(
