@@ -164,7 +164,7 @@ def cmd_analyze(args) -> int:
             print("tempo     none: no steady beat found")
         else:
             print(f"tempo     {out['tempo_bpm']:.1f} bpm, {out['beats_per_bar']} beats per bar")
-        print(f"beats     {len(out['beats_s'])}, first at {out['beats_s'][0] if out['beats_s'] else '-'} s")
+        print(f"beats     {len(out['beats_s'])}" + (f", first at {out['beats_s'][0]} s" if out['beats_s'] else ""))
         print(f"downbeats {len(out['downbeats_s'])}")
     return EXIT_OK
 
@@ -203,10 +203,13 @@ def _print_report(rep) -> None:
         con.print(f"robot model simulated: {rep.extra.get('model')}", highlight=False)
     from robodance.choreography import ChoreographyOptions
 
-    how = rep.extra.get("choreography")
+    how = dict(rep.extra.get("choreography") or {})
+    srm_said = how.pop("srm", None)
     if how and how != ChoreographyOptions().ablation():
         con.print(f"ablation: method {how['method']}, seam {how['seam']}, beat alignment "
                   f"{'on' if how['beat_align'] else 'off'}", highlight=False)
+    if srm_said:
+        con.print(f"seam srm: {srm_said}", highlight=False)
     if rep.extra.get("torque_limits"):
         con.print(f"servo torque: {rep.extra['torque_limits']}", highlight=False)
     mr = ", ".join(f"{k} {v:.0%}" for k, v in rep.motion_range.items())

@@ -198,22 +198,50 @@ def make_dance(
     # A dance must sweep at least half of the arms' usable range (the report's check). The
     # choice of moves is seeded; a short song's few moves can miss it, so up to
     # MAX_REDRAWS other draws of the same (song, seed) are tried and the widest kept.
-    chor, raw, traj, report = one_draw(0)
-    best = motion_range(traj, profile).get("arms", 1.0)
-    for draw in range(1, MAX_REDRAWS + 1):
-        if best >= MIN_ARM_RANGE_FRACTION or chor.beats_s.size < 2:
-            break
-        log.info("the arms sweep %.2f of their range (< %.2f); drawing the choreography again (%d)",
-                 best, MIN_ARM_RANGE_FRACTION, draw)
-        cand = one_draw(draw)
-        arms = motion_range(cand[2], profile).get("arms", 1.0)
-        if arms > best:
-            (chor, raw, traj, report), best = cand, arms
+    with _each_warning_once("robodance.choreography.grid", "robodance.choreography.core"):
+        chor, raw, traj, report = one_draw(0)
+        best = motion_range(traj, profile).get("arms", 1.0)
+        for draw in range(1, MAX_REDRAWS + 1):
+            if best >= MIN_ARM_RANGE_FRACTION or chor.beats_s.size < 2:
+                break
+            log.info("the arms sweep %.2f of their range (< %.2f); drawing the choreography again (%d)",
+                     best, MIN_ARM_RANGE_FRACTION, draw)
+            cand = one_draw(draw)
+            arms = motion_range(cand[2], profile).get("arms", 1.0)
+            if arms > best:
+                (chor, raw, traj, report), best = cand, arms
     return Dance(
         song_path=song_path, audio_path=audio_path, analysis=analysis, choreography=chor,
         poses=chor.poses, raw_trajectory=raw, trajectory=traj, limit_report=report,
         profile=profile, seed=seed, timings_s=timings,
     )
+
+
+class _Once(logging.Filter):
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: set[tuple[str, int, str]] = set()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        key = (record.name, record.levelno, record.getMessage())
+        if key in self.seen:
+            return False
+        self.seen.add(key)
+        return True
+
+
+@contextmanager
+def _each_warning_once(*loggers: str) -> Iterator[None]:
+    """Each distinct message of ``loggers`` once: the choreography is drawn again (up to
+    MAX_REDRAWS) for a narrow dance, and every draw repeated the song's warnings."""
+    f = _Once()
+    for name in loggers:
+        logging.getLogger(name).addFilter(f)
+    try:
+        yield
+    finally:
+        for name in loggers:
+            logging.getLogger(name).removeFilter(f)
 
 
 @functools.lru_cache(maxsize=8)

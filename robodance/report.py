@@ -155,6 +155,9 @@ def build_report(dance, sim_result=None) -> CheckReport:
                                f"the song has no steady beat; the dance follows {what}"))
     extra["beat_source"] = src
     extra["choreography"] = dance.choreography.options.ablation()
+    srm_said = [n for n in dance.choreography.notes if n.startswith("seam srm:")]
+    if srm_said:
+        extra["choreography"]["srm"] = srm_said[0].removeprefix("seam srm: ")   # what the SRM did
     extra["profile"] = dance.profile.source
     extra["model"] = str(dance.profile.mjcf_path())     # which MJCF was simulated (a user's, or a built-in)
     if sim_result is not None:

@@ -329,6 +329,11 @@ def test_srm_seam_repairs_abnormal_frames():
     # the regenerated frames are AFOA's on the plain concatenation, on the keyframes' bone lengths
     res = srm.afoa(pn, fps=fps)
     assert res.regions and np.array_equal(res.abnormal, ab)
+    # and the choreography says what the SRM did (a user saw --seam srm equal --seam none, unexplained)
+    assert fixed.srm_regions == len(res.regions) and none.srm_regions is None
+    assert any(n.startswith(f"seam srm: {ab.size} abnormal frame(s)") for n in fixed.notes)
+    plain = run(song, make_library(), seed=4, seam="srm")
+    assert plain.srm_regions == 0 and any("the dance is the plain concatenation" in n for n in plain.notes)
     for k1, k2 in res.regions:
         if k1 < 0.3 * fps or k2 > pn.shape[0] - 0.3 * fps:
             continue
@@ -577,3 +582,20 @@ def test_segments_are_plain_json_data():
     ch = run(drifting_song(12.0))
     text = json.dumps([dataclasses.asdict(s) for s in ch.segments])
     assert "move_name" in text
+
+
+def test_redraws_say_each_warning_once(caplog):
+    """make_dance draws the choreography again for a narrow dance: the song's warnings (no beats:
+    a steady grid) were printed once per draw, 4-5 times."""
+    import logging
+
+    from robodance.pipeline import _each_warning_once
+
+    grid_log = logging.getLogger("robodance.choreography.grid")
+    with caplog.at_level(logging.WARNING), _each_warning_once("robodance.choreography.grid"):
+        for _ in range(3):
+            grid_log.warning("the song has fewer than 2 beats")
+        grid_log.warning("another")
+    grid_log.warning("the song has fewer than 2 beats")          # after: not filtered any more
+    said = [r.getMessage() for r in caplog.records if r.name == "robodance.choreography.grid"]
+    assert said == ["the song has fewer than 2 beats", "another", "the song has fewer than 2 beats"]

@@ -499,3 +499,20 @@ def test_a_bad_song_fails_before_any_dance_is_made(short_song, tmp_path, monkeyp
     with pytest.raises(RobodanceError, match="bad.wav"):
         run_eval([short_song, bad], simulate=False)
     assert made == []
+
+
+def test_report_says_what_its_rows_average_and_what_could_not_be_computed():
+    """n counted every dance while BAS averaged only those with music beats; "nothing separated" was
+    said where nothing could be computed; no reference was only a stderr warning."""
+    cfg = E.EvalConfig(clip_s=4.0)
+    with_beats = E.evaluate_dance(human_m=_dance(), human_fps=50.0, beats_s=BEATS, song="a", config=cfg)
+    without = E.evaluate_dance(human_m=_dance(), human_fps=50.0, beats_s=np.zeros(0), song="b", config=cfg)
+    half = E.evaluate_dance(human_m=_dance(), human_fps=50.0, beats_s=BEATS + 0.25, song="a", variant="half_beat",
+                            config=cfg)
+    rep = R.build_report([with_beats, without, half], reference=None, config=cfg)
+    assert any(n.startswith("pipeline: BAS and Beat Hit Rate average 1 of its 2 dances") for n in rep.notes)
+    assert not any(n.startswith("half_beat:") for n in rep.notes)
+    assert any(n.startswith("no reference motions") for n in rep.notes)
+    assert rep.to_json()["rows"]["pipeline"]["human"]["n_dances"] == 2
+    one = R.build_report([with_beats, half], reference=None, config=cfg)          # one song, one seed
+    assert R.separated_summary(one) == ["half_beat / human: not computable (no spread: it needs 2+ seeds or 2+ songs)"]

@@ -98,7 +98,8 @@ SEAM_KINDS = ("blend", "none", "srm")
 
 def assemble(pieces: list[Piece], *, n_frames: int, fps: float, seam: str, blend_s: float,
              neutral_m: np.ndarray, srm_threshold_m_s: float | None = None,
-             srm_half_window_s: float | None = None, srm_all_seams: bool = False) -> np.ndarray:
+             srm_half_window_s: float | None = None, srm_all_seams: bool = False,
+             stats: dict | None = None) -> np.ndarray:
     """(n_frames, J, 3) float32 dance sampled at ``fps`` from contiguous ``pieces``.
 
     pieces: sorted, contiguous (piece k ends where k+1 starts), the first starting at 0 s.
@@ -108,6 +109,8 @@ def assemble(pieces: list[Piece], *, n_frames: int, fps: float, seam: str, blend
     ``srm_threshold_m_s`` on eq. 3's dP * fps and keyframes ``srm_half_window_s`` either
     side (None: the module defaults); ``srm_all_seams`` adds every seam to the detected
     abnormal frames; same neutral fades at the ends) or "none" (plain concatenation).
+    stats: with "srm", filled with "srm_abnormal" (frames eq. 3 found abnormal) and
+    "srm_regions" (keyframe regions the model regenerated), so a caller can say what it did.
     """
     if seam not in SEAM_KINDS:
         raise ValueError(f"seam {seam!r} is unknown; use one of {SEAM_KINDS}")
@@ -132,7 +135,10 @@ def assemble(pieces: list[Piece], *, n_frames: int, fps: float, seam: str, blend
         if srm_half_window_s is not None:
             kw["half_window_s"] = float(srm_half_window_s)
         extra = bounds[1:-1] if srm_all_seams else None
-        out = np.ascontiguousarray(srm.afoa(out, fps=fps, extra_frames=extra, **kw).positions_m, dtype=np.float32)
+        res = srm.afoa(out, fps=fps, extra_frames=extra, **kw)
+        out = np.ascontiguousarray(res.positions_m, dtype=np.float32)
+        if stats is not None:
+            stats.update(srm_abnormal=int(res.abnormal.size), srm_regions=len(res.regions))
         _neutral_ends(out, times, neutral, blend_s)
         return out
     for a, b in zip(pieces[:-1], pieces[1:]):

@@ -244,7 +244,7 @@ def set_metrics(evals: Sequence[DanceEval], *, side: str, reference: ReferenceFe
     geometric features.
     """
     ms = [getattr(e, side) for e in evals if getattr(e, side) is not None]
-    out: dict[str, float] = {"n_dances": float(len(ms))}
+    out: dict[str, float] = {"n_dances": len(ms)}
     if not ms:
         return out
     for key in ("bas_bailando", "bas_fact", "pfc"):
@@ -414,7 +414,7 @@ def reference_row(reference: ReferenceFeatures, config: EvalConfig = EvalConfig(
     floor = reference_floor(reference, config)
     fix = not config.fid_public
     return {
-        "n_dances": float(reference.n),
+        "n_dances": int(reference.n),
         "fid_k": floor["fid_k"], "fid_g": floor["fid_g"],
         "floor_n_half0": floor["n_half0"], "floor_n_half1": floor["n_half1"],
         "div_k": _safe(D.diversity, reference.kinetic, reference.kinetic, floor_degenerate=fix),

@@ -45,7 +45,7 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("fid_g", "FID_g ↓", "{:.2f}"),
     ("div_k", "Div_k →", "{:.2f}"),
     ("div_g", "Div_g →", "{:.2f}"),
-    ("diversity_seed000", "Diversity (seed 000) ↑", "{:.2f}"),
+    ("diversity_seed000", "Diversity (Wang 2024) ↑", "{:.2f}"),
     ("multimodality", "Multimodality ↑", "{:.2f}"),
     ("ssim_front", "SSIM front ↑", "{:.3f}"),
     ("ssim_side", "SSIM side ↑", "{:.3f}"),
@@ -145,6 +145,17 @@ def build_report(dances: Sequence[DanceEval], *, reference: ReferenceFeatures | 
             sep[var] = {side: separation(rows["pipeline"][side], m, spread["pipeline"][side], spread[var][side],
                                          factor=SEPARATION_FACTOR)
                         for side, m in sides.items() if side in rows["pipeline"]}
+    notes = list(notes)
+    for var in rows:
+        # the beat metrics average only the dances whose songs have music beats; the row's n counts all
+        n = sum(1 for d in dances if d.variant == var)
+        k = sum(1 for d in dances if d.variant == var and d.human.beat_hit.n_music_beats > 0)
+        if k < n:
+            notes.append(f"{var}: BAS and Beat Hit Rate average {k} of its {n} dances; the songs of the others have "
+                         "no music beat in the dance's span (the metrics are undefined there)")
+    if reference is None:
+        notes.append("no reference motions: FID_k, FID_g, Div_k and Div_g are not computed, and Diversity / "
+                     "Multimodality normalise the features over the generated dances themselves")
     return EvalReport(
         config=config, rows=rows,
         reference=reference_row(reference, config) if reference is not None else None,
@@ -216,7 +227,9 @@ def separated_summary(report: EvalReport) -> list[str]:
     for var, sides in report.separation.items():
         for side, sep in sides.items():
             yes = [names.get(k, k) for k, v in sep.items() if v.get("separated")]
-            out.append(f"{var} / {side}: " + (", ".join(yes) if yes else "nothing separated"))
+            computable = any(v.get("separated") is not None for v in sep.values())
+            out.append(f"{var} / {side}: " + (", ".join(yes) if yes else "nothing separated" if computable else
+                                              "not computable (no spread: it needs 2+ seeds or 2+ songs)"))
     return out
 
 

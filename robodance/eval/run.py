@@ -66,6 +66,7 @@ class MotionPair:
     robot_source: str
     robot: str = ""                # the robot profile's name
     options: dict | None = None    # ChoreographyOptions.ablation() of the dance (None: not recorded)
+    srm_regions: int | None = None # seam "srm": regions the SRM regenerated (None: another seam, or not known)
 
 
 def _robot_side(dance, *, simulate: bool, progress: Progress | None):
@@ -99,7 +100,7 @@ def pair_from_dance(dance, *, song: str, simulate: bool, progress: Progress | No
     return MotionPair(song=song, seed=int(dance.seed), beats_s=np.asarray(beats, dtype=np.float64),
                       human_m=hm, human_fps=float(dance.poses.fps), robot_m=np.asarray(rp.positions_m, np.float64),
                       robot_fps=rp.fps, robot_source=rp.source, robot=dance.profile.name,
-                      options=dance.choreography.options.ablation())
+                      options=dance.choreography.options.ablation(), srm_regions=dance.choreography.srm_regions)
 
 
 def _numbers(value, what: str, *, ndim: int) -> np.ndarray:
@@ -449,7 +450,12 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     notes = []
     for c in controls:
         evals += evaluate_control(pairs, c, config=config, generated=made)
-        notes.append(f"{c}: {CONTROLS[c]}.")
+        regions = [p.srm_regions for p in made.get(c, []) if p.srm_regions is not None]
+        zeros = sum(r == 0 for r in regions)
+        did = (f" The SRM regenerated {sum(regions)} region(s) over {len(regions)} dance(s)"
+               + (f"; {zeros} of them had no abnormal frame and are the plain concatenation (as seam_none)"
+                  if zeros else "") + "." if regions else "")
+        notes.append(f"{c}: {CONTROLS[c]}.{did}")
     made_with: dict[tuple, int] = {}
     for p in pairs:
         key = (p.robot, None if p.options is None else tuple(sorted(p.options.items())))
