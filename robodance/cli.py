@@ -384,12 +384,15 @@ def cmd_check(args) -> int:
 
 # ---------------------------------------------------------------- entry point
 
-EXIT_TERMINATED = 143
 
 
 class _Terminated(BaseException):
-    """SIGTERM, raised from its handler (a BaseException like KeyboardInterrupt, so no ``except
-    Exception`` on the way swallows it)."""
+    """SIGTERM or SIGHUP, raised from its handler (a BaseException like KeyboardInterrupt, so no
+    ``except Exception`` on the way swallows it)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -403,15 +406,21 @@ def main(argv: list[str] | None = None) -> int:
     import signal
 
     def _terminate(signum, frame):
-        raise _Terminated()
+        if signum == getattr(signal, "SIGHUP", None):
+            from robodance.cli_hardware import quiet_lost_terminal
 
-    # SIGTERM unwinds like Ctrl-C (partial files removed, nothing half-written), then exit 143; the
-    # live stream installs its own handlers for its safe stop and restores this one after
+            quiet_lost_terminal()
+        raise _Terminated(signum)
+
+    # SIGTERM and SIGHUP (the terminal closed) unwind like Ctrl-C (partial files removed, nothing
+    # half-written), then exit 128 + the signal; the live stream installs its own handlers for its
+    # safe stop and restores these after
     import threading
 
     # (signal handlers can only be set in the main thread: main() called from another runs without)
     in_main = threading.current_thread() is threading.main_thread()
-    old_term = signal.signal(signal.SIGTERM, _terminate) if in_main else None
+    term_sigs = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    old_term = {s: signal.signal(s, _terminate) for s in term_sigs} if in_main else {}
     try:
         return int(args.func(args) or 0)
     except RobodanceError as e:
@@ -420,9 +429,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _err("interrupted")
         return EXIT_INTERRUPT
-    except _Terminated:
-        _err("terminated")
-        return EXIT_TERMINATED
+    except _Terminated as t:
+        _err("the terminal closed (SIGHUP)" if t.signum == getattr(signal, "SIGHUP", None) else "terminated")
+        return 128 + int(t.signum)
     except BrokenPipeError:  # the reader of our output went away (e.g. `| head`)
         return EXIT_OK
     except OSError as e:  # a file or device the user named cannot be read or written
@@ -435,8 +444,8 @@ def main(argv: list[str] | None = None) -> int:
         _err(f"unexpected {type(e).__name__}: {e} (this is a bug in robodance; rerun with --debug and report it)")
         return EXIT_FAIL
     finally:
-        if in_main:
-            signal.signal(signal.SIGTERM, old_term)
+        for sig, handler in old_term.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

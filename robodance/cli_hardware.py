@@ -131,9 +131,36 @@ def _install_signals(flag: _StopFlag):
         return {}
 
     def handler(signum, frame):
+        if signum == getattr(signal, "SIGHUP", None):
+            quiet_lost_terminal()
         flag.set(signum)
 
-    return {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    # SIGHUP too: a closed terminal or a dropped ssh session killed the stream at once, no safe stop
+    sigs = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    return {s: signal.signal(s, handler) for s in sigs}
+
+
+def quiet_lost_terminal() -> None:
+    """After SIGHUP the terminal is gone and writing to it fails (EIO): output meant for it goes to
+    the null device, so the safe stop and the run log are not cut short by a print. Output
+    redirected to files is kept."""
+    import logging
+
+    devnull = open(os.devnull, "w")  # noqa: SIM115 (lives as long as the process)
+
+    def lost(stream) -> bool:
+        try:
+            return stream is not None and stream.isatty()
+        except (OSError, ValueError):
+            return True
+
+    if lost(sys.stdout):
+        sys.stdout = devnull
+    if lost(sys.stderr):
+        sys.stderr = devnull
+    for h in logging.getLogger().handlers:
+        if isinstance(h, logging.StreamHandler) and lost(getattr(h, "stream", None)):
+            h.setStream(devnull)
 
 
 def _restore_signals(old) -> None:

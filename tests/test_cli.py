@@ -291,6 +291,27 @@ def test_sigterm_during_the_video_keeps_the_dance_and_leaves_no_partial_video(tm
     assert signal.getsignal(signal.SIGTERM) is before                     # restored (review)
 
 
+@pytest.mark.skipif(not hasattr(__import__("signal"), "SIGHUP"), reason="POSIX signal")
+def test_sighup_unwinds_like_sigterm(tmp_path, monkeypatch, capsys):
+    """A closed terminal (SIGHUP) killed robodance at once: files half-written, no message."""
+    import signal
+
+    from robodance.cli import main
+    from robodance.sim import video
+
+    def render(sim, profile, *, out_path, **kw):
+        Path(out_path).write_bytes(b"half an mp4")
+        os.kill(os.getpid(), signal.SIGHUP)
+
+    monkeypatch.setattr(video, "render_video", render)
+    mp4 = tmp_path / "dance.mp4"
+    before = signal.getsignal(signal.SIGHUP)
+    assert main(["play", "--sim", "--video", str(mp4)]) == 129
+    assert "the terminal closed (SIGHUP)" in capsys.readouterr().err
+    assert not mp4.exists()
+    assert signal.getsignal(signal.SIGHUP) is before
+
+
 def test_main_runs_outside_the_main_thread(capsys):
     import threading
 

@@ -255,14 +255,15 @@ class _FlagAt:
         return self.clock.now_s() >= self.t_s
 
 
-@pytest.mark.parametrize("signum,code", [(2, 130), (15, 143)])
+@pytest.mark.parametrize("signum,code", [(2, 130), (15, 143), (1, 129)])
 def test_signal_stops_within_two_periods(signum, code, tmp_path):
+    """Ctrl-C, SIGTERM and SIGHUP (the terminal closed: it killed the stream at once, no safe stop)."""
     p = load_profile("sts_kit")
     rig = Rig(p, tmp_path=tmp_path)
     flag = _FlagAt(rig.clock, 3.0, signum)
     assert rig.play(wave(p, seconds=4.0), stop_flag=flag) == code
     s = _assert_log_whole(rig)["summary"]
-    assert s["reason"] == ("interrupted" if signum == 2 else "terminated")
+    assert s["reason"] == {2: "interrupted", 15: "terminated", 1: "hangup"}[signum]
     assert s["t0_clock_s"] + s["stop_t_s"] - 3.0 <= 2 / RATE + 1e-9
 
 
@@ -855,3 +856,27 @@ def test_a_jammed_servo_is_found_at_any_stream_rate(rate, tmp_path):
     assert rig.play(traj, rate_hz=rate) == 3
     s = rig.runlog()["summary"]
     assert s["reason"] == "tracking_error" and "servo 2 (l_sho_pitch)" in s["message"]
+
+
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals (POSIX)")
+def test_a_port_in_use_is_refused_and_the_dance_on_it_goes_on():
+    """A second program opening the port mid-dance ('check --port' beside 'play') stole the servos'
+    replies and ended the dance as "port failed", without the safe stop: the port is opened exclusively."""
+    from robodance.hardware.bus import PortLostError
+    from robodance.hardware.live import open_profile_bus
+
+    p = load_profile("op3")
+    master, slave = os.openpty()
+    first = None
+    try:
+        name = os.ttyname(slave)
+        first = open_profile_bus(p, name)
+        first.open()
+        with pytest.raises(PortLostError, match="in use by another program"):
+            open_profile_bus(p, name).open()
+        assert first.port.is_open
+    finally:
+        if first is not None:
+            first.close()
+        os.close(master)
+        os.close(slave)

@@ -56,6 +56,17 @@ EXIT_HARDWARE = 3
 EXIT_SIGINT = 130
 EXIT_SIGTERM = 143
 
+#: (reason, message) of the stop each signal asks for; the exit code is 128 + the signal number
+_SIGNAL_STOPS = {2: ("interrupted", "interrupted (Ctrl-C)"), 15: ("terminated", "terminated (SIGTERM)"),
+                 1: ("hangup", "the terminal closed (SIGHUP)")}
+
+
+def _signal_stop(stop_flag) -> tuple[str, str, int]:
+    """(reason, message, exit code) for the signal that set ``stop_flag`` (Ctrl-C if unknown)."""
+    sig = getattr(stop_flag, "signum", None) or 2
+    reason, message = _SIGNAL_STOPS.get(sig, ("terminated", f"terminated (signal {sig})"))
+    return reason, message, 128 + int(sig)
+
 PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
 
 # A servo whose present position stays this far from its command for TRACKING_TICKS ticks
@@ -727,10 +738,7 @@ class LiveRun:
         b0 = time.perf_counter()
         if self.stop_flag is not None and self.stop_flag.is_set() and phase != PHASE_STOP:
             self.detect_t = self.now()
-            sig = getattr(self.stop_flag, "signum", 2)
-            raise _Stop("interrupted" if sig == 2 else "terminated",
-                        "interrupted (Ctrl-C)" if sig == 2 else "terminated (SIGTERM)",
-                        EXIT_SIGINT if sig == 2 else EXIT_SIGTERM)
+            raise _Stop(*_signal_stop(self.stop_flag))
         if read:
             self._check_readout()
             self._health_collect()
@@ -988,10 +996,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
             say("warning: " + w)
         start = run.start_pose()
         if stop_flag is not None and stop_flag.is_set():            # Ctrl-C during the setup
-            sig = getattr(stop_flag, "signum", 2)
-            result = LiveResult(exit_code=EXIT_SIGINT if sig == 2 else EXIT_SIGTERM,
-                                reason="interrupted" if sig == 2 else "terminated",
-                                message="stopped before the robot moved", ticks=0, dance_ticks=0,
+            reason, _, code = _signal_stop(stop_flag)
+            result = LiveResult(exit_code=code, reason=reason, message="stopped before the robot moved", ticks=0, dance_ticks=0,
                                 missed_deadlines=0, torque="untouched", t0_clock_s=run.t_run0,
                                 warnings=tuple(warnings))
             return result

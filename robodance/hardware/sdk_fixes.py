@@ -27,6 +27,7 @@ may be absent never stalls the control loop for the SDK's ~34 ms (§5.3).
 
 from __future__ import annotations
 
+import os
 import serial
 
 WORKAROUNDS = {"p2_tx_stuffing": True, "p1_bulk_read": True, "feetech_timeout": True, "feetech_clear_rx": True}
@@ -68,8 +69,12 @@ def make_port_handler(sdk_port_handler_cls, port_name: str, *, serial_factory=No
                 self.ser = serial_factory(self.port_name, self.baudrate)
                 self.ser.baudrate = self.baudrate          # as serial.Serial would be (the emulator checks it)
             else:
+                # exclusive (a POSIX flock; Windows ports are exclusive already): a second program
+                # opening the port mid-dance (another robodance, a serial monitor) stole the servos'
+                # replies and ended the dance as "port failed", without the safe stop
+                kw = {"exclusive": True} if os.name == "posix" else {}
                 self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate,
-                                         bytesize=serial.EIGHTBITS, timeout=0)
+                                         bytesize=serial.EIGHTBITS, timeout=0, **kw)
             self.is_open = True
             self.ser.reset_input_buffer()
             self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
