@@ -322,7 +322,12 @@ def cmd_play(args) -> int:
             _err("the simulation check FAILED; refusing to stream this dance to the robot")
             return EXIT_FAIL
         if not args.yes:
-            ans = input(f"Stream this dance to {dance.profile.name} on {args.port}? Keep clear of the robot. [y/N] ")
+            try:
+                ans = input(f"Stream this dance to {dance.profile.name} on {args.port}? Keep clear of the robot. "
+                            "[y/N] ")
+            except EOFError:                    # Ctrl-D: no answer is a no (it was "unexpected EOFError")
+                ans = ""
+                print()
             if ans.strip().lower() not in ("y", "yes"):
                 print("not streamed")
                 return EXIT_OK
@@ -347,8 +352,16 @@ def _check_live_inputs(args) -> None:
     from robodance.hardware.live import check_bus_settings
     from robodance.robot.profile import load_profile
 
+    rate = getattr(args, "rate_hz", None)
+    if rate is not None and not 1.0 <= rate <= 1000.0:
+        # before the bus settings: a rate of 2000 Hz was called "too fast for the baud"
+        raise InputError(f"--rate-hz must be between 1 and 1000 Hz, got {rate:g}")
     profile = load_profile(args.robot)
-    warnings = check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None))
+    warnings = check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=rate)
+    if getattr(args, "port", None) is not None:
+        from robodance.hardware.bus import check_port_exists
+
+        check_port_exists(args.port)           # before the pipeline's minutes, not after
     if getattr(args, "port", None) is not None:
         from robodance.cli_hardware import _warn
 

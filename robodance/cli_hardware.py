@@ -289,6 +289,12 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
     from robodance.hardware.live import bus_check_message, check_bus_settings, open_profile_bus, verify_bus
     from robodance.robot.profile import load_profile
 
+    limp = False                          # torque is off: every abort must say the robot is limp
+    if not args.yes and ask is input and not sys.stdin.isatty():
+        # as play does: the two confirmations need a terminal (it opened the bus, scanned, then exit 130)
+        _err("calibrate asks you to confirm twice and there is no terminal here: run it in a terminal, or pose "
+             "the robot in its zero pose first and use --yes")
+        return 2
     try:
         profile = load_profile(args.robot)
         from robodance.sim.simulate import check_model
@@ -310,7 +316,8 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
             if not args.yes:
                 print("Torque will be switched OFF on every servo: hold or support the robot now.", flush=True)
                 if not _confirm(ask, "Press Enter to switch torque off (Ctrl-C to abort): "):
-                    return 130
+                    return 2
+            limp = True
             failed = bus.set_torque(False)
             if failed:
                 _err(f"servos {failed} did not acknowledge torque off")
@@ -326,7 +333,7 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
                       f"{looks}.", flush=True)
                 if not _confirm(ask, "Press Enter to record the offsets: "):
                     _err("calibration aborted; nothing was written; torque is OFF on every servo (the robot is limp)")
-                    return 130
+                    return 2
             r = bus.read_positions_rad()
             if r.missing:
                 _err(f"servos {list(r.missing)} did not report their position")
@@ -341,7 +348,8 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
         _err(str(e))
         return e.exit_code
     except KeyboardInterrupt:
-        _err("calibration aborted; nothing was written")
+        _err("calibration aborted; nothing was written"
+             + ("; torque is OFF on every servo (the robot is limp)" if limp else ""))
         return 130
     if backup is not None:
         print(f"previous calibration backed up to {backup}")

@@ -149,7 +149,7 @@ def test_sim_and_port_exclude_each_other():
 
 
 def test_bad_rate_and_seed_are_refused_before_the_audio_stage():
-    for args, needle in ((["--rate-hz", "0"], "control rate"), (["--seed", "-1"], "seed")):
+    for args, needle in ((["--rate-hz", "0"], "between 1 and 1000 Hz"), (["--seed", "-1"], "seed")):
         r = run("check", *args)
         assert_one_line_error(r, 2, needle)
         assert "... audio" not in r.stderr
@@ -404,3 +404,30 @@ def test_output_files_survive_a_ctrl_c_right_after_a_rename_and_a_failed_put_bac
     left = [p for p in tmp_path.iterdir() if p.name.endswith(".old")]
     assert len(left) == 1 and left[0].read_text() == "old choreography.json"     # not lost
     assert files[1].read_text() == "old poses.npz" and files[2].read_text() == "old report.json"
+
+
+def test_live_inputs_are_refused_before_the_pipeline(tmp_path, short_song):
+    """A missing --port was found after the whole analysis and simulation; --rate-hz 2000 was
+    called too fast for the baud instead of out of range."""
+    r = run("play", str(short_song), "--port", str(tmp_path / "ttyUSB9"), "--yes")
+    assert_one_line_error(r, 3, "does not exist")
+    assert "... audio" not in r.stderr                              # no stage ran
+    for rate in ("2000", "0.5"):
+        r = run("check", str(short_song), "--rate-hz", rate)
+        assert_one_line_error(r, 2, "--rate-hz must be between 1 and 1000 Hz")
+
+
+def test_ctrl_d_at_the_stream_prompt_is_a_no(short_song, monkeypatch, capsys):
+    """Ctrl-D at "Stream this dance ...? [y/N]" was "unexpected EOFError ... a bug", exit 1."""
+    import robodance.cli_hardware as H
+    from robodance.cli import main
+
+    def eof(prompt=""):
+        raise EOFError
+
+    monkeypatch.setattr("sys.stdin.isatty", lambda: True)
+    monkeypatch.setattr("builtins.input", eof)
+    monkeypatch.setattr("robodance.hardware.bus.check_port_exists", lambda name: None)
+    monkeypatch.setattr(H, "play_on_port", lambda *a, **k: pytest.fail("streamed without a yes"))
+    assert main(["play", str(short_song), "--port", "/dev/ttyUSB0"]) == 0
+    assert "not streamed" in capsys.readouterr().out

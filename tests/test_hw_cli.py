@@ -174,7 +174,7 @@ def test_calibrate_without_a_terminal_asks_for_yes(capsys):
 
     emu, factory, clock = _inproc(p)
     args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=None, yes=False)
-    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=no_tty) == 130
+    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=no_tty) == 2     # was 130, the Ctrl-C code
     assert "--yes" in capsys.readouterr().err
     assert not calibration.default_path("sts_kit").exists()
     assert not any(sv.torque for sv in emu.servos.values())
@@ -434,7 +434,7 @@ def test_calibrate_aborted_after_torque_off_says_the_robot_is_limp(capsys):
 
     emu, factory, clock = _inproc(p)
     args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=None, yes=False)
-    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=ask) == 130
+    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=ask) == 2
     assert "torque is OFF on every servo" in capsys.readouterr().err
     assert not calibration.default_path("sts_kit").exists()
 
@@ -446,3 +446,30 @@ def test_calibrate_checks_its_output_before_the_robot_goes_limp(tmp_path, capsys
     code, emu = _calibrate(p, np.zeros(p.n_joints), out=str(tmp_path / "f" / "cal.json"))
     assert code == 2 and "is a file, not a folder" in capsys.readouterr().err
     assert all(sv.last_rx_s is None for sv in emu.servos.values())       # the bus was never opened
+
+
+def test_calibrate_interrupted_after_torque_off_says_the_robot_is_limp(capsys):
+    p = load_profile("sts_kit")
+    answers = iter([""])
+
+    def ask(prompt):                                        # Enter once, then Ctrl-C
+        try:
+            return next(answers)
+        except StopIteration:
+            raise KeyboardInterrupt from None
+
+    emu, factory, clock = _inproc(p)
+    args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=None, yes=False)
+    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=ask) == 130
+    assert "torque is OFF on every servo" in capsys.readouterr().err
+
+
+def test_calibrate_refuses_up_front_without_a_terminal(capsys, monkeypatch):
+    """With stdin closed it opened the bus, scanned, printed the prompt, then exited 130."""
+    import io
+
+    monkeypatch.setattr("sys.stdin", io.StringIO(""))
+    opened = []
+    args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=None, yes=False)
+    assert cmd_calibrate(args, serial_factory=lambda *a: opened.append(a)) == 2
+    assert "no terminal here" in capsys.readouterr().err and not opened

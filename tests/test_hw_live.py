@@ -208,6 +208,14 @@ def test_fault_ends_in_safe_stop_within_two_periods(spec, code, reason, text, tm
         vmax = np.array([j.max_velocity_rad_s for j in rig.profile.joints])
         assert np.all(np.abs(np.diff(cmd, axis=0)) <= vmax / RATE + 1e-9)
     assert d["faults"][-1]["kind"] == reason
+    # the fault is logged at the tick it was seen (it was the last tick, after the stop's ramp:
+    # "tick 313" beside "at tick 298" in its message)
+    seen = d["faults"][-1]["tick"]
+    assert seen <= len(d["ticks"]["t_s"])
+    if reason != "port_lost":
+        assert abs(d["ticks"]["t_s"][seen] - s["detect_t_s"]) <= 1.5 / RATE
+    if "at tick" in d["faults"][-1]["message"]:
+        assert f"at tick {seen})" in d["faults"][-1]["message"]
 
 
 def test_a_single_dropped_reply_is_tolerated_and_logged(tmp_path):
@@ -351,6 +359,11 @@ def test_on_stop_sit_and_torque_off(tmp_path):
     rig = Rig(q, faults="silent:id=2,after_writes=120", tmp_path=tmp_path)
     assert rig.play(wave(q, seconds=2.0)) == 3
     assert not rig.emu.servo(1).torque
+    # a servo stopped as silent that answers again (two replies lost) goes limp with the others:
+    # it was skipped and kept its torque on
+    rig = Rig(q, faults="drop:id=2,after_writes=120,count=2", tmp_path=tmp_path)
+    assert rig.play(wave(q, seconds=2.0)) == 3
+    assert not rig.emu.servo(1).torque and not rig.emu.servo(2).torque
 
 
 def test_sit_after_a_tripped_watchdog_still_sits_before_torque_off(tmp_path):
@@ -880,3 +893,29 @@ def test_a_port_in_use_is_refused_and_the_dance_on_it_goes_on():
             first.close()
         os.close(master)
         os.close(slave)
+
+
+@pytest.mark.parametrize("robot", ["op3", "sts_kit"])
+def test_a_blocking_read_after_a_health_request_is_not_given_its_reply(robot):
+    """The stream's health poll sends a status read and collects it a tick later; a hardware alert
+    seen in between made a blocking status read take that pending reply for its own: an overheating
+    servo was reported as "motor encoder, electrical shock, overload" (the voltage byte, 120)."""
+    from robodance.hardware.live import open_profile_bus
+
+    p = load_profile(robot)
+    clock = VirtualClock()
+    sid = p.joints[3].servo_id
+    emu = EmulatedBus.from_profile(p, clock=clock, faults=Fault.parse(f"alert:id={sid},error=overheat,after_writes=0"))
+    ser = EmulatedSerial(emu)
+    bus = open_profile_bus(p, "emulated", serial_factory=lambda *a: ser, clock=clock)
+    bus.open()
+    try:
+        alone = bus.read_status(sid)
+        bus.request_status(sid)
+        after = bus.read_status(sid)
+        assert after.errors == alone.errors and "overheating" in " ".join(after.errors)
+        bus.request_status(sid)
+        bus.write_bytes(sid, bus.model_of(sid).reg("torque_enable").addr, [0])   # a write's reply too
+        assert bus.read_status(sid).errors == alone.errors
+    finally:
+        bus.close()

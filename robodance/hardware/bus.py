@@ -123,6 +123,13 @@ class PortLostError(HardwareError):
     """The serial port failed or disappeared."""
 
 
+def check_port_exists(port_name: str) -> None:
+    """Raise PortLostError (exit 3) for a port path that does not exist (an adapter unplugged, or
+    a typo), saying which serial ports there are; ``play`` asks before the pipeline runs."""
+    if os.path.isabs(port_name) and not os.path.exists(port_name):
+        raise PortLostError(f"{port_name} does not exist: is the robot's USB adapter plugged in? {_present_ports()}")
+
+
 def _present_ports() -> str:
     """The serial ports pyserial sees, for a message about a port that is not there."""
     try:
@@ -275,10 +282,8 @@ class SdkBus:
             # a file or a folder: pyserial's error would be an ioctl failure, with cable advice
             raise InputError(f"{self.port_name} is not a serial port (not a character device); give the robot's "
                              "adapter, e.g. /dev/ttyUSB0 (see 'ls /dev/serial/by-id/')")
-        if self._serial_factory is None and os.path.isabs(self.port_name) and not os.path.exists(self.port_name):
-            # an adapter unplugged, or a typo: say which serial ports there are (a hardware fault, exit 3)
-            raise PortLostError(f"{self.port_name} does not exist: is the robot's USB adapter plugged in? "
-                                f"{_present_ports()}")
+        if self._serial_factory is None:
+            check_port_exists(self.port_name)
         sdk = self._sdk()
         self.port = sdk_fixes.make_port_handler(
             sdk.PortHandler, self.port_name, serial_factory=self._serial_factory, clock=self._clock,
@@ -404,8 +409,24 @@ class SdkBus:
     def _ok(self, comm: int) -> bool:
         return comm == self._sdk().COMM_SUCCESS
 
+    def _drop_pending_status(self) -> None:
+        """Take a health status reply that is still due (request_status, not yet collected) off the
+        line, waiting for it at most its packet timeout: the next blocking transaction would read it
+        as its own reply (the Hardware Error Status read of an overheating servo got the voltage
+        byte, 120: "motor encoder, electrical shock, overload")."""
+        if self._status_pending is None or self.port is None:
+            return
+        _, size = self._status_pending
+        self._status_pending = None
+        n = self._PARAM_IDX + size + self._TRAILER
+        self.port.setPacketTimeout(n)
+        got = len(self._call(self.port.readPort, n))
+        while got < n and not self.port.isPacketTimeout():
+            got += len(self._call(self.port.readPort, n - got))
+
     def read_bytes(self, servo_id: int, addr: int, length: int, *, retries: int | None = None) -> tuple[bytes | None, int]:
         """(data, error byte); data None when no valid reply after the retries."""
+        self._drop_pending_status()
         timeout = self._sdk().COMM_RX_TIMEOUT
         for _ in range(1 + (self.retries if retries is None else retries)):
             data, comm, err = self._call(self.ph.readTxRx, self.port, servo_id, addr, length)
@@ -419,6 +440,7 @@ class SdkBus:
 
     def write_bytes(self, servo_id: int, addr: int, data: list[int], *, retries: int | None = None) -> int:
         """Write with acknowledgement; returns the status error byte. Raises ServoSilentError."""
+        self._drop_pending_status()
         for _ in range(1 + (self.retries if retries is None else retries)):
             comm, err = self._call(self.ph.writeTxRx, self.port, servo_id, addr, len(data), list(data))
             if self._ok(comm):

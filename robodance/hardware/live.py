@@ -556,6 +556,7 @@ class LiveRun:
         self._status_s = bus.byte_time_s(2 * (bus.read_bytes_per_servo() + 4)) + getattr(bus, "reply_delay_s", 0.0)
         self.dance_ticks = 0
         self.detect_t = None
+        self.detect_tick = None         # the tick the stop's cause was seen at (the run log's fault)
         self.stop_t = None
         self.port_dead = False
         self.silent: set[int] = set()
@@ -613,7 +614,7 @@ class LiveRun:
                     k = int(bad[0])
         if k >= 0:
             j = self.profile.joints[k]
-            self.detect_t = self.now()
+            self._detected()
             raise _Stop("tracking_error",
                         f"servo {j.servo_id} ({j.name}) does not follow its command: at "
                         f"{math.degrees(self.present[k]):.1f} deg, commanded {math.degrees(self.prev2[k]):.1f} deg, "
@@ -632,7 +633,7 @@ class LiveRun:
                 self.present = np.where(fin, self.jmap.servo_rad_to_joint(got.servo_rad), self.present)
                 r.hardware_errors.update(got.hardware_errors)
                 if got.missing and len(got.missing) == len(r.requested) > 1:
-                    self.detect_t = self.now()
+                    self._detected()
                     raise _Stop("servo_silent",
                                 f"no servo answered on {self.bus.port_name} twice in a row (tick {self.tick_index}): "
                                 "the bus lost power or its adapter delivers replies later than the control period "
@@ -640,7 +641,7 @@ class LiveRun:
                 if got.missing:
                     sid = got.missing[0]
                     self.silent.add(sid)
-                    self.detect_t = self.now()
+                    self._detected()
                     raise _Stop("servo_silent",
                                 f"servo {sid} ({self.names[sid]}) stopped answering on {self.bus.port_name} "
                                 f"(no reply twice in a row at tick {self.tick_index}); check its cable and power"
@@ -649,7 +650,7 @@ class LiveRun:
             self._fault("missed_reply", f"servo{'s' if len(missing) > 1 else ''} {names} missed one reply "
                         "(recovered on retry)", missing[0] if len(missing) == 1 else None)
         for sid, err in r.hardware_errors.items():
-            self.detect_t = self.now()
+            self._detected()
             try:
                 st = self.bus.read_status(sid)
                 what = ", ".join(st.errors) or f"error flags {err:#04x}"
@@ -660,6 +661,11 @@ class LiveRun:
             raise _Stop("hardware_error", f"servo {sid} ({self.names[sid]}) reports {what}{extra}; "
                         "let it cool down / check the supply and the load, then power-cycle or reboot it",
                         EXIT_HARDWARE)
+
+    def _detected(self) -> None:
+        """The stop's cause is seen now: its time (stop latency) and its tick (the run log)."""
+        self.detect_t = self.now()
+        self.detect_tick = self.tick_index
 
     def _late_hint(self) -> str:
         """A silent servo right after a late tick may be the host, not the servo: say so."""
@@ -704,7 +710,7 @@ class LiveRun:
             return
         if st.error_bits:
             sid = st.servo_id
-            self.detect_t = self.now()
+            self._detected()
             raise _Stop("hardware_error", f"servo {sid} ({self.names[sid]}) reports {', '.join(st.errors)} "
                         f"({st.voltage_v:.1f} V, {st.temperature_c:.0f} C); check the supply and the load, "
                         "then power-cycle or reboot it", EXIT_HARDWARE)
@@ -737,7 +743,7 @@ class LiveRun:
         c0 = time.thread_time()
         b0 = time.perf_counter()
         if self.stop_flag is not None and self.stop_flag.is_set() and phase != PHASE_STOP:
-            self.detect_t = self.now()
+            self._detected()
             raise _Stop(*_signal_stop(self.stop_flag))
         if read:
             self._check_readout()
@@ -759,7 +765,7 @@ class LiveRun:
         sc = safe_command(goal_rad, previous_rad=self.prev, previous_velocity_rad_s=self.prev_v, dt_s=step_s,
                           limits=self.limits, previous_goal_rad=self.prev_goal, previous_dt_s=self.prev_step_s)
         if check_clamp and (sc.rejected or sc.max_change_rad > self.profile.bus.max_clamp_change_rad):
-            self.detect_t = self.now()
+            self._detected()
             worst = max(sc.changes, key=lambda c: abs(c.command_rad - c.goal_rad) if math.isfinite(c.goal_rad) else 1e9)
             raise _Stop("clamp_bound",
                         f"the dance asked joint {worst.joint} for {math.degrees(worst.goal_rad):.1f} deg but the safety "
@@ -914,14 +920,18 @@ class LiveRun:
                         self.bus.write(i, "bus_watchdog", 0)
                     except ServoSilentError:
                         pass
+        # torque off goes to the servos that stopped answering too (last, after the others: each
+        # costs a timeout if it is really gone): one that only missed replies kept its torque on
+        # while the rest of the robot went limp
+        off = alive + sorted(self.silent)
         if p.on_stop == "sit":
             sit = dict(p.bus.sit_pose_rad)
             target = np.array([sit.get(j.name, p.stand_pose_rad[k]) for k, j in enumerate(p.joints)])
             self.ramp(np.clip(target, self.limits.min_rad, self.limits.max_rad), phase=PHASE_STOP)
-            failed = self.bus.set_torque(False, alive)
+            failed = self.bus.set_torque(False, off)
             return "sat down, torque off" + (f" (servos {failed} did not answer)" if failed else "")
         if p.on_stop == "torque_off":
-            failed = self.bus.set_torque(False, alive)
+            failed = self.bus.set_torque(False, off)
             return "torque off" + (f" (servos {failed} did not answer)" if failed else "")
         return "holding the last pose, torque on"
 
@@ -1035,17 +1045,17 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
             reason, message, code = s.reason, s.message, s.exit_code
         except PortLostError as e:
             run.port_dead = True
-            run.detect_t = run.now()
+            run._detected()
             reason, message, code = "port_lost", str(e), EXIT_HARDWARE
         except HardwareError as e:
-            run.detect_t = run.now()
+            run._detected()
             reason, message, code = "hardware_error", str(e), EXIT_HARDWARE
         except KeyboardInterrupt:                        # no signal handler (not the main thread)
-            run.detect_t = run.now()
+            run._detected()
             reason, message, code = "interrupted", "interrupted (Ctrl-C)", EXIT_SIGINT
         except Exception as e:                           # a bug must still end in the safe stop
             log.exception("internal error while streaming")
-            run.detect_t = run.now()
+            run._detected()
             reason, message, code = "internal_error", f"internal error while streaming ({e!r}); please report it", 1
         torque = "unknown (port lost)"
         if not run.port_dead:
@@ -1071,7 +1081,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                 log.exception("error during the safe stop")
                 torque = f"unknown (error during the stop: {e!r})"
         if reason != "completed" and runlog is not None:
-            runlog.fault(t_s=run.detect_t if run.detect_t is not None else run.now(), tick=run.tick_index,
+            runlog.fault(t_s=run.detect_t if run.detect_t is not None else run.now(),
+                         tick=run.detect_tick if run.detect_tick is not None else run.tick_index,
                          kind=reason, message=message)
         if run.port_dead:
             torque = ("unknown: the port is gone; X-series servos stop on their bus watchdog "
