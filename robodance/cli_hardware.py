@@ -53,7 +53,7 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="inject a fault, e.g. 'silent:id=5,after=10', 'drop:id=3,count=2', "
                         "'alert:id=4,error=overheat,after=5', 'corrupt:id=2,after=5', 'vanish:after=20', "
-                        "'latency:ms=40' (repeatable; ';' separates several)")
+                        "'latency:ms=40', 'junk:id=2' (repeatable; ';' separates several)")
     p.add_argument("--baud", type=baud_rate, default=None, help="bus baud rate (default: the profile's)")
     p.add_argument("--pose", choices=("stand", "zero"), default="stand",
                    help="where the emulated servos are at power-on (default: stand)")
@@ -265,15 +265,31 @@ def check_port(args, profile, *, serial_factory=None, clock=None) -> int:
         from robodance.sim.simulate import check_model
 
         check_model(profile)              # what play would refuse is refused here too, before the port
-        for w in check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=getattr(args, "rate_hz", None)):
-            _warn(w)
-        report = check_bus(profile, args.port, baud=getattr(args, "baud", None), serial_factory=serial_factory,
+        baud = getattr(args, "baud", None)
+        check_bus_settings(profile, baud=baud, streaming=False)      # a baud the SDK will not open
+        cannot_stream = None
+        try:
+            for w in check_bus_settings(profile, baud=baud, rate_hz=getattr(args, "rate_hz", None)):
+                _warn(w)
+        except RobodanceError as e:
+            # the bus is still checked (nothing moves; 57600 is the X series' factory baud): the
+            # verdict says play would refuse this rate at this baud
+            cannot_stream = e
+        report = check_bus(profile, args.port, baud=baud, serial_factory=serial_factory,
                            clock=clock, calibration_path=getattr(args, "calibration", None))
     except RobodanceError as e:
         _err(str(e))
         return e.exit_code
-    print(format_report(report), flush=True)
-    return 0 if report.ok else 3
+    text = format_report(report)
+    if cannot_stream is not None and report.ok:
+        # the servos' checks stand; the verdict is play's: it would refuse these bus settings
+        text = text.rsplit("\n", 1)[0] + "\nNOT READY: the bus settings cannot stream (below)"
+    print(text, flush=True)
+    if cannot_stream is not None:
+        _err(f"not ready to stream: {cannot_stream}")
+    if not report.ok:
+        return 3
+    return cannot_stream.exit_code if cannot_stream is not None else 0
 
 
 # ---------------------------------------------------------------------------

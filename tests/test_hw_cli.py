@@ -210,6 +210,11 @@ def test_emulate_and_calibrate_parsers_register():
     (lambda j: j["l_knee"].update(servo_id=99), "calibrated as servo 99"),
     (lambda j: j["l_knee"].update(offset_rad="0.1"), "no valid offset_rad"),
     (lambda j: j["l_knee"].update(offset_rad=True), "no valid offset_rad"),
+    # hand edits that were accepted or gave "calibrated as servo '14' ... servo 14" / "sign 1 ... 1"
+    (lambda j: j["l_knee"].pop("servo_id"), "no valid servo_id"),
+    (lambda j: j["l_knee"].update(servo_id=str(j["l_knee"]["servo_id"])), "no valid servo_id"),
+    (lambda j: j["l_knee"].update(sign="1"), "must be 1 or -1 and a number of radians"),
+    (lambda j: j["l_knee"].update(profile_offset_rad="0"), "must be 1 or -1 and a number of radians"),
 ])
 def test_a_calibration_that_does_not_fit_the_robot_is_refused(tmp_path, edit, needle):
     """A joint without its offset, or with another servo's, would be driven off by its horn's error."""
@@ -228,7 +233,9 @@ def test_a_calibration_that_does_not_fit_the_robot_is_refused(tmp_path, edit, ne
 
 
 @pytest.mark.parametrize("spec,needle", [("silent:id=99", "has no servo 99"), ("latency:ms=-5", "ms must be"),
-                                         ("latency:ms=nan", "ms must be")])
+                                         ("latency:ms=nan", "ms must be"), ("drop:count=-1", "count must be 1"),
+                                         ("drop:count=0", "count must be 1"), ("vanish:id=3", "takes no id"),
+                                         ("silent:after=-2", "must be >= 0")])
 def test_emulator_faults_that_could_never_fire_are_refused(spec, needle):
     from robodance.errors import InputError
     from robodance.hardware.emulator import EmulatedBus, Fault
@@ -473,3 +480,17 @@ def test_calibrate_refuses_up_front_without_a_terminal(capsys, monkeypatch):
     args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=None, yes=False)
     assert cmd_calibrate(args, serial_factory=lambda *a: opened.append(a)) == 2
     assert "no terminal here" in capsys.readouterr().err and not opened
+
+
+def test_check_port_at_a_baud_too_slow_to_stream_still_checks_the_bus(tmp_path, capsys):
+    """check --port --baud 57600 (the X series' factory baud) was refused before looking at the bus."""
+    text = (Path(__file__).resolve().parents[1] / "hardware" / "op3.toml").read_text()
+    prof = tmp_path / "slow.toml"
+    prof.write_text(text.replace("baud = 1000000", "baud = 115200").replace('mjcf = "op3.xml"',
+                    f'mjcf = "{Path(__file__).resolve().parents[1] / "sim" / "op3.xml"}"'))
+    p = load_profile(prof)
+    emu, factory, clock = _inproc(p)
+    assert check_port(SimpleNamespace(port="emulated", baud=None), p, serial_factory=factory, clock=clock) == 2
+    io = capsys.readouterr()
+    assert "servo 20" in io.out and "NOT READY: the bus settings cannot stream" in io.out
+    assert "not ready to stream" in io.err and "too slow for streaming at 100 Hz" in io.err

@@ -299,7 +299,9 @@ def test_missing_and_unexpected_ids_are_named(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "servos 8 (l_hip_yaw), 7 (r_hip_yaw) did not answer" in err or "7 (r_hip_yaw)" in err
     assert "found IDs 1-6, 9-20" in err
-    assert rig.runlog()["summary"]["reason"] == "setup_failed"
+    summary = rig.runlog()["summary"]
+    assert summary["reason"] == "setup_failed" and summary["exit_code"] == 3
+    assert "found IDs 1-6, 9-20" in summary["message"]          # the error itself, not "see the error"
     assert not any(rig.emu.servo(j.servo_id).torque for j in p.joints)    # nothing moved
 
 

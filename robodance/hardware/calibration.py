@@ -136,13 +136,24 @@ def load(path: str | os.PathLike, profile: RobotProfile) -> Calibration:
             v = math.inf
         if not math.isfinite(v) or abs(v) > MAX_OFFSET_RAD:
             raise ProfileError(f"calibration file {path}: joint {name!r} offset {v} rad is not plausible")
-        sid = entry.get("servo_id", ids[name])
+        sid = entry.get("servo_id")
+        if isinstance(sid, bool) or not isinstance(sid, int):
+            # every calibration robodance wrote records it; a hand edit that drops it or makes it a
+            # string ("14") could not be checked against the wiring
+            raise ProfileError(f"calibration file {path}: joint {name!r} has no valid servo_id (the servo's ID as "
+                               f"an integer), found {sid!r}; re-run 'robodance calibrate'")
         if sid != ids[name]:
             # recorded on another wiring: that offset belongs to another servo
             raise ProfileError(f"calibration file {path}: joint {name!r} was calibrated as servo {sid!r}, but robot "
                                f"{profile.name!r} drives it with servo {ids[name]}; re-run 'robodance calibrate'")
         j = profile.joint(name)
         was_off, was_sign = entry.get("profile_offset_rad"), entry.get("sign")
+        if (was_sign is not None and (isinstance(was_sign, bool) or was_sign not in (1, -1))) or (
+                was_off is not None and (isinstance(was_off, bool) or not isinstance(was_off, (int, float))
+                                         or not math.isfinite(was_off))):
+            raise ProfileError(f"calibration file {path}: joint {name!r} records sign {was_sign!r} and "
+                               f"profile_offset_rad {was_off!r}; they must be 1 or -1 and a number of radians "
+                               "(older files may leave both out); re-run 'robodance calibrate'")
         if (isinstance(was_off, (int, float)) and not isinstance(was_off, bool) and abs(was_off - j.offset_rad) > 1e-6) \
                 or (was_sign is not None and was_sign != j.sign):
             # the offset was measured against the profile's offset and sign of that day; applied on

@@ -134,6 +134,13 @@ class Fault:
         if not (math.isfinite(self.latency_ms) and self.latency_ms >= 0):
             raise InputError(f"fault {self.kind}: ms must be a finite number of milliseconds >= 0, "
                              f"found {self.latency_ms!r}")
+        # values that would make the fault never fire, or be silently ignored
+        if self.count is not None and self.count < 1:
+            raise InputError(f"fault {self.kind}: count must be 1 or more (leave it out for no limit), found {self.count}")
+        if not (math.isfinite(self.after_s) and self.after_s >= 0) or self.after_writes < 0:
+            raise InputError(f"fault {self.kind}: after and after_writes must be >= 0")
+        if self.kind == "vanish" and self.servo_id is not None:
+            raise InputError("fault vanish: the whole port disappears; it takes no id")
 
     @classmethod
     def parse(cls, spec: str) -> list["Fault"]:

@@ -986,6 +986,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
     runlog = (RunLog(profile, rate_hz=rate, port=bus.port_name, baud=bus.baud, calibration_rad=calibration_rad)
               if log_path else None)
     result: LiveResult | None = None
+    setup_error: BaseException | None = None
     run = None
     armed = 0                           # the watchdog timeout once armed, ms
     bus.open()                          # also loads the compiled stream kernels (stream_jit)
@@ -1101,6 +1102,9 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                             health_missed=run.status_missed, realtime=sched, motion_clock=run.motion_clock.stats() if run.motion_clock else {},
                             servo_lag_s=lag)
         return result
+    except BaseException as e:                   # recorded in the run log's summary, then on its way
+        setup_error = e
+        raise
     finally:
         try:
             bus.close()
@@ -1116,10 +1120,16 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                                       "health_missed": result.health_missed, "realtime": result.realtime,
                                       "motion_clock": result.motion_clock, "servo_lag_s": result.servo_lag_s}
                 else:
-                    runlog.summary = {"exit_code": EXIT_HARDWARE, "reason": "setup_failed",
-                                      "message": "the run ended before or while starting (see the error)"}
+                    # the error itself (the summary said only "see the error")
+                    why = (str(setup_error) or type(setup_error).__name__) if setup_error is not None else "unknown"
+                    code = getattr(setup_error, "exit_code", EXIT_SIGINT if isinstance(setup_error, KeyboardInterrupt)
+                                   else EXIT_HARDWARE)
+                    runlog.summary = {"exit_code": code, "reason": "setup_failed",
+                                      "message": f"the run ended before or while starting: {why}"}
                 try:
                     runlog.write(log_path)
+                    if result is None:
+                        say(f"run log: {log_path}")
                 except OSError as e:
                     say(f"warning: cannot write the run log {log_path}: {e}")
 
