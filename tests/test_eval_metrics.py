@@ -476,3 +476,20 @@ def test_std_floor_for_reference_columns_that_never_vary():
     assert D.fid(gen, ref, floor_degenerate=True, shrinkage=True) < 10
     # a column constant in the generated set adds nothing to pairwise distances either way
     assert D.diversity(gen, ref, floor_degenerate=True) == pytest.approx(D.diversity(gen, ref))
+
+
+def test_a_still_hold_is_one_plateau_not_a_run_of_motion_beats():
+    """float32 poses in a perfectly still hold have a speed of rounding noise; each wiggle of it was
+    a kinematic beat (24 of 95 in a real dance), so near-identical dances differed in Beat Hit Rate."""
+    fps = 50.0
+    m = on_beat_motion(fps=fps, period_s=0.5, duration_s=4.0).astype(np.float64)
+    hold = np.repeat(m[-1:], int(3 * fps), axis=0)
+    rng = np.random.default_rng(0)
+    noisy = hold + rng.normal(0.0, 1e-7, hold.shape)             # float32-sized noise on a still pose
+    moving = np.concatenate([m, noisy, m[::-1]]).astype(np.float32)
+    clean = np.concatenate([m, hold, m[::-1]]).astype(np.float32)
+    kb_noisy = B.kinematic_beats(moving, fps=fps)
+    kb_clean = B.kinematic_beats(clean, fps=fps)
+    in_hold = lambda kb: np.sum((kb > m.shape[0] + 5) & (kb < m.shape[0] + hold.shape[0] - 5))   # noqa: E731
+    assert in_hold(kb_noisy) <= 1 and in_hold(kb_clean) <= 1
+    assert abs(len(kb_noisy) - len(kb_clean)) <= 1

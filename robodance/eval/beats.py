@@ -86,17 +86,23 @@ def motion_beats_fact(positions_m: np.ndarray, *, fps: float, order_s: float = F
     return argrelextrema(summed_joint_speed(positions_m), np.less, order=order)[0]
 
 
-def plateau_minima(x: np.ndarray, *, rtol: float = 1e-9) -> np.ndarray:
+#: Mean joint speeds closer than this (m/s) are equal for the kinematic beats: poses are stored as
+#: float32 (~1e-7 m at a metre), so a perfectly still hold's speed is rounding noise around 0, and
+#: each wiggle of that noise was a "motion beat" (24 of 95 in one dance; real capture never holds still)
+SPEED_NOISE_M_S = 1e-5
+
+
+def plateau_minima(x: np.ndarray, *, rtol: float = 1e-9, atol: float = 0.0) -> np.ndarray:
     """Local minima of a 1-D signal where a run of equal values counts as one minimum.
 
-    x: (N,). A run [a, b] of values equal within ``rtol``·max|x| is a minimum when both
-    neighbours are larger; runs touching either end are not (as argrelextrema).
+    x: (N,). A run [a, b] of values equal within max(``rtol``·max|x|, ``atol``) is a minimum
+    when both neighbours are larger; runs touching either end are not (as argrelextrema).
     Returns (K,) float64 run centres (a + b) / 2, in samples.
     """
     x = np.asarray(x, dtype=np.float64)
     if x.size < 3:
         return np.zeros(0)
-    tol = rtol * max(float(np.abs(x).max()), 1e-300)
+    tol = max(rtol * max(float(np.abs(x).max()), 1e-300), float(atol))
     change = np.flatnonzero(np.abs(np.diff(x)) > tol)          # run boundaries after index i
     starts = np.concatenate([[0], change + 1])
     ends = np.concatenate([change, [x.size - 1]])
@@ -110,11 +116,12 @@ def plateau_minima(x: np.ndarray, *, rtol: float = 1e-9) -> np.ndarray:
 
 def kinematic_beats(positions_m: np.ndarray, *, fps: float, smooth_s: float = BAILANDO_SMOOTH_S) -> np.ndarray:
     """Kinematic beats for the Beat Hit Rate: plateau-aware minima of the smoothed mean
-    joint speed. Returns (K,) float64 speed-sample indices (sample t spans frames t..t+1)."""
+    joint speed (steps below SPEED_NOISE_M_S are no change: a still hold is one plateau).
+    Returns (K,) float64 speed-sample indices (sample t spans frames t..t+1)."""
     s = mean_joint_speed(positions_m)
     if smooth_s > 0:
         s = gaussian_filter1d(s, smooth_s * fps, mode="reflect", truncate=4.0)
-    return plateau_minima(s)
+    return plateau_minima(s, atol=SPEED_NOISE_M_S / fps)          # s is in metres per frame
 
 
 def _gauss_nearest(queries: np.ndarray, targets: np.ndarray, sigma: float) -> float:
