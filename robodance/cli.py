@@ -28,7 +28,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _err(msg: str) -> None:
-    print(f"robodance: error: {msg}", file=sys.stderr)
+    try:                            # a lost terminal (EIO) must not turn the message into a new error
+        print(f"robodance: error: {msg}", file=sys.stderr)
+    except (OSError, ValueError):
+        pass
 
 
 class _Progress:
@@ -282,7 +285,7 @@ def cmd_play(args) -> int:
         if args.port is None:
             raise InputError("--log records a live run; use it with --port")
         check_writable(args.log, what="--log")
-    if args.port is not None and not args.yes and not sys.stdin.isatty():
+    if args.port is not None and not args.yes and (sys.stdin is None or not sys.stdin.isatty()):
         raise InputError("refusing to move the robot without confirmation: run on a terminal or pass --yes")
     if args.port is not None:
         _check_live_inputs(args)
@@ -418,11 +421,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     import signal
 
+    from robodance import terminal
+
+    terminal.record()
+
     def _terminate(signum, frame):
         if signum == getattr(signal, "SIGHUP", None):
-            from robodance.cli_hardware import quiet_lost_terminal
-
-            quiet_lost_terminal()
+            terminal.hang_up()
         raise _Terminated(signum)
 
     # SIGTERM and SIGHUP (the terminal closed) unwind like Ctrl-C (partial files removed, nothing
@@ -432,7 +437,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # (signal handlers can only be set in the main thread: main() called from another runs without)
     in_main = threading.current_thread() is threading.main_thread()
-    term_sigs = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    term_sigs = [signal.SIGTERM] + ([signal.SIGHUP] if terminal.handles_hangup() else [])
     old_term = {s: signal.signal(s, _terminate) for s in term_sigs} if in_main else {}
     try:
         return int(args.func(args) or 0)

@@ -14,16 +14,24 @@ import sys
 import threading
 
 
+def _print(msg: str, stream) -> None:
+    # a lost terminal (EIO) or a closed pipe must not turn a stop's message into a new error
+    try:
+        print(msg, file=stream, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
 def _err(msg: str) -> None:
-    print(f"robodance: error: {msg}", file=sys.stderr, flush=True)
+    _print(f"robodance: error: {msg}", sys.stderr)
 
 
 def _warn(msg: str) -> None:
-    print(f"robodance: warning: {msg}", file=sys.stderr, flush=True)
+    _print(f"robodance: warning: {msg}", sys.stderr)
 
 
 def _say(msg: str) -> None:
-    print(msg, flush=True)
+    _print(msg, sys.stdout)
 
 
 # ---------------------------------------------------------------------------
@@ -130,37 +138,17 @@ def _install_signals(flag: _StopFlag):
     if threading.current_thread() is not threading.main_thread():
         return {}
 
+    from robodance import terminal
+
     def handler(signum, frame):
         if signum == getattr(signal, "SIGHUP", None):
-            quiet_lost_terminal()
+            terminal.hang_up()
         flag.set(signum)
 
-    # SIGHUP too: a closed terminal or a dropped ssh session killed the stream at once, no safe stop
-    sigs = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    # SIGHUP too (not under nohup): a closed terminal or a dropped ssh session killed the stream at
+    # once, no safe stop
+    sigs = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if terminal.handles_hangup() else [])
     return {s: signal.signal(s, handler) for s in sigs}
-
-
-def quiet_lost_terminal() -> None:
-    """After SIGHUP the terminal is gone and writing to it fails (EIO): output meant for it goes to
-    the null device, so the safe stop and the run log are not cut short by a print. Output
-    redirected to files is kept."""
-    import logging
-
-    devnull = open(os.devnull, "w")  # noqa: SIM115 (lives as long as the process)
-
-    def lost(stream) -> bool:
-        try:
-            return stream is not None and stream.isatty()
-        except (OSError, ValueError):
-            return True
-
-    if lost(sys.stdout):
-        sys.stdout = devnull
-    if lost(sys.stderr):
-        sys.stderr = devnull
-    for h in logging.getLogger().handlers:
-        if isinstance(h, logging.StreamHandler) and lost(getattr(h, "stream", None)):
-            h.setStream(devnull)
 
 
 def _restore_signals(old) -> None:
@@ -306,7 +294,7 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
     from robodance.robot.profile import load_profile
 
     limp = False                          # torque is off: every abort must say the robot is limp
-    if not args.yes and ask is input and not sys.stdin.isatty():
+    if not args.yes and ask is input and (sys.stdin is None or not sys.stdin.isatty()):
         # as play does: the two confirmations need a terminal (it opened the bus, scanned, then exit 130)
         _err("calibrate asks you to confirm twice and there is no terminal here: run it in a terminal, or pose "
              "the robot in its zero pose first and use --yes")

@@ -310,6 +310,15 @@ def test_sighup_unwinds_like_sigterm(tmp_path, monkeypatch, capsys):
     assert "the terminal closed (SIGHUP)" in capsys.readouterr().err
     assert not mp4.exists()
     assert signal.getsignal(signal.SIGHUP) is before
+    # under nohup (SIGHUP ignored) the run goes on, as it did before robodance caught SIGHUP
+    monkeypatch.setattr(video, "render_video", lambda sim, profile, *, out_path, **kw: (
+        Path(out_path).write_bytes(b"an mp4"), os.kill(os.getpid(), signal.SIGHUP)))
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        assert main(["play", "--sim", "--video", str(mp4)]) == 0
+        assert mp4.exists() and signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, before)
 
 
 def test_main_runs_outside_the_main_thread(capsys):
@@ -431,3 +440,27 @@ def test_ctrl_d_at_the_stream_prompt_is_a_no(short_song, monkeypatch, capsys):
     monkeypatch.setattr(H, "play_on_port", lambda *a, **k: pytest.fail("streamed without a yes"))
     assert main(["play", str(short_song), "--port", "/dev/ttyUSB0"]) == 0
     assert "not streamed" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not hasattr(os, "openpty") or not hasattr(__import__("signal"), "SIGHUP"), reason="POSIX pty")
+def test_a_real_terminal_hangup_ends_with_129(short_song, tmp_path):
+    """On a real hang-up Linux disables the terminal's files before SIGHUP: isatty() is then False
+    and writes fail (EIO), so the first fix missed it and the stop's message made the exit 1."""
+    import pty
+    import select
+    import sys as _sys
+
+    pid, master = pty.fork()
+    if pid == 0:                                              # the child: robodance on the pty
+        os.execv(_sys.executable, [_sys.executable, "-m", "robodance", "check", str(short_song)])
+    out, t0 = b"", time.monotonic()
+    try:
+        while b"audio" not in out and time.monotonic() - t0 < 60:
+            r, _, _ = select.select([master], [], [], 0.2)
+            if r:
+                out += os.read(master, 4096)
+    finally:
+        os.close(master)                                      # the terminal goes away: SIGHUP
+    _, status = os.waitpid(pid, 0)
+    assert b"audio" in out
+    assert os.waitstatus_to_exitcode(status) == 129
