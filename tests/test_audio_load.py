@@ -365,6 +365,25 @@ def test_mp3_without_length_tag_longer_than_the_maximum_is_refused(tmp_path):
     with pytest.raises(AudioError) as e:
         load_audio(path, sample_rate_hz=22050)
     assert f"at most {MAX_DURATION_S / 60:g} min" in _msg(e)
+    assert f"longer than {MAX_DURATION_S / 60:g} min (decoding stopped there)" in _msg(e)   # was "30.0 min long"
+
+
+def test_a_read_error_while_decoding_an_untagged_mp3_is_raised_not_a_short_song(tmp_path, monkeypatch):
+    """The pipe's feeder swallowed every OSError: a disk failing part-way gave a 20 s song as 2.9 s."""
+    import shutil
+
+    _needs_mp3()
+    sr = 32000
+    path = tmp_path / "song.mp3"
+    path.write_bytes(_mp3_without_length_tag(_tone(sr, 10.0), sr, vbr=False))
+
+    def failing_copy(src, dst, length=0):
+        dst.write(src.read(20000))
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(shutil, "copyfileobj", failing_copy)
+    with pytest.raises(AudioError, match="could not be read to its end"):
+        load_audio(path, sample_rate_hz=22050)
 
 
 def _flac_bytes(y: np.ndarray, sr: int) -> tuple[bytes, int]:

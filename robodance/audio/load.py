@@ -153,20 +153,24 @@ def _read_to_eof(path: Path, max_duration_s: float) -> tuple[np.ndarray, int]:
 
     libsndfile never reads past the length it reports; on a pipe mpg123 cannot estimate one,
     so libsndfile reports none and decodes until the data ends: the file is fed through a pipe.
-    Decoding stops a block past ``max_duration_s`` (the caller refuses the song) so memory
-    stays bounded. No cffi callbacks here, so a Ctrl-C surfaces after the current block.
+    A song longer than ``max_duration_s`` is refused as soon as decoding passes it (memory stays
+    bounded). A read error of the file is raised, never a shortened song. No cffi callbacks here,
+    so a Ctrl-C surfaces after the current block.
     """
     import soundfile as sf
 
     src = open(path, "rb")  # here, not in the thread: an error opening it reaches the caller
     r, w = os.pipe()
+    feed_error: list[OSError] = []
 
     def feed():
         try:
             with src, open(w, "wb") as dst:
                 shutil.copyfileobj(src, dst)
-        except OSError:  # EPIPE: the reader stopped early (refused, failed or interrupted)
+        except BrokenPipeError:  # the reader stopped early (refused, failed or interrupted)
             pass
+        except OSError as e:     # the file itself failed (a disk, a network mount): the decoder
+            feed_error.append(e)  # saw an end of data, so the song would be silently short
 
     feeder = threading.Thread(target=feed, name="robodance-song-feed", daemon=True)
     feeder.start()
@@ -174,16 +178,36 @@ def _read_to_eof(path: Path, max_duration_s: float) -> tuple[np.ndarray, int]:
     try:
         with sf.SoundFile(r, closefd=False) as snd:
             rate, channels = int(snd.samplerate), snd.channels
-            while n <= max_duration_s * rate:
+            while True:
                 block = snd.read(1 << 16, dtype="float32", always_2d=True)
                 if not len(block):
                     break
                 blocks.append(block)
                 n += len(block)
-    finally:
-        os.close(r)  # a feeder still writing gets EPIPE and ends
+                if n > max_duration_s * rate:
+                    raise AudioError(
+                        f"{path} is longer than {max_duration_s / 60:g} min (decoding stopped there); robodance "
+                        f"dances to songs of at most {max_duration_s / 60:g} min: cut it "
+                        f"(e.g. ffmpeg -i IN -t {max_duration_s:g} OUT.wav)")
+    except Exception:
+        os.close(r)              # a feeder still writing gets EPIPE and ends
+        r = -1
         feeder.join()
+        if feed_error:           # the decoder failed because the file did: say which (no fallback decoder)
+            raise _read_failed(path, feed_error[0]) from None
+        raise
+    finally:
+        if r >= 0:
+            os.close(r)          # a feeder still writing gets EPIPE and ends
+            feeder.join()
+    if feed_error:
+        raise _read_failed(path, feed_error[0])
     return (np.concatenate(blocks) if blocks else np.zeros((0, channels), np.float32)), rate
+
+
+def _read_failed(path: Path, e: OSError) -> AudioError:
+    return AudioError(f"{path} could not be read to its end ({e.strerror or e}); check the disk or copy the "
+                      "song somewhere local")
 
 
 def _salvage(path: Path, frames: int, channels: int) -> np.ndarray:
@@ -227,10 +251,8 @@ def _read_soundfile(path: Path) -> tuple[np.ndarray, int]:
             except sf.LibsndfileError as err:  # salvaged below, once a swallowed Ctrl-C is re-raised
                 failed = err
     if to_eof:  # nothing is promised: whatever decodes to the end is the song
-        data, rate = _read_to_eof(path, MAX_DURATION_S)
-        n = data.shape[0]
-        # decoding stopped just past the maximum: the header's guess, if longer, says how long it is
-        _check_rate_and_length(path, rate, max(n, guessed) if n > MAX_DURATION_S * rate else n)
+        data, rate = _read_to_eof(path, MAX_DURATION_S)       # refuses a song past the maximum itself
+        _check_rate_and_length(path, rate, data.shape[0])
         return data, rate
     if failed is not None:
         data = _salvage(path, guessed, channels)
