@@ -247,7 +247,11 @@ def test_servos_weaker_than_the_model_limit_the_simulated_torque():
     assert "all 20 joints limited to the AX-12A stall torque, 1.5 N*m" in weak.torque_note
     sat_strong, sat_weak = strong.check("torque_saturation").value, weak.check("torque_saturation").value
     assert sat_weak > sat_strong + 0.05, (sat_strong, sat_weak)
-    assert load_model(p).actuator_forcerange.max() == pytest.approx(4.1)      # the shared model is unchanged
+    # the shared compiled model (the cache entry simulate uses) is unchanged: the OP3 again, after
+    # the weak one, simulates exactly as before
+    again = simulate(traj, p, settle_s=0.5)
+    assert again.check("torque_saturation").value == sat_strong
+    np.testing.assert_array_equal(again.joint_positions_rad, strong.joint_positions_rad)
     w210 = replace(p, joints=tuple(replace(j, servo_model="XM430-W210") if j.group == "head" else j
                                    for j in p.joints))
     note = simulate(hold(p, duration_s=1.0, rate_hz=RATE_HZ), w210, settle_s=0.2).torque_note

@@ -148,7 +148,8 @@ class _Index:
     qadr: np.ndarray          # (n,) int qpos address per profile joint
     dofadr: np.ndarray        # (n,) int
     act: np.ndarray           # (n,) int actuator id per profile joint
-    forcerange: np.ndarray    # (n,) float N*m (inf if unlimited)
+    forcerange: np.ndarray    # (n,) float N*m, the upper force limit (inf if unlimited)
+    forcerange_lo: np.ndarray  # (n,) float N*m, the lower one (-inf if unlimited)
     root_body: int
     root_qadr: int
     geom_robot: np.ndarray    # (ngeom,) bool
@@ -232,7 +233,9 @@ def _index(model, profile: RobotProfile) -> _Index:
         # a servo the profile leaves out would never be commanded: on the robot it stays wherever it is
         raise ProfileError(f"robot {profile.name!r}: {profile.mjcf_path()} actuates joints the profile does not "
                            f"list: {undriven}; add a [[joints]] entry for each")
-    fr = np.where(model.actuator_forcelimited[act].astype(bool), model.actuator_forcerange[act, 1], np.inf)
+    limited = model.actuator_forcelimited[act].astype(bool)
+    fr = np.where(limited, model.actuator_forcerange[act, 1], np.inf)
+    fr_lo = np.where(limited, model.actuator_forcerange[act, 0], -np.inf)
     free = [j for j in range(model.njnt) if int(model.jnt_type[j]) == int(mj.mjtJoint.mjJNT_FREE)]
     if not free:
         raise ProfileError(f"{profile.mjcf_path()}: the robot needs a free-floating base (<freejoint/>)")
@@ -254,7 +257,8 @@ def _index(model, profile: RobotProfile) -> _Index:
                            "simulator can find the feet")
     collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     return _Index(
-        qadr=qadr, dofadr=dofadr, act=act, forcerange=fr, root_body=root_body, root_qadr=root_qadr,
+        qadr=qadr, dofadr=dofadr, act=act, forcerange=fr, forcerange_lo=fr_lo, root_body=root_body,
+        root_qadr=root_qadr,
         geom_robot=geom_robot, geom_floor=geom_floor, geom_foot=foot,
         foot_geoms=(np.flatnonzero(foot == 1), np.flatnonzero(foot == 2)),
         collision_geoms=np.flatnonzero(geom_robot & collides),
@@ -273,6 +277,9 @@ def _servo_strength(model, profile: RobotProfile, act: np.ndarray):
     limited = model.actuator_forcelimited[act].astype(bool)
     lo = np.where(limited, model.actuator_forcerange[act, 0], -np.inf)
     hi = np.where(limited, model.actuator_forcerange[act, 1], np.inf)
+    # the joint torque is gear x the actuator force: the stall torque in actuator units
+    gear = np.abs(model.actuator_gear[act, 0])
+    gear = np.where(gear > 0, gear, 1.0)
     lowered: dict[str, list[str]] = {}
     unknown: dict[str, list[str]] = {}
     new_lo, new_hi = lo.copy(), hi.copy()
@@ -280,8 +287,10 @@ def _servo_strength(model, profile: RobotProfile, act: np.ndarray):
         stall = STALL_TORQUE_NM.get(j.servo_model)
         if stall is None:
             unknown.setdefault(j.servo_model, []).append(j.name)
-        elif hi[i] > 1.01 * stall or lo[i] < -1.01 * stall:
-            new_lo[i], new_hi[i] = max(lo[i], -stall), min(hi[i], stall)
+            continue
+        f = stall / gear[i]
+        if hi[i] > 1.01 * f or lo[i] < -1.01 * f:
+            new_lo[i], new_hi[i] = max(lo[i], -f), min(hi[i], f)
             lowered.setdefault(j.servo_model, []).append(j.name)
     notes = []
     if lowered:
@@ -667,12 +676,15 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
                         f"closest: {profile.joint_names[jj]} at t = {state_times[n_settle + kk]:.2f} s "
                         f"(margin to its range, rad)"))
 
-    sat = np.abs(force_h[active]) >= th.saturation_level * idx.forcerange
+    # either sign of the range (a lowered range may be asymmetric)
+    f = force_h[active]
+    sat = (f >= th.saturation_level * idx.forcerange) | (f <= th.saturation_level * idx.forcerange_lo)
     frac = sat.mean(axis=0) if sat.shape[0] else np.zeros(n)
     js = int(np.argmax(frac))
     fmax = float(frac[js])
     st = FAIL if fmax > th.saturation_fail else WARN if fmax > th.saturation_warn else PASS
-    mean_load = np.abs(force_h[active]).mean(axis=0) / idx.forcerange if sat.shape[0] else np.zeros(n)
+    span = np.maximum(idx.forcerange, -idx.forcerange_lo)
+    mean_load = np.abs(f).mean(axis=0) / span if sat.shape[0] else np.zeros(n)
     checks.append(Check("torque_saturation", st, round(fmax, 4), th.saturation_warn,
                         f"worst {profile.joint_names[js]}; highest mean |torque| "
                         f"{100 * float(mean_load.max()):.0f}% of stall ({profile.joint_names[int(mean_load.argmax())]})"))
