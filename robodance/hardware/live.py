@@ -989,9 +989,9 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
     setup_error: BaseException | None = None
     run = None
     armed = 0                           # the watchdog timeout once armed, ms
-    bus.open()                          # also loads the compiled stream kernels (stream_jit)
-    safety_warm_up()                    # and the clamp's: no compilation inside the loop
     try:
+        bus.open()                      # also loads the compiled stream kernels (stream_jit)
+        safety_warm_up()                # and the clamp's: no compilation inside the loop
         check = verify_bus(bus, profile)
         if not check.ok:
             raise HardwareError(bus_check_message(check, profile, bus))
@@ -1122,16 +1122,19 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                 else:
                     # the error itself (the summary said only "see the error")
                     why = (str(setup_error) or type(setup_error).__name__) if setup_error is not None else "unknown"
+                    # the CLI's exit code for it: the error's own, 130 for Ctrl-C, 1 for a bug
                     code = getattr(setup_error, "exit_code", EXIT_SIGINT if isinstance(setup_error, KeyboardInterrupt)
-                                   else EXIT_HARDWARE)
+                                   else 1)
                     runlog.summary = {"exit_code": code, "reason": "setup_failed",
                                       "message": f"the run ended before or while starting: {why}"}
+                written = False
                 try:
                     runlog.write(log_path)
-                    if result is None:
-                        say(f"run log: {log_path}")
+                    written = True
                 except OSError as e:
                     say(f"warning: cannot write the run log {log_path}: {e}")
+                if written and result is None:
+                    say(f"run log: {log_path}")
 
 
 def _jitter(starts: list[float], dt: float) -> dict:
