@@ -68,6 +68,9 @@ def view(mel_db: np.ndarray, shift: int, tilt_db: float) -> np.ndarray:
 
 
 def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] in ("-h", "--help"):
+        print(__doc__)
+        return
     if len(sys.argv) < 2 or sys.argv[1] not in VIEWS:
         raise SystemExit(f"usage: study_tta.py {{{','.join(VIEWS)}}} [bench_beats.py arguments]")
     variant = sys.argv[1]

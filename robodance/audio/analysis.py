@@ -91,6 +91,11 @@ TRACKERS = ("auto", "learned", "dsp", "committee")
 #: "committee" (session 7) is ahead of both on the real-score dev set through four fonts, but with it as the
 #: default the network's downbeats fail an accented-click known-answer test; OpenMSX 0.828 / 0.870.
 AUTO_TRACKER = "dsp"
+#: Where the DSP tracker's downbeats come from: "dsp" (beat-synchronous bass chroma and low onsets,
+#: beats.estimate_downbeats) or "learned" (the network's downbeat activation through the bar-pointer
+#: HMM on the DSP beats; the DSP estimate when the weights are missing). Session 10's registered study
+#: (benchmarks/study_downbeats.py, models/beatnet.md) decides it.
+DSP_DOWNBEATS = "dsp"
 
 
 def grid_tempo_bpm(beats_s: np.ndarray) -> float:
@@ -229,10 +234,15 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     beat_frames = result.beat_frames
     if not beat_frames.size:
         db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
-    elif act is not None:
-        db_idx, beats_per_bar = bt.downbeats_from_activation(beat_frames, act[1])
     else:
-        db_idx, beats_per_bar = bt.estimate_downbeats(beat_frames, bass_chroma=bass_chroma, onset_low=onset_low)
+        if act is None and DSP_DOWNBEATS == "learned":
+            from robodance.audio import beatnet
+
+            act = beatnet.beat_activations(mel_db)            # None without the weights
+        if act is not None:
+            db_idx, beats_per_bar = bt.downbeats_from_activation(beat_frames, act[1])
+        else:
+            db_idx, beats_per_bar = bt.estimate_downbeats(beat_frames, bass_chroma=bass_chroma, onset_low=onset_low)
     tempo_bpm = result.tempo.tempo_bpm
     if beats_s.size >= 2:
         tempo_bpm = grid_tempo_bpm(beats_s)
