@@ -61,7 +61,9 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="inject a fault, e.g. 'silent:id=5,after=10', 'drop:id=3,count=2', "
                         "'alert:id=4,error=overheat,after=5', 'corrupt:id=2,after=5', 'vanish:after=20', "
-                        "'latency:ms=40', 'junk:id=2' (repeatable; ';' separates several)")
+                        "'latency:ms=40', 'junk:id=2' (repeatable; ';' separates several). after=SECONDS since "
+                        "the emulator started, after_writes=N goal writes; count=N replies hit (drop, corrupt, "
+                        "junk, alert, silent)")
     p.add_argument("--baud", type=baud_rate, default=None, help="bus baud rate (default: the profile's)")
     p.add_argument("--pose", choices=("stand", "zero"), default="stand",
                    help="where the emulated servos are at power-on (default: stand)")

@@ -215,6 +215,7 @@ def test_emulate_and_calibrate_parsers_register():
     (lambda j: j["l_knee"].update(servo_id=str(j["l_knee"]["servo_id"])), "no valid servo_id"),
     (lambda j: j["l_knee"].update(sign="1"), "must be 1 or -1 and a number of radians"),
     (lambda j: j["l_knee"].update(profile_offset_rad="0"), "must be 1 or -1 and a number of radians"),
+    (lambda j: j["l_knee"].update(profile_offset_rad=10 ** 400), "must be 1 or -1 and a number of radians"),
 ])
 def test_a_calibration_that_does_not_fit_the_robot_is_refused(tmp_path, edit, needle):
     """A joint without its offset, or with another servo's, would be driven off by its horn's error."""
@@ -235,7 +236,10 @@ def test_a_calibration_that_does_not_fit_the_robot_is_refused(tmp_path, edit, ne
 @pytest.mark.parametrize("spec,needle", [("silent:id=99", "has no servo 99"), ("latency:ms=-5", "ms must be"),
                                          ("latency:ms=nan", "ms must be"), ("drop:count=-1", "count must be 1"),
                                          ("drop:count=0", "count must be 1"), ("vanish:id=3", "takes no id"),
-                                         ("silent:after=-2", "must be >= 0")])
+                                         ("silent:after=-2", "must be >= 0"), ("latency:id=3", "needs ms="),
+                                         ("drop:id=3,error=overheat", "error does nothing for drop"),
+                                         ("silent:id=3,ms=5", "ms does nothing for silent"),
+                                         ("latency:ms=5,count=2", "count does nothing for latency")])
 def test_emulator_faults_that_could_never_fire_are_refused(spec, needle):
     from robodance.errors import InputError
     from robodance.hardware.emulator import EmulatedBus, Fault

@@ -299,8 +299,9 @@ def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict
                       timings: dict[str, float] | None = None, sim_seeds: int = 0,
                       sim_out: dict[str, list[MotionPair]] | None = None,
                       names: Sequence[str] | None = None) -> dict[str, list[MotionPair]]:
-    """make_dance for every (variant, song, seed), each song analysed once, all of them before any
-    dance is made (a song that cannot be read fails in seconds, not after the others' dances).
+    """make_dance for every (variant, song, seed), each song analysed once. Every song is read first
+    (a song that cannot be read, or is silent, fails in seconds, not after the others' dances); the
+    analyses are made one song at a time (memory does not grow with the number of songs).
 
     names: the report name of each song (default its file stem; see :func:`source_names`).
 
@@ -316,12 +317,17 @@ def generate_variants(songs: Sequence[str | Path], *, seeds: int, variants: dict
 
     out: dict[str, list[MotionPair]] = {v: [] for v in variants}
     tm = timings if timings is not None else {}
-    analyses = []
+    from robodance.audio.analysis import ANALYSIS_SAMPLE_RATE_HZ
+    from robodance.audio.load import load_audio
+
+    t0 = time.perf_counter()
     for song in songs:
+        load_audio(song, sample_rate_hz=ANALYSIS_SAMPLE_RATE_HZ)     # its errors now; the samples are dropped
+    tm["audio"] = tm.get("audio", 0.0) + time.perf_counter() - t0
+    for song, label in zip(songs, names or [Path(str(s)).stem for s in songs]):
         t0 = time.perf_counter()
-        analyses.append(analyze_song(song, progress=progress)[2])
+        _, _, analysis = analyze_song(song, progress=progress)
         tm["audio"] = tm.get("audio", 0.0) + time.perf_counter() - t0
-    for song, label, analysis in zip(songs, names or [Path(str(s)).stem for s in songs], analyses):
         for name, opts in variants.items():
             t0 = time.perf_counter()
             t_sim = 0.0
@@ -456,14 +462,19 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
                + (f"; {zeros} of them had no abnormal frame and are the plain concatenation (as seam_none)"
                   if zeros else "") + "." if regions else "")
         notes.append(f"{c}: {CONTROLS[c]}.{did}")
-    made_with: dict[tuple, int] = {}
+    made_with: dict[tuple, list[MotionPair]] = {}
     for p in pairs:
         key = (p.robot, None if p.options is None else tuple(sorted(p.options.items())))
-        made_with[key] = made_with.get(key, 0) + 1
-    for (rob, opts), n in made_with.items():
+        made_with.setdefault(key, []).append(p)
+    for (rob, opts), group in made_with.items():
         how = ("choreography not recorded (a dance folder written before robodance recorded it)" if opts is None
                else "choreography " + ", ".join(f"{k}={v}" for k, v in opts))
-        notes.append(f"pipeline dances ({n}): robot {rob}; {how}.")
+        regions = [p.srm_regions for p in group if p.srm_regions is not None]
+        if regions:     # --seam srm: say what the SRM did (on the built-in library, often nothing)
+            how += (f"; the SRM regenerated {sum(regions)} region(s) over {len(regions)} dance(s)"
+                    + (f", {sum(r == 0 for r in regions)} without an abnormal frame (the plain concatenation)"
+                       if 0 in regions else ""))
+        notes.append(f"pipeline dances ({len(group)}): robot {rob}; {how}.")
     src = {p.robot_source for p in pairs if p.robot_m is not None}
     if src:
         notes.append("robot side from " + ", ".join(

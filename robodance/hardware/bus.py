@@ -293,9 +293,10 @@ class SdkBus:
         try:
             ok = self.port.openPort()
         except (*PORT_ERRORS, ValueError) as e:     # serial.SerialException is an OSError
-            if "exclusively lock" in str(e):
-                raise PortLostError(f"{self.port_name} is in use by another program (another robodance, a "
-                                    "serial monitor, ROBOTIS' or Feetech's tool): close it first") from None
+            if "exclusively lock" in str(e) or getattr(e, "errno", None) == 16 or "Errno 16" in str(e):
+                # our flock (another robodance) or the kernel's TIOCEXCL / EBUSY (a program holding it)
+                raise PortLostError(f"{self.port_name} is in use by another program (another robodance, or a "
+                                    "serial tool holding the port): close it first") from None
             raise PortLostError(
                 f"cannot open {self.port_name}: {e}; check the cable, that no other program uses the port, "
                 "and your permission (Linux: add yourself to the 'dialout' group)"

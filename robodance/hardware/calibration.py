@@ -148,6 +148,8 @@ def load(path: str | os.PathLike, profile: RobotProfile) -> Calibration:
                                f"{profile.name!r} drives it with servo {ids[name]}; re-run 'robodance calibrate'")
         j = profile.joint(name)
         was_off, was_sign = entry.get("profile_offset_rad"), entry.get("sign")
+        if isinstance(was_off, int) and not isinstance(was_off, bool):
+            was_off = float(was_off) if abs(was_off) < 1e300 else math.inf    # a JSON integer too large for a float
         if (was_sign is not None and (isinstance(was_sign, bool) or was_sign not in (1, -1))) or (
                 was_off is not None and (isinstance(was_off, bool) or not isinstance(was_off, (int, float))
                                          or not math.isfinite(was_off))):

@@ -173,6 +173,16 @@ class Fault:
                         raise InputError(f"fault {part!r}: unknown key {k!r} (id, after, after_writes, count, error, ms)")
                 except ValueError:
                     raise InputError(f"fault {part!r}: bad value for {k!r}: {v!r}") from None
+            given = {k for k in kw if k != "kind"}
+            misplaced = (({"error"} & given if kw["kind"] != "alert" else set())
+                         | ({"latency_ms"} & given if kw["kind"] != "latency" else set())
+                         | ({"count"} & given if kw["kind"] in ("latency", "vanish") else set()))
+            if misplaced:
+                names = {"error": "error", "latency_ms": "ms", "count": "count"}
+                raise InputError(f"fault {part!r}: {', '.join(sorted(names[k] for k in misplaced))} does nothing for "
+                                 f"{kw['kind']} (error is for alert, ms for latency, count for the others)")
+            if kw["kind"] == "latency" and not kw.get("latency_ms"):
+                raise InputError(f"fault {part!r}: latency needs ms=MILLISECONDS > 0")
             out.append(cls(**kw))
         return out
 

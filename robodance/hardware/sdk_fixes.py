@@ -75,6 +75,16 @@ def make_port_handler(sdk_port_handler_cls, port_name: str, *, serial_factory=No
                 kw = {"exclusive": True} if os.name == "posix" else {}
                 self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate,
                                          bytesize=serial.EIGHTBITS, timeout=0, **kw)
+                if os.name == "posix":
+                    # the flock binds only programs that ask for it (another robodance); TIOCEXCL
+                    # makes the kernel refuse other opens (EBUSY) by serial monitors too (not root's)
+                    try:
+                        import fcntl
+                        import termios
+
+                        fcntl.ioctl(self.ser.fileno(), termios.TIOCEXCL)
+                    except (OSError, AttributeError, ValueError):
+                        pass
             self.is_open = True
             self.ser.reset_input_buffer()
             self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
