@@ -350,7 +350,7 @@ def cmd_play(args) -> int:
 def _check_live_inputs(args) -> None:
     """What the live run would refuse, refused before any work (the dry run must not pass it): bus
     settings that cannot stream (a baud the SDK will not open, a rate too fast for the baud) and a
-    calibration file that does not fit the robot (--calibration, or with --port the robot's own)."""
+    calibration file that does not fit the robot (--calibration, else the robot's own when it has one)."""
     from robodance.hardware import calibration
     from robodance.hardware.live import check_bus_settings
     from robodance.robot.profile import load_profile
@@ -370,8 +370,9 @@ def _check_live_inputs(args) -> None:
 
         for w in warnings:
             _warn(w)
-    if getattr(args, "calibration", None) is not None or getattr(args, "port", None) is not None:
-        calibration.load_for(profile, getattr(args, "calibration", None))
+    # the robot's own calibration file too, when there is one: the dry run passed one that play --port
+    # then refused (another wiring, a changed offset)
+    calibration.load_for(profile, getattr(args, "calibration", None))
 
 
 def cmd_check(args) -> int:

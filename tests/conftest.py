@@ -37,6 +37,13 @@ def click_song(duration_s: float, *, tempo_bpm: float, sample_rate_hz: int, beat
     return np.repeat(y[:, None], channels, axis=1), beats
 
 
+@pytest.fixture(autouse=True)
+def _own_calibration_folder(tmp_path, monkeypatch):
+    """Every test reads and writes calibrations in a folder of its own: never the user's
+    ~/.config/robodance (the dry run checks the robot's calibration file when there is one)."""
+    monkeypatch.setenv("ROBODANCE_CALIBRATION_DIR", str(tmp_path / "calibration"))
+
+
 @pytest.fixture
 def shared_data() -> Path:
     if not SHARED_DATA.is_dir():

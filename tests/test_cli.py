@@ -464,3 +464,21 @@ def test_a_real_terminal_hangup_ends_with_129(short_song, tmp_path):
     _, status = os.waitpid(pid, 0)
     assert b"audio" in out
     assert os.waitstatus_to_exitcode(status) == 129
+
+
+def test_the_dry_run_checks_the_robots_own_calibration_file(tmp_path, monkeypatch, short_song):
+    """check SONG passed with a calibration file of another wiring that play --port then refused."""
+    import json as _json
+
+    from robodance.hardware import calibration
+    from robodance.robot.profile import load_profile
+
+    p = load_profile("op3")
+    path = calibration.default_path("op3")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    calibration.save(path, p, {n: 0.0 for n in p.joint_names})
+    doc = _json.loads(path.read_text())
+    doc["joints"]["head_tilt"]["servo_id"] = 7
+    path.write_text(_json.dumps(doc))
+    r = run("check", str(short_song))
+    assert_one_line_error(r, 2, "calibrated as servo 7")

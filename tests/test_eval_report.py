@@ -516,3 +516,17 @@ def test_report_says_what_its_rows_average_and_what_could_not_be_computed():
     assert rep.to_json()["rows"]["pipeline"]["human"]["n_dances"] == 2
     one = R.build_report([with_beats, half], reference=None, config=cfg)          # one song, one seed
     assert R.separated_summary(one) == ["half_beat / human: not computable (no spread: it needs 2+ seeds or 2+ songs)"]
+
+
+def test_the_reference_clips_are_found_from_an_installed_package(shared_data, tmp_path, monkeypatch):
+    """After the README's 'pip install .' the package lives in site-packages and '../shared/data'
+    from it is nowhere: eval found no reference motions (FID and Div missing)."""
+    from robodance.eval import reference as REF
+
+    monkeypatch.setattr(REF, "__file__", str(tmp_path / "venv" / "lib" / "python3.11" / "site-packages"
+                                          / "robodance" / "eval" / "reference.py"))
+    monkeypatch.delenv("ROBODANCE_SHARED_DATA", raising=False)
+    monkeypatch.chdir(shared_data.parents[1])                 # where 'shared/' is, as beside the repository
+    assert REF.shared_data_dir().resolve() == shared_data.resolve()
+    monkeypatch.setenv("ROBODANCE_SHARED_DATA", str(tmp_path / "mine"))
+    assert REF.shared_data_dir() == tmp_path / "mine"

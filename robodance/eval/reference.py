@@ -26,6 +26,7 @@ report states the reference's own split-half FID as the floor
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 
 import numpy as np
@@ -69,8 +70,20 @@ def mirror_canonical(positions_m: np.ndarray, *, plane_y_m: float | None = None)
 
 
 def shared_data_dir() -> Path:
-    """``../shared/data`` from the repository root (may not exist)."""
-    return Path(__file__).resolve().parents[3] / "shared" / "data"
+    """The shared data folder (may not exist): ``$ROBODANCE_SHARED_DATA``, else ``../shared/data`` from
+    the repository root of an editable install, else the first ``shared/data`` in the current folder
+    or one above it (a ``pip install .`` lives in site-packages, far from the repository)."""
+    env = os.environ.get("ROBODANCE_SHARED_DATA")
+    if env:
+        return Path(env).expanduser()
+    beside_repo = Path(__file__).resolve().parents[3] / "shared" / "data"
+    if beside_repo.is_dir():
+        return beside_repo
+    here = Path.cwd()
+    for d in (here, *here.parents):
+        if (d / "shared" / "data").is_dir():
+            return d / "shared" / "data"
+    return beside_repo
 
 
 def default_reference_paths() -> list[Path]:
