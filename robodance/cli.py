@@ -247,7 +247,7 @@ def _write_outputs(out: Path, dance, rep) -> None:
         "downbeats_s": [round(float(b), 6) for b in dance.choreography.downbeats_s],
         "seed": dance.seed,
         "draw": dance.choreography.draw,        # with the seed and the song: the seeded choices made
-        "song": str(dance.song_path) if dance.song_path is not None else "(demo song)",
+        "song": str(dance.song_path) if dance.song_path is not None else "built-in demo song",
         "options": dance.choreography.options.ablation(),     # how it was made (the ablation switches)
         "segments": [asdict(s) for s in dance.choreography.segments],
     }, indent=1) + "\n"

@@ -270,11 +270,19 @@ def check_port(args, profile, *, serial_factory=None, clock=None) -> int:
     except RobodanceError as e:
         _err(str(e))
         return e.exit_code
-    text = format_report(report)
-    if cannot_stream is not None and report.ok:
-        # the servos' checks stand; the verdict is play's: it would refuse these bus settings
-        text = text.rsplit("\n", 1)[0] + "\nNOT READY: the bus settings cannot stream (below)"
-    print(text, flush=True)
+    if getattr(args, "json", False):
+        import json
+
+        doc = report.to_json()
+        if cannot_stream is not None:
+            doc["ready"], doc["cannot_stream"] = False, str(cannot_stream)
+        print(json.dumps(doc, default=str), flush=True)        # values may be numpy numbers
+    else:
+        text = format_report(report)
+        if cannot_stream is not None and report.ok:
+            # the servos' checks stand; the verdict is play's: it would refuse these bus settings
+            text = text.rsplit("\n", 1)[0] + "\nNOT READY: the bus settings cannot stream (below)"
+        print(text, flush=True)
     if cannot_stream is not None:
         _err(f"not ready to stream: {cannot_stream}")
     if not report.ok:

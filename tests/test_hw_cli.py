@@ -110,6 +110,15 @@ def test_check_port_fails_on_narrow_stored_limits_and_hardware_errors(capsys):
     assert "NOT READY" in out
     assert not any(sv.torque for sv in emu.servos.values())
     assert all(sv.get("goal_position") == round(sv.present) for sv in emu.servos.values())   # nothing written
+    # --json gives the same report as JSON (it printed the text)
+    import json
+
+    emu, factory, clock = _inproc(p, faults="alert:id=3,error=overheat")
+    assert check_port(SimpleNamespace(port="emulated", baud=None, json=True), p, serial_factory=factory,
+                      clock=clock) == 3
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["ready"] is False and doc["robot"] == "op3"
+    assert any(c["status"] == "FAIL" and "r_sho_roll errors" in c["name"] for c in doc["checks"])
 
 
 def test_check_port_names_a_missing_servo(capsys):
@@ -283,8 +292,12 @@ def test_bus_settings_that_cannot_work_are_found_without_hardware():
     with pytest.raises(ProfileError, match="feetech-servo-sdk opens only"):
         check_bus_settings(sts, baud=2000000)
     # 20 goals at 115200 baud take longer than a 10 ms period
-    with pytest.raises(ProfileError, match=r"too slow for streaming at 100 Hz: the goal write .* stream at --rate-hz 50"):
+    with pytest.raises(ProfileError, match=r"too slow for streaming at 100 Hz: the goal write .* stream at --rate-hz 55"):
         check_bus_settings(op3, baud=115200)
+    # the rate it names is the fastest that works (it named 400 where 450 passed)
+    check_bus_settings(op3, baud=115200, rate_hz=55)
+    with pytest.raises(ProfileError, match="rate-hz 55 or less"):
+        check_bus_settings(op3, baud=115200, rate_hz=56)
     # fits, but each servo is read only every 180 ms (one or two replies per tick): a warning
     assert "read only every 180 ms" in check_bus_settings(sts, baud=115200)[0]
     assert check_bus_settings(op3, rate_hz=5.0)[0].startswith("each servo is read only every 200 ms")

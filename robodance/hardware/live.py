@@ -494,9 +494,10 @@ def check_bus_settings(profile: RobotProfile, *, baud: int | None = None, rate_h
     write_s, per_servo_s = wire_times(bus)
     n = len(bus.ids)
     if write_s + per_servo_s > 0.7 / rate:
-        # the fastest rate that fits (the rule only gets easier as the rate falls)
-        best = next((r for r in (1000, 500, 400, 333, 250, 200, 150, 125, 100, 80, 60, 50, 40, 30, 25, 20, 15, 10, 5,
-                                 2, 1) if write_s + per_servo_s <= 0.7 / r), 0)
+        # the fastest whole rate that fits (the rule only gets easier as the rate falls)
+        best = int(math.floor(0.7 / (write_s + per_servo_s)))
+        while best > 0 and write_s + per_servo_s > 0.7 / best:     # the same test as above, in floats
+            best -= 1
         hint = f"stream at --rate-hz {best:g} or less, or " if best else ""
         raise ProfileError(f"{where} {bus.baud} is too slow for streaming at {rate:g} Hz: the goal write to {n} "
                            f"servos and one position reply take {1000 * (write_s + per_servo_s):.1f} ms of the "

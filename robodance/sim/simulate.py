@@ -305,6 +305,12 @@ def _servo_strength(model, profile: RobotProfile, act: np.ndarray):
     return model, "; ".join(notes)
 
 
+def _at(t: float) -> str:
+    """"at t = ... s" on the song's clock; a negative time is before the song (settle and ramp)."""
+    return f"at t = {t:.2f} s" + (" (before the song starts: the settle and the ramp to the first pose)"
+                                  if t < 0 else "")
+
+
 def _joints(names: list[str], profile: RobotProfile) -> str:
     return f"all {len(names)} joints" if len(names) == profile.n_joints else ", ".join(names)
 
@@ -647,7 +653,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     if fallen.any():
         kf = int(np.argmax(fallen))
         checks.append(Check("fall", FAIL, round(up_min, 4), th.fall_up_z,
-                            f"fell at t = {state_times[kf]:.2f} s (torso up-z {up_h[kf]:.2f}, height "
+                            f"fell {_at(state_times[kf])} (torso up-z {up_h[kf]:.2f}, height "
                             f"{height_h[kf]:.3f} m; limits up-z {th.fall_up_z}, height "
                             f"{th.fall_height_fraction * stand_height:.3f} m)"))
     else:
@@ -658,7 +664,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     tilt_max = float(np.degrees(tilt.max()))
     st = FAIL if tilt_max >= th.tilt_fail_deg else WARN if tilt_max > th.tilt_warn_deg else PASS
     checks.append(Check("tilt_max_deg", st, round(tilt_max, 2), round(th.tilt_fail_deg, 2),
-                        f"at t = {state_times[int(tilt.argmax())]:.2f} s; WARN above {th.tilt_warn_deg:g} deg"))
+                        f"{_at(state_times[int(tilt.argmax())])}; WARN above {th.tilt_warn_deg:g} deg"))
 
     t_self = float(self_hit.sum() * dt)
     st = PASS if t_self == 0 else WARN if t_self <= th.self_collision_warn_s + 1e-12 else FAIL
@@ -673,7 +679,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     mmin = float(marg[kk, jj])
     st = FAIL if mmin < th.joint_margin_fail_rad else WARN if mmin < th.joint_margin_warn_rad else PASS
     checks.append(Check("joint_limit", st, round(mmin, 4), round(th.joint_margin_warn_rad, 4),
-                        f"closest: {profile.joint_names[jj]} at t = {state_times[n_settle + kk]:.2f} s "
+                        f"closest: {profile.joint_names[jj]} {_at(state_times[n_settle + kk])} "
                         f"(margin to its range, rad)"))
 
     # either sign of the range (a lowered range may be asymmetric)
@@ -725,7 +731,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     no_support = int(np.isinf(margin).sum())
     checks.append(Check("com_margin_m", st, round(mm, 4) if math.isfinite(mm) else "no foot contact",
                         th.com_margin_warn_m,
-                        f"at t = {state_times[n_settle + km]:.2f} s" + (f"; {no_support} ticks without foot contact"
+                        f"{_at(state_times[n_settle + km])}" + (f"; {no_support} ticks without foot contact"
                                                                        if no_support else "")))
 
     n_changed = sum(r[3] for r in changes.values())
