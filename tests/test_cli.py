@@ -304,6 +304,9 @@ def test_sighup_unwinds_like_sigterm(tmp_path, monkeypatch, capsys):
         os.kill(os.getpid(), signal.SIGHUP)
 
     monkeypatch.setattr(video, "render_video", render)
+    # the pytest process gets this SIGHUP: under 'pytest -s' on a terminal hang_up() would point the
+    # session's own output at /dev/null (the real hang-up is tested in a child process below)
+    monkeypatch.setattr("robodance.terminal.hang_up", lambda: None)
     mp4 = tmp_path / "dance.mp4"
     before = signal.getsignal(signal.SIGHUP)
     assert main(["play", "--sim", "--video", str(mp4)]) == 129

@@ -890,6 +890,14 @@ def test_a_port_in_use_is_refused_and_the_dance_on_it_goes_on():
         with pytest.raises(PortLostError, match="in use by another program"):
             open_profile_bus(p, name).open()
         assert first.port.is_open
+        # no TIOCEXCL on a pseudo-terminal: the flag is the kernel tty's and outlived the run while
+        # the emulator held the other end (every later non-root run was "in use")
+        import fcntl
+        import struct
+        import termios
+
+        flag = fcntl.ioctl(slave, getattr(termios, "TIOCGEXCL", 0x80045440), struct.pack("i", 0))
+        assert struct.unpack("i", flag)[0] == 0
     finally:
         if first is not None:
             first.close()

@@ -257,3 +257,13 @@ def test_servos_weaker_than_the_model_limit_the_simulated_torque():
     note = simulate(hold(p, duration_s=1.0, rate_hz=RATE_HZ), w210, settle_s=0.2).torque_note
     assert note == "the XM430-W210 stall torque is not in robodance's servo tables: head_pan, head_tilt keep " \
                    "the model's torque limit"
+
+
+def test_a_time_before_the_song_says_which_part_of_the_run_it_is():
+    """A fall "at t = -1.51 s" was unexplained (the settle and the ramp run before the song)."""
+    from robodance.sim.simulate import _at
+
+    times = (np.arange(10) - 6 + 1) * 0.5                     # settle 2, ramp 2, lead 2 ticks, then the song
+    said = [_at(k, times, 2, 2, 6) for k in range(10)]
+    assert "settle" in said[1] and "ramp" in said[3] and "lead-in" in said[5]
+    assert said[6] == "at t = 0.50 s" and "(" not in said[9]

@@ -75,13 +75,19 @@ def shared_data_dir() -> Path:
     or one above it (a ``pip install .`` lives in site-packages, far from the repository)."""
     env = os.environ.get("ROBODANCE_SHARED_DATA")
     if env:
+        if not Path(env).expanduser().is_dir():
+            log.warning("ROBODANCE_SHARED_DATA=%s is not a folder: no reference motions there", env)
         return Path(env).expanduser()
+
+    def holds_clips(d: Path) -> bool:      # a folder named shared/data that is not ours is passed over
+        return any((d / "motion" / c).is_file() for c in DEFAULT_REFERENCE)
+
     beside_repo = Path(__file__).resolve().parents[3] / "shared" / "data"
-    if beside_repo.is_dir():
+    if holds_clips(beside_repo):
         return beside_repo
     here = Path.cwd()
     for d in (here, *here.parents):
-        if (d / "shared" / "data").is_dir():
+        if holds_clips(d / "shared" / "data"):
             return d / "shared" / "data"
     return beside_repo
 

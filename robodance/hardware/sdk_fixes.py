@@ -36,6 +36,17 @@ SETUP = "setup"
 STREAM = "stream"
 
 
+def _is_pty(fd: int) -> bool:
+    """A pseudo-terminal (Linux: Unix98 pty slaves are character majors 136-143)."""
+    try:
+        import stat
+
+        st = os.fstat(fd)
+        return stat.S_ISCHR(st.st_mode) and 136 <= os.major(st.st_rdev) <= 143
+    except (OSError, AttributeError, ValueError):
+        return False
+
+
 def make_port_handler(sdk_port_handler_cls, port_name: str, *, serial_factory=None, clock=None,
                       feetech: bool, stream_margin_ms: float = 3.0):
     """An instance of a subclass of the SDK's ``PortHandler``.
@@ -75,20 +86,37 @@ def make_port_handler(sdk_port_handler_cls, port_name: str, *, serial_factory=No
                 kw = {"exclusive": True} if os.name == "posix" else {}
                 self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate,
                                          bytesize=serial.EIGHTBITS, timeout=0, **kw)
-                if os.name == "posix":
+                self._excl = False
+                if os.name == "posix" and not _is_pty(self.ser.fileno()):
                     # the flock binds only programs that ask for it (another robodance); TIOCEXCL
-                    # makes the kernel refuse other opens (EBUSY) by serial monitors too (not root's)
+                    # makes the kernel refuse other opens (EBUSY) by serial monitors too (not root's).
+                    # It is a flag of the kernel's tty, not of this file, and outlives it while the
+                    # other end stays open: never on a pseudo-terminal (the emulator, socat bridges
+                    # hold both ends: every later run was "in use"), and cleared again on close.
                     try:
                         import fcntl
                         import termios
 
                         fcntl.ioctl(self.ser.fileno(), termios.TIOCEXCL)
+                        self._excl = True
                     except (OSError, AttributeError, ValueError):
                         pass
             self.is_open = True
             self.ser.reset_input_buffer()
             self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
             return True
+
+        def closePort(self):                         # noqa: N802 (SDK name)
+            if getattr(self, "_excl", False):
+                self._excl = False
+                try:
+                    import fcntl
+                    import termios
+
+                    fcntl.ioctl(self.ser.fileno(), termios.TIOCNXCL)
+                except (OSError, AttributeError, ValueError):
+                    pass
+            super().closePort()
 
         if clock is not None:
             def getCurrentTime(self):                # noqa: N802

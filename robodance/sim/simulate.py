@@ -305,10 +305,14 @@ def _servo_strength(model, profile: RobotProfile, act: np.ndarray):
     return model, "; ".join(notes)
 
 
-def _at(t: float) -> str:
-    """"at t = ... s" on the song's clock; a negative time is before the song (settle and ramp)."""
-    return f"at t = {t:.2f} s" + (" (before the song starts: the settle and the ramp to the first pose)"
-                                  if t < 0 else "")
+def _at(k: int, state_times: np.ndarray, n_settle: int, n_ramp: int, n_pre: int) -> str:
+    """"at t = ... s" (song clock) for recorded state ``k``, saying which part of the run it is when it
+    comes before the dance: the settle, the ramp to the first pose, or the lead-in (the first poses
+    commanded early). A bare negative time was unexplained."""
+    part = ("the settle in the stand pose, before the song" if k < n_settle else
+            "the ramp to the first pose, before the song" if k < n_settle + n_ramp else
+            "the lead-in: the first poses, commanded ahead of the song" if k < n_pre else "")
+    return f"at t = {state_times[k]:.2f} s" + (f" ({part})" if part else "")
 
 
 def _joints(names: list[str], profile: RobotProfile) -> str:
@@ -644,6 +648,9 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     play = slice(n_pre, k_total)
     active = slice(n_settle, k_total)
     state_times = t0 + (np.arange(k_total) - n_pre + 1) * dt
+
+    def when(k: int) -> str:
+        return _at(k, state_times, n_settle, n_ramp, n_pre)
     joint_q = qpos_h[:, idx.qadr]
     checks: list[Check] = []
 
@@ -653,7 +660,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     if fallen.any():
         kf = int(np.argmax(fallen))
         checks.append(Check("fall", FAIL, round(up_min, 4), th.fall_up_z,
-                            f"fell {_at(state_times[kf])} (torso up-z {up_h[kf]:.2f}, height "
+                            f"fell {when(kf)} (torso up-z {up_h[kf]:.2f}, height "
                             f"{height_h[kf]:.3f} m; limits up-z {th.fall_up_z}, height "
                             f"{th.fall_height_fraction * stand_height:.3f} m)"))
     else:
@@ -664,7 +671,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     tilt_max = float(np.degrees(tilt.max()))
     st = FAIL if tilt_max >= th.tilt_fail_deg else WARN if tilt_max > th.tilt_warn_deg else PASS
     checks.append(Check("tilt_max_deg", st, round(tilt_max, 2), round(th.tilt_fail_deg, 2),
-                        f"{_at(state_times[int(tilt.argmax())])}; WARN above {th.tilt_warn_deg:g} deg"))
+                        f"{when(int(tilt.argmax()))}; WARN above {th.tilt_warn_deg:g} deg"))
 
     t_self = float(self_hit.sum() * dt)
     st = PASS if t_self == 0 else WARN if t_self <= th.self_collision_warn_s + 1e-12 else FAIL
@@ -679,18 +686,21 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     mmin = float(marg[kk, jj])
     st = FAIL if mmin < th.joint_margin_fail_rad else WARN if mmin < th.joint_margin_warn_rad else PASS
     checks.append(Check("joint_limit", st, round(mmin, 4), round(th.joint_margin_warn_rad, 4),
-                        f"closest: {profile.joint_names[jj]} {_at(state_times[n_settle + kk])} "
+                        f"closest: {profile.joint_names[jj]} {when(n_settle + kk)} "
                         f"(margin to its range, rad)"))
 
-    # either sign of the range (a lowered range may be asymmetric)
+    # at either end of the range (a lowered range may be asymmetric); an end at or past zero
+    # (a one-sided actuator) is not a torque limit of a servo
     f = force_h[active]
-    sat = (f >= th.saturation_level * idx.forcerange) | (f <= th.saturation_level * idx.forcerange_lo)
+    hi, lo = idx.forcerange, idx.forcerange_lo
+    sat = ((hi > 0) & (f >= th.saturation_level * hi)) | ((lo < 0) & (f <= th.saturation_level * lo))
     frac = sat.mean(axis=0) if sat.shape[0] else np.zeros(n)
     js = int(np.argmax(frac))
     fmax = float(frac[js])
     st = FAIL if fmax > th.saturation_fail else WARN if fmax > th.saturation_warn else PASS
-    span = np.maximum(idx.forcerange, -idx.forcerange_lo)
-    mean_load = np.abs(f).mean(axis=0) / span if sat.shape[0] else np.zeros(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        load = np.where(f >= 0, f / np.where(hi > 0, hi, np.inf), f / np.where(lo < 0, lo, -np.inf))
+    mean_load = np.abs(load).mean(axis=0) if sat.shape[0] else np.zeros(n)
     checks.append(Check("torque_saturation", st, round(fmax, 4), th.saturation_warn,
                         f"worst {profile.joint_names[js]}; highest mean |torque| "
                         f"{100 * float(mean_load.max()):.0f}% of stall ({profile.joint_names[int(mean_load.argmax())]})"))
@@ -731,7 +741,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     no_support = int(np.isinf(margin).sum())
     checks.append(Check("com_margin_m", st, round(mm, 4) if math.isfinite(mm) else "no foot contact",
                         th.com_margin_warn_m,
-                        f"{_at(state_times[n_settle + km])}" + (f"; {no_support} ticks without foot contact"
+                        f"{when(n_settle + km)}" + (f"; {no_support} ticks without foot contact"
                                                                        if no_support else "")))
 
     n_changed = sum(r[3] for r in changes.values())
