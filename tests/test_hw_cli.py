@@ -446,19 +446,22 @@ def test_the_pseudo_terminal_knows_the_baud_the_host_set():
         os.close(slave)
 
 
-def test_calibrate_aborted_after_torque_off_says_the_robot_is_limp(capsys):
+@pytest.mark.parametrize("then,code", [(EOFError, 2), (KeyboardInterrupt, 130)])
+def test_calibrate_aborted_after_torque_off_says_the_robot_is_limp(then, code, capsys):
+    """Enter once, then the input ends (EOF) or Ctrl-C: the robot is limp and the user is told so
+    (the Ctrl-C said only "nothing was written")."""
     p = load_profile("sts_kit")
     answers = iter([""])
 
-    def ask(prompt):                                        # Enter once, then the input ends
+    def ask(prompt):
         try:
             return next(answers)
         except StopIteration:
-            raise EOFError from None
+            raise then from None
 
     emu, factory, clock = _inproc(p)
     args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=None, yes=False)
-    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=ask) == 2
+    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=ask) == code
     assert "torque is OFF on every servo" in capsys.readouterr().err
     assert not calibration.default_path("sts_kit").exists()
 
@@ -470,22 +473,6 @@ def test_calibrate_checks_its_output_before_the_robot_goes_limp(tmp_path, capsys
     code, emu = _calibrate(p, np.zeros(p.n_joints), out=str(tmp_path / "f" / "cal.json"))
     assert code == 2 and "is a file, not a folder" in capsys.readouterr().err
     assert all(sv.last_rx_s is None for sv in emu.servos.values())       # the bus was never opened
-
-
-def test_calibrate_interrupted_after_torque_off_says_the_robot_is_limp(capsys):
-    p = load_profile("sts_kit")
-    answers = iter([""])
-
-    def ask(prompt):                                        # Enter once, then Ctrl-C
-        try:
-            return next(answers)
-        except StopIteration:
-            raise KeyboardInterrupt from None
-
-    emu, factory, clock = _inproc(p)
-    args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=None, yes=False)
-    assert cmd_calibrate(args, serial_factory=factory, clock=clock, ask=ask) == 130
-    assert "torque is OFF on every servo" in capsys.readouterr().err
 
 
 def test_calibrate_refuses_up_front_without_a_terminal(capsys, monkeypatch):
