@@ -362,12 +362,10 @@ def _check_live_inputs(args) -> None:
     profile = load_profile(args.robot)
     warnings = check_bus_settings(profile, baud=getattr(args, "baud", None), rate_hz=rate)
     if getattr(args, "port", None) is not None:
+        from robodance.cli_hardware import _warn
         from robodance.hardware.bus import check_port_exists
 
         check_port_exists(args.port)           # before the pipeline's minutes, not after
-    if getattr(args, "port", None) is not None:
-        from robodance.cli_hardware import _warn
-
         for w in warnings:
             _warn(w)
     # the robot's own calibration file too, when there is one: the dry run passed one that play --port
@@ -400,7 +398,6 @@ def cmd_check(args) -> int:
 
 
 # ---------------------------------------------------------------- entry point
-
 
 
 class _Terminated(BaseException):
