@@ -1009,8 +1009,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
         start = run.start_pose()
         if stop_flag is not None and stop_flag.is_set():            # Ctrl-C during the setup
             reason, _, code = _signal_stop(stop_flag)
-            result = LiveResult(exit_code=code, reason=reason, message="stopped before the robot moved", ticks=0, dance_ticks=0,
-                                missed_deadlines=0, torque="untouched", t0_clock_s=run.t_run0,
+            result = LiveResult(exit_code=code, reason=reason, message="stopped before the robot moved", ticks=0,
+                                dance_ticks=0, missed_deadlines=0, torque="untouched", t0_clock_s=run.t_run0,
                                 warnings=tuple(warnings))
             return result
         run.torque_on_at(start)
