@@ -9,7 +9,8 @@ column; beats and tempo are identical). Registered rule and results: models/beat
     python benchmarks/study_downbeats.py SOURCE [bench_beats.py arguments]
     e.g. python benchmarks/study_downbeats.py learned --sets devg --game-midi FOLDER --trackers robodance --quiet
 
-SOURCE: dsp (the bass-chroma estimate) or learned (the network's downbeat activation).
+SOURCE: dsp (the bass-chroma estimate), learned (the network's downbeat activation through its HMM) or
+combined (both accents z-scored and added, in the bass-chroma estimate's meter and phase rules).
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] in ("-h", "--help"):
         print(__doc__)
         return
-    if len(sys.argv) < 2 or sys.argv[1] not in ("dsp", "learned"):
-        raise SystemExit("usage: study_downbeats.py {dsp,learned} [bench_beats.py arguments]")
+    if len(sys.argv) < 2 or sys.argv[1] not in ("dsp", "learned", "combined"):
+        raise SystemExit("usage: study_downbeats.py {dsp,learned,combined} [bench_beats.py arguments]")
     analysis.DSP_DOWNBEATS = sys.argv[1]
     here = Path(__file__).resolve().parent
     sys.argv = ["bench_beats.py"] + sys.argv[2:]

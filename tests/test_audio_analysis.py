@@ -148,9 +148,11 @@ def test_accented_downbeats_found(beats_per_bar, bpm, tracker):
     assert_beats_match(a.downbeats_s, truth[one], min_recall=0.9)
 
 
-def test_the_dsp_tracker_can_take_the_networks_downbeats(monkeypatch):
-    """analysis.DSP_DOWNBEATS (session 10's study switch, default "dsp"): the same DSP beats, the
-    downbeats from the network's activation; its 3/4 clicks still land on the accents."""
+@pytest.mark.parametrize("source", ["learned", "combined"])
+def test_the_dsp_tracker_can_take_the_networks_downbeats(source, monkeypatch):
+    """analysis.DSP_DOWNBEATS (session 10's studies; the default is "combined"): the same DSP beats, the
+    downbeats from the network's activation alone or added to the bass-chroma accent; 3/4 clicks still
+    land on their accents."""
     import robodance.audio.analysis as A
     from robodance.audio import beatnet
 
@@ -159,8 +161,9 @@ def test_the_dsp_tracker_can_take_the_networks_downbeats(monkeypatch):
     truth = np.arange(0.3, 15.0, 0.5)
     one = np.arange(truth.size) % 3 == 0
     y = render_clicks(truth, total_s=15.5, amps=np.where(one, 1.0, 0.4), freqs=np.where(one, 200.0, 1500.0))
+    monkeypatch.setattr(A, "DSP_DOWNBEATS", "dsp")
     base = analyze(y, sample_rate_hz=SR)
-    monkeypatch.setattr(A, "DSP_DOWNBEATS", "learned")
+    monkeypatch.setattr(A, "DSP_DOWNBEATS", source)
     net = analyze(y, sample_rate_hz=SR)
     np.testing.assert_array_equal(net.beats_s, base.beats_s)
     assert set(net.downbeats_s.tolist()) <= set(net.beats_s.tolist())

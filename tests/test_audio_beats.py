@@ -65,9 +65,11 @@ def test_rendered_midi_swing_boogie(tracker):
     assert _f_measure(s.beats_s, a.beats_s) >= 0.9
 
 
-# Known failure, kept visible (strict xfail: it flags when fixed): the DSP bass-harmony downbeats miss
-# this 3/4 song's bars. (The first network put this 4/4 song's "one" on beat 3; the second gets it.)
-_METRE_CASES = [pytest.param((3, 4), 3, "dsp", marks=pytest.mark.xfail(strict=True, reason="DSP 3/4 bars")),
+# The DSP tracker's bass-harmony downbeats alone miss this 3/4 song's bars (a strict xfail until session 10);
+# with the network's downbeat evidence added (analysis.DSP_DOWNBEATS = "combined") they find them. Without
+# the weights it is the bass chroma alone again. (The first network put this 4/4 song's "one" on beat 3.)
+_METRE_CASES = [pytest.param((3, 4), 3, "dsp", marks=[] if HAVE_MODEL else pytest.mark.xfail(
+                    strict=True, reason="DSP 3/4 bars without the network's downbeat evidence")),
                 ((4, 4), 4, "dsp")]
 if HAVE_MODEL:
     _METRE_CASES += [((3, 4), 3, "learned"), ((4, 4), 4, "learned"), ((3, 4), 3, "committee"),

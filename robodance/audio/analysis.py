@@ -7,7 +7,8 @@ Everything is computed from one STFT on one frame grid: ANALYSIS_SAMPLE_RATE_HZ
 Features (seed 002 §2.1): onset strength (intensity, log-mel spectral flux),
 spectral flux (seed 002 eq. 4-5), RMS loudness, 13 MFCCs, log-mel spectrogram,
 chroma. Beats and tempo by robodance's tracker (:mod:`robodance.audio.beats`,
-Ellis DP, seed 002 eq. 6-8), downbeats by beat-synchronous accent analysis.
+Ellis DP, seed 002 eq. 6-8), downbeats by beat-synchronous accent analysis (bass harmony changes plus,
+when its weights are there, the learned network's downbeat activation).
 """
 
 from __future__ import annotations
@@ -92,10 +93,12 @@ TRACKERS = ("auto", "learned", "dsp", "committee")
 #: default the network's downbeats fail an accented-click known-answer test; OpenMSX 0.828 / 0.870.
 AUTO_TRACKER = "dsp"
 #: Where the DSP tracker's downbeats come from: "dsp" (beat-synchronous bass chroma and low onsets,
-#: beats.estimate_downbeats) or "learned" (the network's downbeat activation through the bar-pointer
-#: HMM on the DSP beats; the DSP estimate when the weights are missing). Session 10's registered study
-#: (benchmarks/study_downbeats.py, models/beatnet.md) decides it.
-DSP_DOWNBEATS = "dsp"
+#: beats.estimate_downbeats), "learned" (the network's downbeat activation through the bar-pointer
+#: HMM on the DSP beats) or "combined" (both accents, z-scored and added, in estimate_downbeats); the
+#: DSP estimate when the weights are missing. Session 10's registered studies (benchmarks/study_downbeats.py,
+#: models/beatnet.md): "combined" won (downbeat F on the unheard dev sets 0.371 -> 0.429, composed sets
+#: 0.24-0.40 -> 0.46-0.58, beats unchanged); "learned" alone did not.
+DSP_DOWNBEATS = "combined"
 
 
 def grid_tempo_bpm(beats_s: np.ndarray) -> float:
@@ -235,14 +238,21 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     if not beat_frames.size:
         db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
     else:
-        if act is None and DSP_DOWNBEATS == "learned":
+        down_act = None
+        if act is None and DSP_DOWNBEATS == "combined":
+            from robodance.audio import beatnet
+
+            net = beatnet.beat_activations(mel_db)            # None without the weights
+            down_act = None if net is None else net[1]
+        elif act is None and DSP_DOWNBEATS == "learned":
             from robodance.audio import beatnet
 
             act = beatnet.beat_activations(mel_db)            # None without the weights
         if act is not None:
             db_idx, beats_per_bar = bt.downbeats_from_activation(beat_frames, act[1])
         else:
-            db_idx, beats_per_bar = bt.estimate_downbeats(beat_frames, bass_chroma=bass_chroma, onset_low=onset_low)
+            db_idx, beats_per_bar = bt.estimate_downbeats(beat_frames, bass_chroma=bass_chroma, onset_low=onset_low,
+                                                          down_act=down_act)
     tempo_bpm = result.tempo.tempo_bpm
     if beats_s.size >= 2:
         tempo_bpm = grid_tempo_bpm(beats_s)

@@ -439,6 +439,7 @@ def estimate_downbeats(
     *,
     bass_chroma: np.ndarray,
     onset_low: np.ndarray,
+    down_act: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """Choose meter (3 or 4 beats per bar) and bar phase from bass harmony changes.
 
@@ -455,6 +456,9 @@ def estimate_downbeats(
     breaker for music without pitched bass. Meter: the larger of ac(3)+ac(6)
     and ac(4)+ac(8), the autocorrelation of the accent sequence. Phase: the
     position k in the bar whose beats have the largest mean accent.
+    down_act: (F,) the learned network's downbeat activation, or None; given, the accent is
+    z(that accent) + z(the activation's peak within +-1 frame of each beat) (session 10's study 3,
+    equal weights; models/beatnet.md).
     Returns ``(downbeat indices into beat_frames, beats_per_bar)``.
     """
     b = np.asarray(beat_frames, dtype=np.int64)
@@ -480,6 +484,8 @@ def estimate_downbeats(
     cos_dist = np.where(present[1:] & present[:-1], cos_dist, np.where(present[1:], 1.0, 0.0))
     change = np.concatenate([[0.0], cos_dist])
     accent = z(change) + 0.05 * z(_peak_near(onset_low, b))
+    if down_act is not None:
+        accent = z(accent) + z(_peak_near(np.asarray(down_act, dtype=np.float64), b, before=1, after=1))
 
     def ac(lag: int) -> float:
         if accent.size <= lag + 2:
