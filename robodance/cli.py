@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from robodance import __version__
+from robodance.cli_hardware import _err  # one error printer (it survives a lost terminal); light module
 from robodance.errors import InputError, RobodanceError
 from robodance.paths import user_path
 
@@ -25,13 +26,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # noqa: D401
         self.exit(EXIT_USAGE, f"robodance: error: {message} (see '{self.prog} --help')\n")
-
-
-def _err(msg: str) -> None:
-    try:                            # a lost terminal (EIO) must not turn the message into a new error
-        print(f"robodance: error: {msg}", file=sys.stderr)
-    except (OSError, ValueError):
-        pass
 
 
 class _Progress:
@@ -233,7 +227,7 @@ def _write_outputs(out: Path, dance, rep) -> None:
 
     import numpy as np
 
-    from robodance.fileio import atomic_write_files
+    from robodance.fileio import atomic_write_files, json_bytes
 
     tr = dance.trajectory
     choreography = json.dumps({
@@ -257,7 +251,7 @@ def _write_outputs(out: Path, dance, rep) -> None:
                         joint_names=np.array(p.joint_names), parents=np.array(p.parents, dtype=np.int64))
     # the three files are one dance: all replaced, or (a write fails) none
     atomic_write_files({out / "choreography.json": choreography.encode(), out / "poses.npz": poses.getvalue(),
-                        out / "report.json": (json.dumps(rep.to_json(), indent=1) + "\n").encode()})
+                        out / "report.json": json_bytes(rep.to_json())})
 
 
 def _has_display() -> bool:

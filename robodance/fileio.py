@@ -110,8 +110,13 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def json_bytes(obj: object) -> bytes:
+    """robodance's JSON file format (one-space indent, a final newline), UTF-8."""
+    return (json.dumps(obj, indent=1) + "\n").encode("utf-8")
+
+
 def atomic_write_json(path: str | Path, obj: object) -> Path:
-    return atomic_write_text(path, json.dumps(obj, indent=1) + "\n")
+    return atomic_write_bytes(path, json_bytes(obj))
 
 
 def atomic_write_npz(path: str | Path, **arrays: np.ndarray) -> Path:

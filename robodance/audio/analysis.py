@@ -239,15 +239,14 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
         db_idx, beats_per_bar = np.zeros(0, dtype=np.int64), 4
     else:
         down_act = None
-        if act is None and DSP_DOWNBEATS == "combined":
+        if act is None and DSP_DOWNBEATS != "dsp":
             from robodance.audio import beatnet
 
             net = beatnet.beat_activations(mel_db)            # None without the weights
-            down_act = None if net is None else net[1]
-        elif act is None and DSP_DOWNBEATS == "learned":
-            from robodance.audio import beatnet
-
-            act = beatnet.beat_activations(mel_db)            # None without the weights
+            if DSP_DOWNBEATS == "learned":
+                act = net
+            elif net is not None:
+                down_act = net[1]
         if act is not None:
             db_idx, beats_per_bar = bt.downbeats_from_activation(beat_frames, act[1])
         else:

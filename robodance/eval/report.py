@@ -377,13 +377,13 @@ def write_report(out_dir: Path, report: EvalReport, *, figures: Mapping[str, byt
     """Write ``report.md``, ``report.json`` and the PNG ``figures`` (file name -> bytes) into
     ``out_dir`` (must exist) as one set (fileio.atomic_write_files): a Ctrl-C or a full disk
     leaves the old report whole, never a truncated plot beside it. Returns the two report paths."""
-    from robodance.fileio import atomic_write_files
+    from robodance.fileio import atomic_write_files, json_bytes
 
     md = out_dir / "report.md"
     js = out_dir / "report.json"
     files = {out_dir / name: data for name, data in figures.items()}
     files[md] = to_markdown(report, figures=list(figures)).encode("utf-8")
-    files[js] = (json.dumps(report.to_json(), indent=1) + "\n").encode("utf-8")
+    files[js] = json_bytes(report.to_json())
     atomic_write_files(files)
     return md, js
 

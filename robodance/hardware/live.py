@@ -42,6 +42,7 @@ from robodance.hardware.bus import (PortLostError, SdkBus, ServoFaultError, Serv
 from robodance.hardware.files import atomic_write_text
 from robodance.hardware.joint_map import JointMap
 from robodance.hardware.motion_clock import MotionClock
+from robodance.hardware.sdk_fixes import is_pseudo_terminal
 from robodance.hardware.servo_lag import servo_lag_s
 from robodance.robot.profile import RobotProfile
 from robodance.robot.safety import JointLimits, safe_command
@@ -54,7 +55,6 @@ EXIT_OK = 0
 EXIT_SAFETY = 1
 EXIT_HARDWARE = 3
 EXIT_SIGINT = 130
-EXIT_SIGTERM = 143
 
 #: (reason, message) of the stop each signal asks for; the exit code is 128 + the signal number
 _SIGNAL_STOPS = {2: ("interrupted", "interrupted (Ctrl-C)"), 15: ("terminated", "terminated (SIGTERM)"),
@@ -110,21 +110,6 @@ def latency_timer_ms(port: str) -> int | None:
         return int(Path(f"/sys/bus/usb-serial/devices/{name}/latency_timer").read_text().strip())
     except (OSError, ValueError):
         return None
-
-
-def is_pseudo_terminal(port: str) -> bool:
-    """True for a Unix98 pseudo-terminal (``robodance emulate`` serves one; Linux majors
-    136-143). Its data is moved by a normal-priority kernel worker, which a SCHED_FIFO loop
-    delays: measured here, the 20 position replies of a sync read came back with p99 8.8 ms
-    to a normal-priority reader and 50 ms to a real-time one."""
-    import os
-    import stat
-
-    try:
-        st = os.stat(port)
-    except OSError:
-        return False
-    return stat.S_ISCHR(st.st_mode) and 136 <= os.major(st.st_rdev) <= 143
 
 
 def stream_margin_ms(port: str, rate_hz: float) -> float:
@@ -1054,7 +1039,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
             reason, message, code = "hardware_error", str(e), EXIT_HARDWARE
         except KeyboardInterrupt:                        # no signal handler (not the main thread)
             run._detected()
-            reason, message, code = "interrupted", "interrupted (Ctrl-C)", EXIT_SIGINT
+            reason, message, code = _signal_stop(None)          # Ctrl-C, as the handler would say
         except Exception as e:                           # a bug must still end in the safe stop
             log.exception("internal error while streaming")
             run._detected()

@@ -36,12 +36,15 @@ SETUP = "setup"
 STREAM = "stream"
 
 
-def _is_pty(fd: int) -> bool:
-    """A pseudo-terminal (Linux: Unix98 pty slaves are character majors 136-143)."""
-    try:
-        import stat
+def is_pseudo_terminal(port: str | int) -> bool:
+    """True for a Unix98 pseudo-terminal (``robodance emulate`` serves one; Linux character majors
+    136-143), given its path or an open descriptor. Its data is moved by a normal-priority kernel
+    worker, which a SCHED_FIFO loop delays: measured here, the 20 position replies of a sync read
+    came back with p99 8.8 ms to a normal-priority reader and 50 ms to a real-time one."""
+    import stat
 
-        st = os.fstat(fd)
+    try:
+        st = os.stat(port)
         return stat.S_ISCHR(st.st_mode) and 136 <= os.major(st.st_rdev) <= 143
     except (OSError, AttributeError, ValueError):
         return False
@@ -87,7 +90,7 @@ def make_port_handler(sdk_port_handler_cls, port_name: str, *, serial_factory=No
                 self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate,
                                          bytesize=serial.EIGHTBITS, timeout=0, **kw)
                 self._excl = False
-                if os.name == "posix" and not _is_pty(self.ser.fileno()):
+                if os.name == "posix" and not is_pseudo_terminal(self.ser.fileno()):
                     # the flock binds only programs that ask for it (another robodance); TIOCEXCL
                     # makes the kernel refuse other opens (EBUSY) by serial monitors too (not root's).
                     # It is a flag of the kernel's tty, not of this file, and outlives it while the

@@ -265,7 +265,7 @@ def _index(model, profile: RobotProfile) -> _Index:
     )
 
 
-def _servo_strength(model, profile: RobotProfile, act: np.ndarray):
+def _servo_strength(model, profile: RobotProfile, idx: _Index):
     """(the model with no actuator stronger than its servo's stall torque, a note for the report).
 
     The MJCF's forcerange is the model author's servo; a profile may put weaker servos on the same
@@ -274,9 +274,7 @@ def _servo_strength(model, profile: RobotProfile, act: np.ndarray):
     is returned when a limit is lowered."""
     from robodance.hardware.tables import STALL_TORQUE_NM
 
-    limited = model.actuator_forcelimited[act].astype(bool)
-    lo = np.where(limited, model.actuator_forcerange[act, 0], -np.inf)
-    hi = np.where(limited, model.actuator_forcerange[act, 1], np.inf)
+    act, lo, hi = idx.act, idx.forcerange_lo, idx.forcerange     # the model's limits (+-inf: none)
     # the joint torque is gear x the actuator force: the stall torque in actuator units
     gear = np.abs(model.actuator_gear[act, 0])
     gear = np.where(gear > 0, gear, 1.0)
@@ -493,8 +491,10 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
         raise SimulationError(f"settle_s must be a finite number >= 0, found {settle_s}")
     n_sub, timestep = _check_rates(float(traj.rate_hz), float(load_model(profile).opt.timestep))
     model = load_model(profile, timestep=timestep)
-    model, torque_note = _servo_strength(model, profile, _index(model, profile).act)
     idx = _index(model, profile)
+    capped, torque_note = _servo_strength(model, profile, idx)
+    if capped is not model:                      # a copy with lowered limits: its own index
+        model, idx = capped, _index(capped, profile)
     goals = _reorder(traj, profile)
     dt = 1.0 / float(traj.rate_hz)
     limits = JointLimits.from_profile(profile)
