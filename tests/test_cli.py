@@ -429,6 +429,7 @@ def test_live_inputs_are_refused_before_the_pipeline(tmp_path, short_song):
         assert_one_line_error(r, 2, "--rate-hz must be between 1 and 1000 Hz")
 
 
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal (POSIX)")
 def test_ctrl_d_at_the_stream_prompt_is_a_no(short_song, monkeypatch, capsys):
     """Ctrl-D at "Stream this dance ...? [y/N]" was "unexpected EOFError ... a bug", exit 1."""
     import robodance.cli_hardware as H
@@ -439,9 +440,13 @@ def test_ctrl_d_at_the_stream_prompt_is_a_no(short_song, monkeypatch, capsys):
 
     monkeypatch.setattr("sys.stdin.isatty", lambda: True)
     monkeypatch.setattr("builtins.input", eof)
-    monkeypatch.setattr("robodance.hardware.bus.check_port_exists", lambda name: None)
     monkeypatch.setattr(H, "play_on_port", lambda *a, **k: pytest.fail("streamed without a yes"))
-    assert main(["play", str(short_song), "--port", "/dev/ttyUSB0"]) == 0
+    master, slave = os.openpty()                              # a port that exists (nothing is sent to it)
+    try:
+        assert main(["play", str(short_song), "--port", os.ttyname(slave)]) == 0
+    finally:
+        os.close(master)
+        os.close(slave)
     assert "not streamed" in capsys.readouterr().out
 
 
