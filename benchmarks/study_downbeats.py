@@ -10,7 +10,8 @@ column; beats and tempo are identical). Registered rule and results: models/beat
     e.g. python benchmarks/study_downbeats.py learned --sets devg --game-midi FOLDER --trackers robodance --quiet
 
 SOURCE: dsp (the bass-chroma estimate), learned (the network's downbeat activation through its HMM) or
-combined (both accents z-scored and added, in the bass-chroma estimate's meter and phase rules).
+combined (both accents z-scored and added, in the bass-chroma estimate's meter and phase rules) or
+combined_hmm (session 11, study 4: the same accent and meter, the bar phase per beat by a bar-pointer HMM).
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] in ("-h", "--help"):
         print(__doc__)
         return
-    if len(sys.argv) < 2 or sys.argv[1] not in ("dsp", "learned", "combined"):
-        raise SystemExit("usage: study_downbeats.py {dsp,learned,combined} [bench_beats.py arguments]")
+    if len(sys.argv) < 2 or sys.argv[1] not in ("dsp", "learned", "combined", "combined_hmm"):
+        raise SystemExit("usage: study_downbeats.py {dsp,learned,combined,combined_hmm} [bench_beats.py arguments]")
     analysis.DSP_DOWNBEATS = sys.argv[1]
     here = Path(__file__).resolve().parent
     sys.argv = ["bench_beats.py"] + sys.argv[2:]

@@ -250,8 +250,9 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
         if act is not None:
             db_idx, beats_per_bar = bt.downbeats_from_activation(beat_frames, act[1])
         else:
-            db_idx, beats_per_bar = bt.estimate_downbeats(beat_frames, bass_chroma=bass_chroma, onset_low=onset_low,
-                                                          down_act=down_act)
+            db_idx, beats_per_bar = bt.estimate_downbeats(
+                beat_frames, bass_chroma=bass_chroma, onset_low=onset_low, down_act=down_act,
+                phase="hmm" if DSP_DOWNBEATS == "combined_hmm" and down_act is not None else "global")
     tempo_bpm = result.tempo.tempo_bpm
     if beats_s.size >= 2:
         tempo_bpm = grid_tempo_bpm(beats_s)

@@ -440,6 +440,7 @@ def estimate_downbeats(
     bass_chroma: np.ndarray,
     onset_low: np.ndarray,
     down_act: np.ndarray | None = None,
+    phase: str = "global",
 ) -> tuple[np.ndarray, int]:
     """Choose meter (3 or 4 beats per bar) and bar phase from bass harmony changes.
 
@@ -459,6 +460,8 @@ def estimate_downbeats(
     down_act: (F,) the learned network's downbeat activation, or None; given, the accent is
     z(that accent) + z(the activation's peak within +-1 frame of each beat) (session 10's study 3,
     equal weights; models/beatnet.md).
+    phase: "global" (one phase for the song, as above) or "hmm" (session 11's study 4: the bar position
+    of each beat by :func:`bar_positions` on p = sigmoid(z(accent)), so the phase can change mid-song).
     Returns ``(downbeat indices into beat_frames, beats_per_bar)``.
     """
     b = np.asarray(beat_frames, dtype=np.int64)
@@ -494,6 +497,11 @@ def estimate_downbeats(
         return float(np.dot(x[:-lag], x[lag:]) / max(np.dot(x, x), 1e-12))
 
     beats_per_bar = 3 if ac(3) + ac(6) > ac(4) + ac(8) else 4
+    if phase == "hmm":
+        zs = z(accent)
+        lp_one, lp_other = -np.logaddexp(0.0, -zs), -np.logaddexp(0.0, zs)      # log sigmoid(+-z)
+        _, pos = bar_positions(lp_one, lp_other, beats_per_bar)
+        return np.flatnonzero(pos == 0).astype(np.int64), beats_per_bar
     means = [accent[k::beats_per_bar].mean() for k in range(beats_per_bar)]
     k = int(np.argmax(means))
     return np.arange(k, b.size, beats_per_bar, dtype=np.int64), beats_per_bar
@@ -698,6 +706,38 @@ def activation_confidence(beat_frames: np.ndarray, beat_act: np.ndarray) -> floa
     return float(np.median(_peak_near(np.asarray(beat_act, dtype=np.float64), beat_frames, before=1, after=1)))
 
 
+def bar_positions(lp_one: np.ndarray, lp_other: np.ndarray, m: int, *,
+                  restart_prob: float = BAR_RESTART_PROB) -> tuple[float, np.ndarray]:
+    """Viterbi over each beat's position in a bar of m beats: (best log likelihood, (B,) positions).
+
+    The position advances by one per beat, or restarts at 0 from any position with ``restart_prob``
+    (a phase change or an odd bar); uniform start. lp_one / lp_other: (B,) log likelihood of each beat's
+    observation at position 0 / elsewhere. (The bar pointer of N. Whiteley, A. T. Cemgil and S. Godsill,
+    "Bayesian modelling of temporal structure in musical audio", ISMIR 2006, reduced to the beat level.)
+    """
+    n = lp_one.size
+    l_adv, l_rst = np.log1p(-restart_prob), np.log(restart_prob)
+    delta = np.where(np.arange(m) == 0, lp_one[0], lp_other[0]) - np.log(m)
+    back = np.zeros((n, m), dtype=np.int64)
+    src = np.roll(np.arange(m), 1)
+    for i in range(1, n):
+        new = np.roll(delta, 1) + l_adv                        # from position p-1 to p
+        bk = src.copy()
+        rst_src = int(np.argmax(delta))
+        if delta[rst_src] + l_rst > new[0]:                    # restart to position 0 from anywhere
+            new[0] = delta[rst_src] + l_rst
+            bk[0] = rst_src
+        emis = np.full(m, lp_other[i])
+        emis[0] = lp_one[i]
+        delta = new + emis
+        back[i] = bk
+    pos = np.zeros(n, dtype=np.int64)
+    pos[-1] = int(np.argmax(delta))
+    for i in range(n - 1, 0, -1):
+        pos[i - 1] = back[i, pos[i]]
+    return float(delta.max()), pos
+
+
 def downbeats_from_activation(
     beat_frames: np.ndarray, down_act: np.ndarray, *, meters: dict | None = None,
     restart_prob: float = BAR_RESTART_PROB,
@@ -720,32 +760,11 @@ def downbeats_from_activation(
         return np.arange(0, b.size, 4, dtype=np.int64), 4
     d = np.clip(_peak_near(np.asarray(down_act, dtype=np.float64), b, before=1, after=1), 1e-3, 1 - 1e-3)
     lp_one, lp_other = np.log(d), np.log1p(-d)
-    l_adv, l_rst = np.log1p(-restart_prob), np.log(restart_prob)
     best: tuple[float, int, np.ndarray] | None = None
     for m, prior in meters.items():
-        n = b.size
-        delta = np.where(np.arange(m) == 0, lp_one[0], lp_other[0]) - np.log(m)
-        back = np.zeros((n, m), dtype=np.int64)
-        for i in range(1, n):
-            adv = np.roll(delta, 1) + l_adv                    # from position p-1 to p
-            src = np.roll(np.arange(m), 1)
-            rst_src = int(np.argmax(delta))
-            new = adv.copy()
-            bk = src.copy()
-            if delta[rst_src] + l_rst > new[0]:                # restart to position 0 from anywhere
-                new[0] = delta[rst_src] + l_rst
-                bk[0] = rst_src
-            emis = np.full(m, lp_other[i])
-            emis[0] = lp_one[i]
-            delta = new + emis
-            back[i] = bk
-        score = float(delta.max()) + prior
-        if best is None or score > best[0]:
-            pos = np.zeros(n, dtype=np.int64)
-            pos[-1] = int(np.argmax(delta))
-            for i in range(n - 1, 0, -1):
-                pos[i - 1] = back[i, pos[i]]
-            best = (score, m, pos)
+        score, pos = bar_positions(lp_one, lp_other, m, restart_prob=restart_prob)
+        if best is None or score + prior > best[0]:
+            best = (score + prior, m, pos)
     assert best is not None
     _, m, pos = best
     return np.flatnonzero(pos == 0).astype(np.int64), int(m)
