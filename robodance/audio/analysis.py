@@ -97,7 +97,8 @@ AUTO_TRACKER = "dsp"
 #: HMM on the DSP beats) or "combined" (both accents, z-scored and added, in estimate_downbeats); the
 #: DSP estimate when the weights are missing. Session 10's registered studies (benchmarks/study_downbeats.py,
 #: models/beatnet.md): "combined" won (downbeat F on the unheard dev sets 0.371 -> 0.429, composed sets
-#: 0.24-0.40 -> 0.46-0.58, beats unchanged); "learned" alone did not.
+#: 0.24-0.40 -> 0.46-0.58, beats unchanged); "learned" alone did not. "combined_hmm" (session 11's study 4):
+#: the same accent and meter, the bar phase per beat by a bar-pointer HMM (beats.bar_positions).
 DSP_DOWNBEATS = "combined"
 
 
