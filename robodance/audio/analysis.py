@@ -100,6 +100,9 @@ AUTO_TRACKER = "dsp"
 #: 0.24-0.40 -> 0.46-0.58, beats unchanged); "learned" alone did not. "combined_hmm" (session 11's study 4):
 #: the same accent and meter, the bar phase per beat by a bar-pointer HMM (beats.bar_positions).
 DSP_DOWNBEATS = "combined"
+#: "off" or "net" (session 11's study 5, opt-in): the DSP grid at the metrical level the network's beat
+#: activation marks (beats.level_from_activation); unchanged when the weights are missing.
+DSP_LEVEL = "off"
 
 
 def grid_tempo_bpm(beats_s: np.ndarray) -> float:
@@ -180,6 +183,14 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
 
     def dsp_member():
         res = bt.track_beats(onset_all, onset_low, rms, frame_rate_hz=frame_rate_hz)
+        if DSP_LEVEL == "net" and res.beat_frames.size:
+            from robodance.audio import beatnet
+
+            net = beatnet.beat_activations(mel_db)
+            if net is not None:
+                frames, what = bt.level_from_activation(res.beat_frames, net[0])
+                log.info("DSP grid level from the network: %s", what)
+                res = bt.BeatResult(beat_frames=frames, tempo=res.tempo, phase_correction=res.phase_correction)
         return res, res.beat_frames.astype(np.float64) / frame_rate_hz, None
 
     def learned_member(fallback: bool, missing_ok: bool):

@@ -588,6 +588,32 @@ def slower_level(beat_frames: np.ndarray, beat_act: np.ndarray, *, ratio: float 
     return best
 
 
+def level_from_activation(beat_frames: np.ndarray, beat_act: np.ndarray) -> tuple[np.ndarray, str]:
+    """The DSP grid at the metrical level the learned beat activation marks (session 11's study 5, opt-in).
+
+    beat_frames: (B,) int DSP beats; beat_act: (F,) the network's beat activation. Slower: when
+    :func:`slower_level` finds every k-th beat marked, the strongest class b[p::k] is kept. Faster: when the
+    activation at the midpoints between beats is believed (median >= ACT_MIN_MEDIAN_BEAT) and within
+    ACT_LEVEL_RATIO of the activation at the beats, the midpoints are added. Fewer than 16 beats: unchanged.
+    Returns ``(frames, what was done: "kept", "every k-th" or "doubled")``.
+    """
+    b = np.asarray(beat_frames, dtype=np.int64)
+    if b.size < 16:
+        return b, "kept"
+    a = np.asarray(beat_act, dtype=np.float64)
+    k = slower_level(b, a)
+    if k > 1:
+        v = _peak_near(a, b, before=1, after=1)
+        p = int(np.argmax([np.median(v[j::k]) for j in range(k)]))
+        return b[p::k], f"every {k}-th"
+    mid = np.round(0.5 * (b[1:] + b[:-1])).astype(np.int64)
+    v_b = float(np.median(_peak_near(a, b, before=1, after=1)))
+    v_m = float(np.median(_peak_near(a, mid, before=1, after=1)))
+    if v_m >= ACT_MIN_MEDIAN_BEAT and v_m > v_b / ACT_LEVEL_RATIO:
+        return np.unique(np.concatenate([b, mid])), "doubled"
+    return b, "kept"
+
+
 def refine_peaks(frames: np.ndarray, activation: np.ndarray) -> np.ndarray:
     """Sub-frame beat positions by parabolic interpolation of the activation peak.
 

@@ -1,0 +1,34 @@
+"""Study (session 11, study 5): the network chooses the DSP beat grid's metrical level.
+
+Runs bench_beats.py with analysis.DSP_LEVEL set to MODE, so the default (DSP) tracker's grid is kept ("off")
+or thinned / doubled where the learned beat activation marks another level ("net",
+beats.level_from_activation). Registered rule and results: models/beatnet.md, "Session 11".
+
+    python benchmarks/study_level.py MODE [bench_beats.py arguments]
+    e.g. python benchmarks/study_level.py net --sets devg --game-midi FOLDER --trackers robodance --quiet
+"""
+
+from __future__ import annotations
+
+import runpy
+import sys
+from pathlib import Path
+
+from robodance.audio import analysis
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] in ("-h", "--help"):
+        print(__doc__)
+        return
+    if len(sys.argv) < 2 or sys.argv[1] not in ("off", "net"):
+        raise SystemExit("usage: study_level.py {off,net} [bench_beats.py arguments]")
+    analysis.DSP_LEVEL = sys.argv[1]
+    here = Path(__file__).resolve().parent
+    sys.argv = ["bench_beats.py"] + sys.argv[2:]
+    sys.path.insert(0, str(here))
+    runpy.run_path(str(here / "bench_beats.py"), run_name="__main__")
+
+
+if __name__ == "__main__":
+    main()
