@@ -146,6 +146,80 @@ def test_out_of_range_goal_is_clamped_and_reported():
     assert r.changes[0].joint == "head_pan"
 
 
+@pytest.mark.parametrize("feedforward", [False, True], ids=["still", "last-goal"])
+@pytest.mark.parametrize("beyond", [0.0, 9.0], ids=["on-the-limit", "far-beyond"])
+def test_a_goal_on_or_beyond_a_limit_is_reached(beyond, feedforward):
+    """The command slews all the way to the limit (session 11's review: the edge brake was measured
+    from the goal, so a goal on the edge left no room and the joint froze where it was)."""
+    i = PROFILE.joint_names.index("head_pan")
+    prev, v = np.array(PROFILE.stand_pose_rad), np.zeros(N)
+    prev[i] = LIM.max_rad[i] - 0.3
+    g = prev.copy()
+    g[i] = LIM.max_rad[i] + beyond
+    for _ in range(300):                          # 3 s at 100 Hz; the slew needs well under 1 s
+        r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=v, dt_s=0.01, limits=LIM,
+                         previous_goal_rad=g if feedforward else None)
+        assert np.all(np.abs(r.velocity_rad_s - v) <= LIM.max_acceleration_rad_s2 * 0.01 * (1 + 1e-6) + 1e-9)
+        prev, v = r.command_rad, r.velocity_rad_s
+    assert prev[i] == pytest.approx(LIM.max_rad[i], abs=1e-6)
+    assert abs(v[i]) < 1e-6
+
+
+@settings(max_examples=200, deadline=None)
+@given(goals=st.lists(st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N), min_size=2, max_size=12),
+       hold=st.integers(1, 30), dt=dt_st, feedforward=st.booleans())
+def test_from_rest_inside_the_range_no_tick_breaks_the_acceleration_limit(goals, hold, dt, feedforward):
+    """Streamed from rest inside the range, goals anywhere (edges and beyond included) never make
+    the clamp break the acceleration limit, not even at an edge (session 11's review: with the
+    last goal passed, the edge brake guarded the wrong side and a joint hit its limit at speed)."""
+    prev, v, last = _inside(np.zeros(N)), np.zeros(N), None
+    for goal in goals:
+        g = np.array(goal)
+        for _ in range(hold):
+            r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=v, dt_s=dt, limits=LIM,
+                             previous_goal_rad=last if feedforward else None)
+            assert np.all(np.abs(r.velocity_rad_s - v) <= LIM.max_acceleration_rad_s2 * dt * (1 + 1e-6) + 1e-9)
+            assert np.all((r.command_rad >= LIM.min_rad) & (r.command_rad <= LIM.max_rad))
+            prev, v, last = r.command_rad, r.velocity_rad_s, g
+
+
+def test_a_moving_goal_behind_does_not_drive_the_joint_into_its_edge():
+    """head_tilt 4 mm below its upper edge at +0.153 rad/s (it can stop in 1.2 mm); the goal is behind
+    it but moved up fast (previous goal -0.49). The moving-goal term pushed the joint on, the edge
+    brake guarded the goal's side: it reached the edge at 0.42 rad/s and stopped in one tick,
+    42 rad/s**2 against 30 (session 11's review)."""
+    j = PROFILE.joint_names.index("head_tilt")
+    prev, v = np.array(PROFILE.stand_pose_rad), np.zeros(N)
+    prev[j], v[j] = 0.6939, 0.153
+    g, pg = prev.copy(), prev.copy()
+    g[j], pg[j] = 0.6175, -0.4904
+    for _ in range(4):
+        r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=v, dt_s=0.01, limits=LIM, previous_goal_rad=pg)
+        assert abs(r.velocity_rad_s[j] - v[j]) <= LIM.max_acceleration_rad_s2[j] * 0.01 * (1 + 1e-9)
+        assert r.command_rad[j] <= LIM.max_rad[j]
+        prev, v, pg = r.command_rad, r.velocity_rad_s, g.copy()
+
+
+def test_a_goal_outside_the_range_never_passes_from_a_command_outside_it():
+    """A previous command below the range and a goal between it and the range: the fast paths took
+    "room to brake" from the far edge and passed the goal, outside the range (session 11's review)."""
+    import robodance.robot.safety as safety
+
+    i = PROFILE.joint_names.index("head_pan")
+    prev = _inside(np.zeros(N))
+    prev[i] = LIM.min_rad[i] - 0.02
+    g = prev.copy()
+    g[i] = LIM.min_rad[i] - 0.019                 # 0.1 rad/s from rest: within every limit but the range
+    kw = dict(previous_rad=prev, previous_velocity_rad_s=np.zeros(N), dt_s=0.01, limits=LIM)
+    results = [safe_command(g, **kw)]
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(safety, "_JIT", [None])         # the numpy fast path
+        results.append(safe_command(g, **kw))
+    for r in results:
+        assert r.command_rad[i] >= LIM.min_rad[i]
+        assert r.changes and r.changes[0].joint == "head_pan"
+
+
 @settings(max_examples=300, deadline=None)
 @given(prev=st.lists(st.floats(-1.0, 1.0), min_size=N, max_size=N),
        vel=st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N),

@@ -76,17 +76,37 @@ class SafeCommand:
     max_change_rad: float
 
 
-def _brake_speed(dist: np.ndarray, amax: np.ndarray, dt_s: float) -> np.ndarray:
-    """Largest speed from which a joint slowing by amax*dt_s per tick stops within ``dist``:
-    the distance covered is v**2/(2 amax) + v*dt_s/2; solved for v."""
+def _pass_brake_speed(dist: np.ndarray, amax: np.ndarray, dt_s: float) -> np.ndarray:
+    """The pass test's (and the fast path's) speed bound for a joint that ends this tick ``dist``
+    from an edge: v**2/(2 amax) + v*dt_s/2 <= dist, solved for v. It over-counts the discrete
+    stopping distance from there (by v dt_s or more), so a goal it passes can always stop."""
     return amax * (np.sqrt(0.25 * dt_s**2 + 2.0 * np.maximum(dist, 0.0) / amax) - 0.5 * dt_s)
 
 
+def _brake_speed(dist: np.ndarray, amax: np.ndarray, dt_s: float) -> np.ndarray:
+    """Largest speed v for this tick's step from which a joint slowing by amax*dt_s per tick
+    covers at most ``dist`` in all, this step included: exactly, on the tick grid.
+
+    With v = (n + f) amax dt_s (n whole, 0 <= f < 1) the steps are v, v - amax dt_s, ... down to
+    f amax dt_s, so the distance is amax dt_s**2 ((n + 1) f + n (n + 1) / 2); inverted here. The
+    continuous v**2/(2 amax) + v dt_s/2 undercounts it by up to amax dt_s**2 / 8, so a joint
+    slewed by it stepped past its edge on the last tick and the range clip then broke the
+    acceleration limit (session 11's review). Slowing by amax dt_s from the speed chosen here
+    always stays within the next tick's bound, so braking never needs the range clip.
+    """
+    step = amax * dt_s * dt_s
+    d = np.maximum(dist, 0.0) / step
+    n = np.floor(0.5 * (np.sqrt(8.0 * d + 1.0) - 1.0))
+    n = np.where(0.5 * n * (n + 1.0) > d, n - 1.0, n)              # rounding at a boundary
+    f = np.clip((d - 0.5 * n * (n + 1.0)) / (n + 1.0), 0.0, 1.0)
+    return amax * dt_s * (n + f)
+
+
 def _edge_brake(at: np.ndarray, v: np.ndarray, limits: JointLimits, amax: np.ndarray, dt_s: float) -> np.ndarray:
-    """Speed cap so a joint at ``at`` moving with velocity ``v`` can still stop before the
-    edge of its range it is heading to."""
+    """The pass test's speed cap for a joint arriving at ``at`` with velocity ``v``: room to stop
+    before the edge of its range it is heading to."""
     to_edge = np.where(v >= 0, limits.max_rad - at, at - limits.min_rad)
-    return _brake_speed(to_edge, amax, dt_s)
+    return _pass_brake_speed(to_edge, amax, dt_s)
 
 
 _TICK_CONSTANTS: dict = {}
@@ -173,7 +193,8 @@ def safe_command(
         raise ValueError(f"expected ({n},) arrays, got goal {goal.shape}, previous {prev.shape}, velocity {prev_v.shape}")
     if previous_goal_rad is not None and np.shape(previous_goal_rad) != (n,):
         raise ValueError(f"expected a ({n},) previous goal, got {np.shape(previous_goal_rad)}")
-    # fast path (the common streaming case, once per control tick): every goal in range and
+    # fast path (the common streaming case, once per control tick): every goal in range (checked
+    # itself: from a previous command outside the range, "room" alone passed a goal outside it) and
     # reachable within the speed and acceleration limits, with room to brake before the edge
     # it is heading to (v**2/(2 amax) + |v| dt/2 <= distance: the braking bound of
     # _brake_speed without the square root), passes unchanged. Any NaN fails a comparison.
@@ -197,7 +218,8 @@ def safe_command(
             av = np.abs(v_fast)
             room = np.where(v_fast >= 0, limits.max_rad - goal, goal - limits.min_rad)
             ok = int(((av <= vmax_tol) & (np.abs(v_fast - prev_v) <= adt_tol)
-                      & (av * (av * inv_2a + half_dt) <= room)).all())
+                      & (av * (av * inv_2a + half_dt) <= room)
+                      & (goal >= limits.min_rad) & (goal <= limits.max_rad)).all())
     if ok < 0:
         raise ValueError("previous command or velocity is not finite")
     if ok:
@@ -229,13 +251,18 @@ def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: flo
     passes = ((np.abs(v_want) <= vmax + tol) & (np.abs(v_want - prev_v) <= dv_max + tol)
               & (np.abs(v_want) <= v_edge + tol))
     # 3. slew: otherwise move toward the goal at the limits, capping speed by the
-    #    discrete-time braking bound so the joint decelerates into the goal instead of
-    #    overshooting it. Distance covered while slowing by amax*dt_s per tick from v is
-    #    v**2/(2 amax) + v*dt_s/2; solve for v.
+    #    discrete-time braking bound (_brake_speed) so the joint decelerates into the goal
+    #    instead of overshooting it.
+    #    The edges are braked for from where the command is now, in each direction: a speed v
+    #    toward an edge is allowed when the command can still stop before it. (Measured from the
+    #    goal, as the pass test above does, a goal on an edge left no room at all and froze the
+    #    joint where it was; and the cap guarded the goal's side only, while a moving goal's
+    #    term can drive the joint the other way: session 11's review.)
+    up = np.minimum(vmax, _brake_speed(limits.max_rad - prev, amax, dt_s))
+    down = np.minimum(vmax, _brake_speed(prev - limits.min_rad, amax, dt_s))
     if previous_goal_rad is None:
         v_brake = _brake_speed(np.abs(dist), amax, dt_s)
-        v_cap = np.minimum(np.minimum(vmax, v_brake), v_edge)
-        v_speed = np.clip(v_want, -v_cap, v_cap)
+        v_speed = np.clip(v_want, -np.minimum(v_brake, down), np.minimum(v_brake, up))
     else:
         # a moving goal: brake the velocity *relative* to the goal's (u) over the gap that
         # remains once the goal has moved on this tick; u = 0 gives the lines above
@@ -244,8 +271,9 @@ def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: flo
         u = np.clip(u, -vmax, vmax)
         gap = dist - u * dt_s
         w = np.sign(gap) * np.minimum(np.abs(gap) / dt_s, _brake_speed(np.abs(gap), amax, dt_s))
-        v_cap = np.minimum(vmax, v_edge)
-        v_speed = np.clip(u + w, -v_cap, v_cap)
+        v_speed = np.clip(u + w, -down, up)
+    # From a brakeable state (the last command could stop before its edge) slowing by amax dt
+    # stays within these caps, so the acceleration window below always meets them.
     v = np.clip(v_speed, prev_v - dv_max, prev_v + dv_max)
     v = np.clip(v, -vmax, vmax)
     # The acceleration limit wins over the goal: a joint arriving fast may pass its goal

@@ -20,7 +20,7 @@ from numba import njit
 def fast_pass(goal, prev, prev_v, lo, hi, inv_dt, vmax_tol, adt_tol, inv_2a, half_dt, v_out):
     """1 if every goal passes unchanged (v_out = the command velocity), 0 if the full path must
     decide, -1 if the previous command or velocity is not finite. The test per joint is the
-    numpy fast path's: |v| <= vmax, |v - v_prev| <= amax dt, and room to brake before the
+    numpy fast path's: the goal in range, |v| <= vmax, |v - v_prev| <= amax dt, and room to brake before the
     edge it is heading to, v**2/(2 amax) + |v| dt/2 <= distance (NaN fails every comparison)."""
     n = goal.shape[0]
     for i in range(n):
@@ -32,6 +32,7 @@ def fast_pass(goal, prev, prev_v, lo, hi, inv_dt, vmax_tol, adt_tol, inv_2a, hal
         v_out[i] = v
         av = abs(v)
         room = hi[i] - g if v >= 0 else g - lo[i]
-        if not (av <= vmax_tol[i] and abs(v - prev_v[i]) <= adt_tol[i] and av * (av * inv_2a[i] + half_dt) <= room):
+        if not (lo[i] <= g <= hi[i] and av <= vmax_tol[i] and abs(v - prev_v[i]) <= adt_tol[i]
+                and av * (av * inv_2a[i] + half_dt) <= room):
             return 0
     return 1
