@@ -117,16 +117,22 @@ def test_joint_order_is_taken_from_the_names():
 
 
 def test_commands_go_through_the_safety_function():
-    """A jump beyond the velocity limit is slewed; NaN goals are held and FAIL the report."""
+    """A jump beyond the velocity limit is slewed (WARN); one the clamp must change by more than the
+    profile's bound FAILs, as the live stream would stop there; NaN goals are held and FAIL."""
     p = load_profile("op3")
     j = p.joint_names.index("head_pan")
     pos = np.tile(np.array(p.stand_pose_rad), (100, 1))
-    pos[50:, j] = 1.2
+    pos[50:, j] = p.stand_pose_rad[j] + 0.15          # 8.6 deg: 15 rad/s in one tick, within the 10 deg bound
     res = simulate(JointTrajectory(p.joint_names, RATE_HZ, pos), p, settle_s=0.0)
     vel = np.diff(res.commanded_rad[:, j]) * RATE_HZ
     assert np.abs(vel).max() <= p.joint("head_pan").max_velocity_rad_s + 1e-9
     assert res.check("safety_clamps").status == "WARN"
     assert any(c.joint == "head_pan" and c.kind.startswith("clamp") for c in res.safety_changes)
+    pos[50:, j] = 1.2
+    res = simulate(JointTrajectory(p.joint_names, RATE_HZ, pos), p, settle_s=0.0)
+    assert res.check("safety_clamps").status == "FAIL"
+    assert "live play would stop at t = 0.4" in res.check("safety_clamps").detail    # the jump, less the command lead
+    assert "the clamp moves head_pan by 68.6 deg" in res.check("safety_clamps").detail
     pos[60:70, j] = np.nan
     res = simulate(JointTrajectory(p.joint_names, RATE_HZ, pos), p, settle_s=0.0)
     assert res.check("safety_clamps").status == "FAIL"

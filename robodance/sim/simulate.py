@@ -26,7 +26,8 @@ Checks (robodance.types.Check), thresholds in :class:`SimThresholds`:
 * ``com_margin_m``: signed distance of the CoM's floor projection to the edge of the
   support polygon (convex hull of the foot-floor contact points), positive inside; the
   minimum over the run.
-* ``safety_clamps``: fraction of playback ticks the safety function had to change.
+* ``safety_clamps``: fraction of playback ticks the safety function had to change (FAIL where it
+  moves a command by more than the profile's ``max_clamp_change_deg``: the live stream stops there).
 
 The checks cover the ramp and the playback (``fall``, ``tilt`` and ``self_collision``
 also the settle phase); tracking covers the playback only.
@@ -748,9 +749,22 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     rejected = any(k[1] == "nan" for k in changes)
     ticks_changed = _ticks_with_changes(cmd_h[n_dance0:], sched[n_dance0:], limits)
     frac_c = ticks_changed / max(1, k_total - n_dance0)
-    st = FAIL if rejected else WARN if ticks_changed else PASS
+    # the live stream stops a dance whose command the clamp must move further than the profile's
+    # bound (hardware.live, clamp_bound): the dry run fails it too, naming where (session 11's review:
+    # a dance `check` only warned about could be stopped on the robot)
+    dev = np.abs(cmd_h[n_dance0:] - sched[n_dance0:])
+    dev = np.where(np.isfinite(dev), dev, 0.0)
+    bound = profile.bus.max_clamp_change_rad
+    over = ""
+    if dev.size and float(dev.max()) > bound:
+        kk, jj = np.unravel_index(int(np.argmax(dev)), dev.shape)
+        over = (f"; live play would stop {when(n_dance0 + int(kk))}: the clamp moves {profile.joint_names[jj]} by "
+                f"{math.degrees(float(dev[kk, jj])):.1f} deg, above the profile's bound "
+                f"(max_clamp_change_deg {math.degrees(bound):g})")
+    st = FAIL if rejected or over else WARN if ticks_changed else PASS
     checks.append(Check("safety_clamps", st, round(frac_c, 4), 0.0,
-                        f"{n_changed} joint-tick changes by safe_command" + ("; non-finite goals held" if rejected else "")))
+                        f"{n_changed} joint-tick changes by safe_command" + ("; non-finite goals held" if rejected else "")
+                        + over))
 
     safety = tuple(LimitChange(joint=j, kind=kind, start_s=r[0], end_s=r[1], amount=r[2],
                                detail=f"{r[3]} ticks") for (j, kind), r in sorted(changes.items()))
