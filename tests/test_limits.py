@@ -300,3 +300,29 @@ def test_joint_groups_range():
     r = joint_groups_range(JointTrajectory(OP3.joint_names, 50.0, q), OP3)
     rng = (hi - lo)[arms]
     assert r["arms"] == pytest.approx(np.mean((rng / 2 - MARGIN) / (rng - 2 * MARGIN)))
+
+
+def test_a_move_shrunk_by_the_limits_still_stops_on_the_beat():
+    """A back-and-forth that stops on every beat and asks ~2x the shoulder's speed and acceleration:
+    shrunk, it must still stop on the beats (speed minima within a tick), not coast past them.
+    Letting a shrunk segment arrive at its beat still moving put the stops 45 ms late here and took
+    the dance off the beat on the robot (session 11: robot FK BAS 0.33 -> 0.51 on op3, 0.19 -> 0.45 on
+    sts_kit, with the human dance at 0.55)."""
+    p = load_profile("op3")
+    rate, period = 100.0, 0.5
+    t = np.arange(0, 12, 1 / rate)
+    beats = np.arange(0, 12.001, period)
+    j = p.joint_names.index("l_sho_pitch")
+    u = (t % period) / period
+    start = 0.9 * (-1.0) ** np.floor(t / period)
+    q = np.tile(np.array(p.stand_pose_rad), (t.size, 1))
+    q[:, j] = start - 2 * start * (10 * u**3 - 15 * u**4 + 6 * u**5)      # min-jerk from beat to beat
+    out, _ = enforce_limits(JointTrajectory(p.joint_names, rate, q), p, beats_s=beats, rate_hz=rate)
+    x = out.positions_rad[:, j]
+    v = np.abs(np.diff(x)) * rate
+    tv = (np.arange(v.size) + 0.5) / rate + out.t0_s
+    stops = tv[1:-1][(v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:])]
+    inner = beats[(beats > 1) & (beats < 11)]
+    late = np.abs(inner[:, None] - stops[None, :]).min(axis=1)
+    assert np.max(late) <= 0.011
+    assert np.ptp(x[300:900]) > 0.6            # still a move (1.8 rad asked), not shrunk to nothing

@@ -25,7 +25,9 @@ It follows the beat-preserving strategy of retargeting-and-safety.md §3:
    decelerate to rest at a_max inside the range. That makes α = 0 always feasible and
    every constraint is convex in α, so the feasible α form an interval [0, α*] and
    bisection finds α*. A few end-slope rays m_dir = m_k+1 + β Δq/h let a shrunk move
-   arrive still moving so it catches up sooner. By default one α is shared by all leg
+   arrive still moving so it catches up sooner, at sub-beat keyframes only: a segment that
+   ends on a beat keeps β = 0, so a shrunk move still stops on the beat where the dance
+   stops (arriving there moving put the robot's stops 40-60 ms late, off the beat: session 11). By default one α is shared by all leg
    joints, which keeps linear couplings such as the flat-foot relation
    ank_pitch = hip_pitch + knee exact (slopes and braking are linear in the keyframes
    too); arm and head joints get their own α. The timing never moves: a shrunk keyframe
@@ -91,6 +93,8 @@ class LimitConfig:
         per-tick clamp of the linearly resampled input, the baseline).
     lag_tolerance_rad: a clamped joint deviating more than this from its goal is lagging.
     carry_betas: end-slope rays tried for a shrunk segment (the first must be 0, see _shrink).
+    carry_at_beats: whether a shrunk segment that ends on a beat may arrive still moving (the rays
+        beyond 0); False keeps them to sub-beat keyframes, so a move shrunk into a beat stops there.
     """
 
     margin_rad: float = math.radians(5.0)
@@ -104,6 +108,7 @@ class LimitConfig:
     strategy: str = "beat"
     lag_tolerance_rad: float = 1e-3
     carry_betas: tuple[float, ...] = (0.0, 0.25, 0.5, 1.0, 2.0)
+    carry_at_beats: bool = False
 
     def __post_init__(self) -> None:
         if self.shrink_scope not in _SHRINK_SCOPES:
@@ -405,7 +410,7 @@ def enforce_limits(
         if missed:
             log.warning("per-tick clamp: %d beats missed, max lag %.3f s", missed, max_lag)
     else:
-        tau, _is_beat = keyframe_times(t0, t_end, beats, config=cfg)
+        tau, is_beat = keyframe_times(t0, t_end, beats, config=cfg)
         q_key = _sample(q_in, t0, float(traj.rate_hz), tau)
         q_clip = np.clip(q_key, lo, hi)
         over = np.abs(q_key - q_clip)
@@ -418,7 +423,7 @@ def enforce_limits(
         if tau.shape[0] == 1:
             out = np.repeat(q_clip, n_out, axis=0)
         else:
-            tau_s, q_s, m_s, alpha = _shrink(tau, q_clip, (lo, hi, vmax, amax), profile, cfg)
+            tau_s, q_s, m_s, alpha = _shrink(tau, q_clip, (lo, hi, vmax, amax), profile, cfg, is_beat=is_beat)
             if tau_s.shape[0] > tau.shape[0]:
                 n_out = int(math.floor((tau_s[-1] - t0) * rate_hz - 1e-9)) + 2
                 t_out = t0 + np.arange(n_out) / rate_hz
@@ -481,7 +486,8 @@ def _scope_index(profile: RobotProfile, scope: str) -> np.ndarray:
     return np.array([GROUPS.index(j.group) if j.group in GROUPS else len(GROUPS) for j in profile.joints])
 
 
-def _shrink(tau: np.ndarray, q: np.ndarray, lim, profile: RobotProfile, cfg: LimitConfig):
+def _shrink(tau: np.ndarray, q: np.ndarray, lim, profile: RobotProfile, cfg: LimitConfig,
+            is_beat: np.ndarray | None = None):
     """(a): sequential amplitude scaling.
 
     Returns (keyframe times (K',), keyframes (K', n), slopes (K', n), alpha (K-1, n));
@@ -506,7 +512,7 @@ def _shrink(tau: np.ndarray, q: np.ndarray, lim, profile: RobotProfile, cfg: Lim
     _, group = np.unique(group, return_inverse=True)
     n_groups = int(group.max()) + 1
     member = group[None, :] == np.arange(n_groups)[:, None]     # (n_groups, n)
-    betas = np.asarray(cfg.carry_betas, dtype=np.float64)
+    all_betas = np.asarray(cfg.carry_betas, dtype=np.float64)
     a_brake = amax * (1.0 - 1e-9)
 
     def t_stop(m_: np.ndarray) -> np.ndarray:
@@ -539,6 +545,7 @@ def _shrink(tau: np.ndarray, q: np.ndarray, lim, profile: RobotProfile, cfg: Lim
             k += 1
             continue
         qb, mb = brake(q0, m0, hk)
+        betas = all_betas[:1] if (not cfg.carry_at_beats and is_beat is not None and is_beat[k + 1]) else all_betas
         d_q = q1n - qb                                                          # (n,)
         d_m = m1n[None, :] + betas[:, None] * ((q1n - q0) / hk)[None, :] - mb[None, :]   # (nb, n)
         # per joint and ray: the largest α (joint alone; the group is verified below),
