@@ -8,7 +8,7 @@ writes as report.json.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -153,6 +153,12 @@ def build_report(dance, sim_result=None) -> CheckReport:
                 if src == "tempo" and len(grid) >= 2 else "no grid: the robot only sways")
         checks.insert(0, Check("beats_found", "WARN", int(len(dance.analysis.beats_s)), 2,
                                f"the song has no steady beat; the dance follows {what}"))
+        # without a beat the idle sway (or a fallback grid with no beats in the song's silences) is what
+        # the robot should do, not a dance that failed to move: the range check warns, beside beats_found
+        why = ("the robot only sways (no beat grid), which is not meant to sweep the arms" if src == "none" else
+               "a fallback dance on a made-up grid, without beats in the song's quiet passages")
+        checks = [replace(c, status="WARN", detail=f"{c.detail}; {why}")
+                  if c.name == "arm_range_fraction" and c.status == "FAIL" else c for c in checks]
     extra["beat_source"] = src
     extra["choreography"] = dance.choreography.options.ablation()
     srm_said = [n for n in dance.choreography.notes if n.startswith("seam srm:")]

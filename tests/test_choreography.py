@@ -381,15 +381,53 @@ def test_segments_start_on_bars_after_a_pickup():
 
 # ----------------------------------------------------------------------------- fallbacks and edge cases
 
+def _untracked(song: MusicAnalysis) -> MusicAnalysis:
+    """The same sound with no tracked beats (the trackers found none)."""
+    from dataclasses import replace
+
+    return replace(song, beats_s=np.zeros(0), downbeats_s=np.zeros(0))
+
+
 def test_no_beats_with_tempo_uses_steady_grid(caplog):
-    song = make_analysis(np.zeros(0), duration_s=20.0, tempo_bpm=120.0, downbeats_s=np.zeros(0))
+    song = _untracked(make_analysis(np.arange(0.25, 20.0, 0.5), duration_s=20.0, tempo_bpm=120.0))
     with caplog.at_level(logging.WARNING, logger="robodance.choreography"):
-        ch = run(song)
+        ch = run(song, no_beat="tempo")
     assert ch.beat_source == "tempo"
     assert np.allclose(np.diff(ch.beats_s), 0.5)
+    assert np.allclose(ch.beats_s % 0.5, 0.25, atol=0.04)          # phased on the onsets
     assert ch.notes and any("steady grid" in n for n in ch.notes)
     assert any("steady grid" in r.getMessage() for r in caplog.records)
     assert sum(s.kind == "move" for s in ch.segments) > 3
+
+
+def test_no_beats_and_a_tempo_the_music_does_not_keep_sways(caplog):
+    """A tempo estimate but onsets that do not follow it (free time, a whale song): no routine on a
+    made-up grid (session 11: Hungarian Dance No. 5, whose grid fit 1.16x chance, got a full dance)."""
+    rng = np.random.default_rng(0)
+    song = _untracked(make_analysis(np.sort(rng.uniform(0.2, 59.8, 500)), duration_s=60.0, tempo_bpm=120.0))
+    with caplog.at_level(logging.WARNING, logger="robodance.choreography"):
+        ch = run(song, no_beat="tempo")
+    assert ch.beat_source == "none" and ch.beats_s.size == 0
+    assert [s.kind for s in ch.segments] == ["hold"]
+    assert any("no steady beat" in n and "better than chance" in n for n in ch.notes)
+
+
+def test_a_song_without_beats_sways_by_default():
+    """analyze says there is no beat, so play makes none up: the default is the idle sway, even where
+    a steady grid would fit (session 11)."""
+    song = _untracked(make_analysis(np.arange(0.25, 20.0, 0.5), duration_s=20.0, tempo_bpm=120.0))
+    ch = run(song)
+    assert ch.beat_source == "none" and [s.kind for s in ch.segments] == ["hold"]
+
+
+def test_the_steady_grid_has_no_beats_in_silence():
+    """The steady-grid fallback drops its beats where the song is silent, as the trackers do."""
+    quiet = lambda t: np.where((t > 8.0) & (t < 13.0), 1e-4, 1.0)      # noqa: E731 - 80 dB down
+    song = _untracked(make_analysis(np.arange(0.25, 30.0, 0.5), duration_s=30.0, tempo_bpm=120.0, loudness=quiet))
+    ch = run(song, no_beat="tempo")
+    assert ch.beat_source == "tempo"
+    assert not np.any((ch.beats_s > 8.6) & (ch.beats_s < 12.4))
+    assert np.sum(ch.beats_s < 8.0) >= 14 and np.sum(ch.beats_s > 13.0) >= 30
 
 
 def test_no_beats_no_tempo_sways_gently(caplog):

@@ -100,6 +100,9 @@ def test_a_song_without_a_beat_says_so_in_the_report(tmp_path, capsys):
     rep = json.loads(capsys.readouterr().out)
     found = [c for c in rep["checks"] if c["name"] == "beats_found"]
     assert found and found[0]["status"] == "WARN" and "no steady beat" in found[0]["detail"]
+    assert "the robot only sways" in found[0]["detail"]          # no routine on a grid the hum does not keep
+    arms = [c for c in rep["checks"] if c["name"] == "arm_range_fraction"]
+    assert arms and arms[0]["status"] == "WARN" and "only sways" in arms[0]["detail"]   # a sway is not a failure
     assert rep["verdict"] == "WARN"
 
 

@@ -65,9 +65,12 @@ class ChoreographyOptions:
         octave apart, any >= sqrt(2) leaves every move a feasible ratio.
     variety_window: a move used in the last this-many segments is penalised.
     idle_sway_rad: upper-body roll amplitude of holds and of the no-beat idle sway.
-    no_beat: what to dance when the song has fewer than 2 beats: "tempo" (moves on a
-        steady grid at ``analysis.tempo_bpm`` when it is 30-300 bpm, else sway) or
-        "sway" (only the gentle idle sway). Either way a warning is logged.
+    no_beat: what to dance when the song has fewer than 2 beats: "sway" (the default: only the
+        gentle idle sway; the trackers found no beat, so the dance makes none up) or "tempo" (moves on
+        a steady grid at ``analysis.tempo_bpm`` when it is 30-300 bpm and lines up with the onsets,
+        without beats in quiet passages; else sway). Either way a warning is logged. ("tempo" was the
+        default until session 11: Hungarian Dance No. 5, whose tracked beats are none, got a full
+        routine on a 152-bpm grid its onsets did not follow, through its closing silence.)
     """
 
     method: str = "rule"
@@ -78,7 +81,7 @@ class ChoreographyOptions:
     max_time_warp: float = 1.5
     variety_window: int = 3
     idle_sway_rad: float = 0.05
-    no_beat: str = "tempo"
+    no_beat: str = "sway"
     srm_threshold_m_s: float = DEFAULT_THRESHOLD_M_S
     srm_half_window_s: float = HALF_WINDOW_S
     srm_all_seams: bool = False

@@ -3,8 +3,9 @@
 The audio stage gives beats and downbeats (seed 002 §2.1, Ellis DP eq. 6-8). This module
 turns them into a clean grid: finite, strictly increasing, inside the song, with every
 downbeat snapped to a beat index. When the song has fewer than two beats it falls back to
-a steady grid from the tempo estimate, phased on the onset envelope; without a usable
-tempo there is no grid at all and the choreography plays an idle sway.
+a steady grid from the tempo estimate, phased on the onset envelope, when that grid lines up
+with the music (GRID_FIT_MIN) and without its beats in quiet passages; otherwise (or without a
+usable tempo) there is no grid at all and the choreography plays an idle sway.
 """
 
 from __future__ import annotations
@@ -21,6 +22,14 @@ log = logging.getLogger(__name__)
 #: Tempi outside this range are treated as "no tempo" for the steady-grid fallback.
 MIN_TEMPO_BPM = 30.0
 MAX_TEMPO_BPM = 300.0
+#: The steady-grid fallback is danced only when its beats carry at least this times the mean onset
+#: strength of the same grid over 16 phases: a tempo the music keeps. (Session 11, cc-recordings: the
+#: solo trumpet's grid 2.2, the humpback whale's 1.06 and Hungarian Dance No. 5's 1.16, a full routine
+#: on a grid the music did not follow; songs with tracked beats 2.2-4.3.)
+GRID_FIT_MIN = 1.5
+#: Steady-grid beats in passages this far below the song's loudest (dB, smoothed RMS) are dropped,
+#: as the beat trackers drop theirs (robodance.audio.beats.QUIET_DB): no dancing through silence.
+GRID_QUIET_DB = 40.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,21 +94,38 @@ def _clean_times(times_s: np.ndarray, duration_s: float, what: str, notes: list[
     return t
 
 
-def _steady_grid(analysis: MusicAnalysis, beats: np.ndarray, period_s: float) -> np.ndarray:
-    """(B,) float64 steady beat grid of ``period_s`` covering the song.
+def _steady_grid(analysis: MusicAnalysis, beats: np.ndarray, period_s: float) -> tuple[np.ndarray, float]:
+    """(B,) float64 steady beat grid of ``period_s`` covering the song, and how well it fits.
 
     Anchored on the one known beat if there is one, else phased to maximise the mean
-    onset strength at the grid points (16 candidate phases).
+    onset strength at the grid points (16 candidate phases). The fit is the grid's mean onset
+    strength over the mean of the 16 phases' (1: no better than chance; nan without onsets).
     """
     dur = analysis.duration_s
+    phases = (np.arange(16) / 16.0) * period_s
+    scores = np.array([_onset_at(analysis, np.arange(p, dur + 1e-9, period_s)).mean() if p <= dur else np.nan
+                       for p in phases])
     if beats.size:
         t0 = beats[0] - np.floor(beats[0] / period_s) * period_s
     else:
-        phases = (np.arange(16) / 16.0) * period_s
-        scores = [_onset_at(analysis, np.arange(p, dur + 1e-9, period_s)).mean() if p <= dur else -1.0
-                  for p in phases]
-        t0 = float(phases[int(np.argmax(scores))])
-    return np.arange(t0, dur + 1e-9, period_s)
+        t0 = float(phases[int(np.nanargmax(scores))]) if np.isfinite(scores).any() else 0.0
+    grid = np.arange(t0, dur + 1e-9, period_s)
+    mean = float(np.nanmean(scores)) if np.isfinite(scores).any() else 0.0
+    fit = float(_onset_at(analysis, grid).mean() / mean) if mean > 0 and grid.size else float("nan")
+    return grid, fit
+
+
+def _loud_enough(analysis: MusicAnalysis, times_s: np.ndarray) -> np.ndarray:
+    """(N,) bool: the smoothed RMS at each time is within GRID_QUIET_DB of the song's loudest."""
+    rms = np.asarray(analysis.rms, dtype=np.float64)
+    fr = float(analysis.frame_rate_hz)
+    if rms.size == 0 or not np.isfinite(rms).all() or not (np.isfinite(fr) and fr > 0) or rms.max() <= 0:
+        return np.ones(len(times_s), dtype=bool)
+    from scipy.ndimage import uniform_filter1d
+
+    smooth = uniform_filter1d(rms, 21, mode="nearest")            # ~0.5 s at 43 frames/s
+    idx = np.clip(np.rint(np.asarray(times_s) * fr).astype(np.int64), 0, rms.size - 1)
+    return 20 * np.log10(np.maximum(smooth[idx], 1e-12) / rms.max()) > -GRID_QUIET_DB
 
 
 def _downbeat_indices(analysis: MusicAnalysis, beats: np.ndarray, beats_per_bar: int,
@@ -162,7 +188,8 @@ def beat_grid(analysis: MusicAnalysis, *, tempo_fallback: bool = True) -> BeatGr
 
     Fallbacks (each logged as a warning and listed in ``BeatGrid.notes``):
     fewer than 2 beats and a tempo in 30-300 bpm (and ``tempo_fallback``) -> a steady
-    grid at that tempo; otherwise ``source="none"`` (the choreography plays an idle sway).
+    grid at that tempo, when it lines up with the onsets (GRID_FIT_MIN; its beats in quiet
+    passages dropped); otherwise ``source="none"`` (the choreography plays an idle sway).
     Tempo changes need no special case: the grid is the song's own beat times and every
     later step works with local inter-beat intervals.
     """
@@ -175,11 +202,21 @@ def beat_grid(analysis: MusicAnalysis, *, tempo_fallback: bool = True) -> BeatGr
     source = "analysis"
     if beats.size < 2:
         tempo = float(analysis.tempo_bpm)
-        if tempo_fallback and np.isfinite(tempo) and MIN_TEMPO_BPM <= tempo <= MAX_TEMPO_BPM:
-            beats = _steady_grid(analysis, beats, 60.0 / tempo)
+        usable = tempo_fallback and np.isfinite(tempo) and MIN_TEMPO_BPM <= tempo <= MAX_TEMPO_BPM
+        steady, fit = _steady_grid(analysis, beats, 60.0 / tempo) if usable else (beats, float("nan"))
+        if usable and fit >= GRID_FIT_MIN:
+            loud = _loud_enough(analysis, steady)
+            beats = steady[loud]
             source = "tempo"
             msg = (f"the song has fewer than 2 beats; dancing on a steady grid at {tempo:.1f} bpm "
-                   f"({beats.size} beats)")
+                   f"({beats.size} beats" + (f"; {int((~loud).sum())} in quiet passages dropped" if (~loud).any() else "")
+                   + ")")
+        elif usable:
+            beats = np.zeros(0)
+            source = "none"
+            msg = (f"the song has no steady beat (a steady grid at {tempo:.1f} bpm lines up with its onsets "
+                   + (f"only {fit:.2f}x" if np.isfinite(fit) else "no")
+                   + f" better than chance, {GRID_FIT_MIN:g}x needed); the robot will only sway gently")
         elif not tempo_fallback:
             beats = np.zeros(0)
             source = "none"
