@@ -397,6 +397,20 @@ def test_no_phrase_runs_across_a_bar_line_at_the_default_temperature(beats_per_b
         assert on_bar > (0.5 if beats_per_bar == 3 else 0.8), (seed, on_bar)
 
 
+def test_after_the_last_beat_the_robot_sways_while_the_music_plays_then_stands():
+    """Beats end at 20 s, the music plays on to 26 s, then silence to 30 s: the outro sways (not a
+    statue for 6 s of music, QA sweep) and is still in the silence."""
+    beats = np.arange(0.5, 20.01, 0.5)
+    loud = lambda t: np.where(t < 26.0, 1.0, 1e-4)      # noqa: E731
+    ch = run(make_analysis(beats, duration_s=30.0, loudness=loud))
+    pos = ch.poses.positions_m
+    t = np.arange(pos.shape[0]) / FPS
+    dev = np.linalg.norm(pos - NEUTRAL, axis=-1).max(axis=1)
+    assert dev[(t > 21.0) & (t < 25.0)].max() > 0.01           # swaying while the music plays
+    assert dev[t > 26.6].max() < 1e-4                          # standing in the silence
+    assert [s.kind for s in ch.segments][-1] == "outro"
+
+
 # ----------------------------------------------------------------------------- fallbacks and edge cases
 
 def _untracked(song: MusicAnalysis) -> MusicAnalysis:

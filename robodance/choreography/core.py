@@ -22,7 +22,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from robodance.choreography.energy import EnergyCurve, energy_scale, frame_energy
-from robodance.choreography.grid import beat_grid
+from robodance.choreography.grid import audible, beat_grid
 from robodance.choreography.rule import Plan, RuleWeights, plan_aligned, plan_unaligned
 from robodance.choreography.seams import Piece, assemble, idle_sway
 from robodance.choreography.srm import DEFAULT_THRESHOLD_M_S, HALF_WINDOW_S
@@ -119,7 +119,8 @@ class SegmentChoice:
     """One stretch of the dance: which move plays on which part of the music.
 
     kind: "intro" (neutral before the first beat), "move", "hold" (idle sway on beats
-    no move fits), "outro" (neutral after the last beat).
+    no move fits), "outro" (after the last beat: the idle sway on the last tempo while the
+    music is still audible, then neutral).
     start_s/end_s: music time of the stretch, seconds. start_beat/end_beat: indices into
     ``Choreography.beats_s`` of its first and last beat (-1 where there is none; for
     ``beat_align=False`` the nearest beats). beat_ratio: music beats per move beat
@@ -319,7 +320,21 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
             pieces.append(p_piece)
             segs.append(seg)
         if end_s > beats[-1]:
-            pieces.append(neutral_piece(float(beats[-1]), end_s))
+            # The music can go on after the last beat the trackers kept (a soft coda, a fade): the
+            # robot sways on the last tempo while it is audible, then stands; it stood still for 3-4 s
+            # of playing music before (QA sweep, session 11). A sway bar is upright on each beat.
+            t_last = float(beats[-1])
+            period = float(np.median(np.diff(beats[-9:])))
+            tail = np.arange(t_last, end_s + 1e-9, period)
+            loud = audible(analysis, tail)
+            n_sway = int(np.argmin(loud)) if not loud.all() else tail.size
+            n_sway -= 1                                     # sway intervals between audible beats
+            if n_sway >= 2:
+                t_sway = t_last + n_sway * period
+                pieces.append(sway_piece(t_last, t_sway, t_last + period * np.arange(n_sway + 2)))
+                t_last = t_sway
+            if end_s > t_last:
+                pieces.append(neutral_piece(t_last, end_s))
             segs.append(SegmentChoice("outro", float(beats[-1]), end_s, beats.size - 1, -1, None, 0.0, 1.0,
                                       scale.level(curve.mean1(float(beats[-1]), end_s))))
 

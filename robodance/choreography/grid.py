@@ -115,7 +115,7 @@ def _steady_grid(analysis: MusicAnalysis, beats: np.ndarray, period_s: float) ->
     return grid, fit
 
 
-def _loud_enough(analysis: MusicAnalysis, times_s: np.ndarray) -> np.ndarray:
+def audible(analysis: MusicAnalysis, times_s: np.ndarray) -> np.ndarray:
     """(N,) bool: the smoothed RMS at each time is within GRID_QUIET_DB of the song's loudest."""
     rms = np.asarray(analysis.rms, dtype=np.float64)
     fr = float(analysis.frame_rate_hz)
@@ -205,7 +205,7 @@ def beat_grid(analysis: MusicAnalysis, *, tempo_fallback: bool = True) -> BeatGr
         usable = tempo_fallback and np.isfinite(tempo) and MIN_TEMPO_BPM <= tempo <= MAX_TEMPO_BPM
         steady, fit = _steady_grid(analysis, beats, 60.0 / tempo) if usable else (beats, float("nan"))
         if usable and fit >= GRID_FIT_MIN:
-            loud = _loud_enough(analysis, steady)
+            loud = audible(analysis, steady)
             beats = steady[loud]
             source = "tempo"
             msg = (f"the song has fewer than 2 beats; dancing on a steady grid at {tempo:.1f} bpm "
