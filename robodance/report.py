@@ -23,6 +23,34 @@ SHORT_SONG_S = 10.0
 MIN_BAR_MOTION_RAD = 0.15
 #: Beat lag above which the limit enforcement is a warning (s).
 MAX_BEAT_LAG_WARN_S = 0.05
+#: A motion accent (a minimum of the joints' summed speed, 50 ms Gaussian smoothing) is "on" a beat within this (s).
+ACCENT_TOLERANCE_S = 0.05
+#: The streamed dance must keep at least this share of the planned dance's accents on beats (WARN below).
+#: Session 11, cc-recordings, both robots: 0.63-0.86 once shrunk moves stopped on their beats; 0.20-0.59
+#: before, when the robot's stops came 40-60 ms late and the report still said the beat times were kept.
+MIN_ACCENTS_KEPT = 0.5
+
+
+def accents_on_beats(traj: JointTrajectory, beats_s: np.ndarray, *, tolerance_s: float = ACCENT_TOLERANCE_S
+                     ) -> np.ndarray:
+    """(B,) bool: beats with a motion accent of ``traj`` within ``tolerance_s``.
+
+    A motion accent is a local minimum of the summed |joint velocity| smoothed by a 50 ms Gaussian:
+    where the dance stops or turns (the kinematic beat of the eval's Bailando BAS, in joint space).
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    beats = np.asarray(beats_s, dtype=np.float64)
+    q = np.asarray(traj.positions_rad, dtype=np.float64)
+    if q.shape[0] < 4 or beats.size == 0:
+        return np.zeros(beats.size, dtype=bool)
+    r = float(traj.rate_hz)
+    speed = gaussian_filter1d(np.abs(np.diff(q, axis=0)).sum(axis=1) * r, 0.05 * r)
+    i = np.flatnonzero((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])) + 1
+    if i.size == 0:
+        return np.zeros(beats.size, dtype=bool)
+    t = (i + 0.5) / r + float(traj.t0_s)
+    return np.abs(beats[:, None] - t[None, :]).min(axis=1) <= tolerance_s
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +165,15 @@ def build_report(dance, sim_result=None) -> CheckReport:
     ranges = motion_range(dance.trajectory, dance.profile)
     checks = trajectory_checks(dance.trajectory, dance.profile, limit_report=dance.limit_report,
                                downbeats_s=dance.choreography.downbeats_s, ranges=ranges)
+    beats = np.asarray(dance.choreography.beats_s, dtype=np.float64)
+    planned = accents_on_beats(dance.raw_trajectory, beats)
+    if planned.sum() >= 4:
+        # the limits may keep every beat's time and still move the robot's stops off it
+        kept = float((planned & accents_on_beats(dance.trajectory, beats)).sum() / planned.sum())
+        checks.insert(checks.index(next(c for c in checks if c.name == "beat_lag_s")) + 1, Check(
+            "beat_accents_kept", "PASS" if kept >= MIN_ACCENTS_KEPT else "WARN", round(kept, 3), MIN_ACCENTS_KEPT,
+            f"share of the retargeted dance's motion accents on beats ({int(planned.sum())} of {beats.size} beats, "
+            f"within {ACCENT_TOLERANCE_S * 1000:.0f} ms) that the streamed trajectory keeps after the limits"))
     extra: dict[str, object] = {
         "robot": dance.profile.name,
         "seed": dance.seed,

@@ -19,8 +19,10 @@ def test_check_json_on_a_short_song_passes(robot, short_song, capsys):
     assert code == 0
     names = {c["name"] for c in rep["checks"]}
     assert {"fall", "self_collision", "torque_saturation", "position_limits", "velocity_limits",
-            "arm_range_fraction", "bars_without_motion"} <= names
+            "arm_range_fraction", "bars_without_motion", "beat_accents_kept"} <= names
     assert "beats_found" not in names                        # its beats are the song's
+    kept = next(c for c in rep["checks"] if c["name"] == "beat_accents_kept")
+    assert kept["status"] == "PASS" and kept["value"] >= 0.5   # the limits keep the dance's stops on its beats
     for c in rep["checks"]:
         assert set(c) >= {"name", "status", "value", "limit"}
         assert c["status"] in ("PASS", "WARN", "FAIL")

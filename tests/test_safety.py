@@ -332,3 +332,20 @@ def test_a_short_song_that_fails_the_arm_range_says_why(seconds, hinted):
               if c.name == "arm_range_fraction"]
     assert arm.status == "FAIL"
     assert ("too short" in arm.detail) == hinted
+
+
+def test_motion_accents_are_found_on_the_beats_and_not_half_a_tick_late():
+    """report.accents_on_beats: a joint that stops on every beat has its accents there; the same
+    motion 60 ms late has none within the 50 ms tolerance (the beat_accents_kept check)."""
+    from robodance.report import accents_on_beats
+    from robodance.types import JointTrajectory
+
+    rate, period = 100.0, 0.5
+    t = np.arange(0, 10, 1 / rate)
+    beats = np.arange(1.0, 9.01, period)
+    q = np.zeros((t.size, N))
+    q[:, 2] = 0.3 * np.cos(np.pi * t / period)              # at rest on every beat
+    on = accents_on_beats(JointTrajectory(PROFILE.joint_names, rate, q), beats)
+    assert on.all()
+    late = accents_on_beats(JointTrajectory(PROFILE.joint_names, rate, q, t0_s=0.06), beats)
+    assert not late.any()
