@@ -6,16 +6,18 @@ c in {0.5, 1, 2} spanning ``k = n_beats * c`` whole music beats is a candidate, 
     score = - w_speed  * |log2(time_warp)|           (prefer authored speed)
             - w_energy * |move.energy - music level|  (energy of music beats i..i+k)
             - w_phrase * [segment does not end on a bar start or the last beat]
+            - w_phrase * [segment starts off a bar start and crosses one]
             - w_long   * max(0, bars - 2)              (phrases of 1-2 bars)
             - w_recent * [move used in the last ``variety_window`` segments]
             - w_still  * [some music bar of the placement holds still (< 3 cm travel)]
 
 where time_warp = authored duration / music duration (> 1 plays faster). Candidates
 with |log2(time_warp)| > log2(max_time_warp) are infeasible, and so is a segment that starts off
-a bar start and crosses one: off the bar (after a pickup, or a move that ran into the bar), the
-next segment ends by the next bar start, so the phrases fall back onto the bars at once. (A penalty
-for it lost to the many crossing candidates in the softmax: after a pickup of three beats every
-phrase started a beat early for half a minute, QA sweep, session 11.) The previous move is
+a bar start and crosses one without ending on one: off the bar (after a pickup, or a move that ran
+into the bar), the next segment ends by the next bar start or on a later one, so the phrases fall
+back onto the bars at once. (The penalty alone lost to the many crossing candidates in the softmax:
+after a pickup of three beats every phrase started a beat early for half a minute, QA sweep, session
+11; banning every crossing left only holds to re-phase 3/4 bars, 8 % of the song.) The previous move is
 never repeated back-to-back (unless it is the only one that fits). A "hold" (idle sway)
 up to the next bar start competes with score -w_hold, and a one-beat hold is the last
 resort. The choice is drawn from softmax(score / temperature) with the caller's
@@ -132,8 +134,9 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
                 k = int(round(k_f))
                 if abs(k - k_f) > 1e-9 or k < 1 or i + k > last:
                     continue
-                if not boundary[i] and boundary[i + 1:i + k].any():
-                    continue                        # off the bar: end by the next bar start
+                crosses = not boundary[i] and boundary[i + 1:i + k].any()
+                if crosses and not boundary[i + k]:
+                    continue                        # off the bar: end by the next bar start, or on a later one
                 warp = mv.n_beats * p_move / (beats_s[i + k] - beats_s[i])
                 lw = abs(math.log2(warp))
                 if lw > max_log:
@@ -141,6 +144,8 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
                 level = scale.level((cum_e[i + k] - cum_e[i]) / k)
                 s = -weights.speed * lw - weights.energy * abs(mv.energy - level)
                 if not boundary[i + k]:
+                    s -= weights.phrase
+                if crosses:
                     s -= weights.phrase
                 s -= weights.long * max(0.0, k / beats_per_bar - 2.0)
                 if m in history[-variety_window:]:
