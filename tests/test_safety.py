@@ -183,6 +183,41 @@ def test_from_rest_inside_the_range_no_tick_breaks_the_acceleration_limit(goals,
             prev, v, last = r.command_rad, r.velocity_rad_s, g
 
 
+@settings(max_examples=150, deadline=None)
+@given(goals=st.lists(st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N), min_size=2, max_size=8),
+       periods=st.lists(st.sampled_from([1, 1, 1, 1, 2, 3, 5]), min_size=20, max_size=120))
+def test_uneven_ticks_up_to_max_step_never_break_the_acceleration_limit(goals, periods):
+    """The live stream's steps after missed deadlines (1-5 periods, previous_dt_s passed): with
+    uneven_steps the clamp brakes for the edges whatever the later steps are. Braked
+    exactly for even ticks, a 50 ms step and then a 10 ms one met the edge at 1.6 rad/s and the
+    range clip broke the acceleration limit by up to 3x (session 11's review)."""
+    prev, v, last, pdt = _inside(np.zeros(N)), np.zeros(N), None, None
+    for k, per in enumerate(periods):
+        g = np.array(goals[k * len(goals) // len(periods)])
+        dt = 0.01 * per
+        r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=v, dt_s=dt, limits=LIM,
+                         previous_goal_rad=last, previous_dt_s=pdt, uneven_steps=True)
+        adt = dt if pdt is None else 0.5 * (dt + pdt)
+        assert np.all(np.abs(r.velocity_rad_s - v) <= LIM.max_acceleration_rad_s2 * adt * (1 + 1e-6) + 1e-9)
+        prev, v, last, pdt = r.command_rad, r.velocity_rad_s, g, dt
+
+
+def test_a_long_step_then_a_short_one_at_the_edge():
+    """The review's case: r_el 4.9 deg from its lower edge at -0.76 rad/s, goal beyond the edge, a 50 ms
+    step then a 10 ms one. With uneven_steps the second step stays within the acceleration limit."""
+    j = PROFILE.joint_names.index("r_el")
+    prev, v = _inside(np.zeros(N)), np.zeros(N)
+    prev[j], v[j] = -1.48594, -0.7565
+    g = prev.copy()
+    g[j] = -1.7014
+    pdt = 0.01
+    for dt in (0.05, 0.01, 0.01):
+        r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=v, dt_s=dt, limits=LIM, previous_goal_rad=g,
+                         previous_dt_s=pdt, uneven_steps=True)
+        assert abs(r.velocity_rad_s[j] - v[j]) <= LIM.max_acceleration_rad_s2[j] * 0.5 * (dt + pdt) * (1 + 1e-9)
+        prev, v, pdt = r.command_rad, r.velocity_rad_s, dt
+
+
 def test_a_moving_goal_behind_does_not_drive_the_joint_into_its_edge():
     """head_tilt 4 mm below its upper edge at +0.153 rad/s (it can stop in 1.2 mm); the goal is behind
     it but moved up fast (previous goal -0.49). The moving-goal term pushed the joint on, the edge

@@ -749,7 +749,8 @@ class LiveRun:
         # stall's motion; those are slewed as usual.
         step_s = self.dt * min(self.tick_periods, MAX_STEP_PERIODS)
         sc = safe_command(goal_rad, previous_rad=self.prev, previous_velocity_rad_s=self.prev_v, dt_s=step_s,
-                          limits=self.limits, previous_goal_rad=self.prev_goal, previous_dt_s=self.prev_step_s)
+                          limits=self.limits, previous_goal_rad=self.prev_goal, previous_dt_s=self.prev_step_s,
+                          uneven_steps=True)
         if check_clamp and (sc.rejected or sc.max_change_rad > self.profile.bus.max_clamp_change_rad):
             self._detected()
             worst = max(sc.changes, key=lambda c: abs(c.command_rad - c.goal_rad) if math.isfinite(c.goal_rad) else 1e9)

@@ -79,7 +79,8 @@ class SafeCommand:
 def _pass_brake_speed(dist: np.ndarray, amax: np.ndarray, dt_s: float) -> np.ndarray:
     """The pass test's (and the fast path's) speed bound for a joint that ends this tick ``dist``
     from an edge: v**2/(2 amax) + v*dt_s/2 <= dist, solved for v. It over-counts the discrete
-    stopping distance from there (by v dt_s or more), so a goal it passes can always stop."""
+    stopping distance from there (by v dt_s - amax dt_s**2 f (1 - f) / 2 >= 0, v = (n + f) amax dt_s),
+    so a goal it passes can always stop (on even ticks)."""
     return amax * (np.sqrt(0.25 * dt_s**2 + 2.0 * np.maximum(dist, 0.0) / amax) - 0.5 * dt_s)
 
 
@@ -100,6 +101,22 @@ def _brake_speed(dist: np.ndarray, amax: np.ndarray, dt_s: float) -> np.ndarray:
     n = np.where(0.5 * n * (n + 1.0) > d, n - 1.0, n)              # rounding at a boundary
     f = np.clip((d - 0.5 * n * (n + 1.0)) / (n + 1.0), 0.0, 1.0)
     return amax * dt_s * (n + f)
+
+
+def _brake_speed_uneven(dist: np.ndarray, amax: np.ndarray, dt_s: float) -> np.ndarray:
+    """Largest speed for this tick's step (``dt_s``) from which a joint can still stop within ``dist``
+    whatever the lengths of the later steps (a live stream after missed deadlines).
+
+    The clamp lets the velocity change by amax (d_k + d_k+1) / 2 between steps of lengths d_k, d_k+1: the
+    time between their middles. So braking at amax puts each step's velocity on one straight line
+    through the steps' middles, and a step covers exactly the line's integral over it; the distance
+    after this step is then at most (v - amax dt / 2)**2 / (2 amax), for any later steps. In all,
+    (v + amax dt / 2)**2 / (2 amax) <= dist, solved for v. Within amax dt**2 / 8 of
+    :func:`_brake_speed`, which is exact only when every later step is dt_s long: after a tick braked
+    at that cap, a 10 ms step after a 50 ms one met the edge at 1.6 rad/s and the range clip broke the
+    acceleration limit by up to 3x (session 11's review).
+    """
+    return np.maximum(0.0, np.sqrt(2.0 * amax * np.maximum(dist, 0.0)) - 0.5 * amax * dt_s)
 
 
 def _edge_brake(at: np.ndarray, v: np.ndarray, limits: JointLimits, amax: np.ndarray, dt_s: float) -> np.ndarray:
@@ -152,6 +169,7 @@ def safe_command(
     limits: JointLimits,
     previous_goal_rad: np.ndarray | None = None,
     previous_dt_s: float | None = None,
+    uneven_steps: bool = False,
 ) -> SafeCommand:
     """Decide the command for one control tick.
 
@@ -179,6 +197,10 @@ def safe_command(
     spaced (a live stream after missed deadlines passes dt_s = the time since the last
     command). The velocity may then change by max_acceleration * (previous_dt_s + dt_s) / 2,
     the time between the middles of the two steps; None means previous_dt_s = dt_s.
+
+    uneven_steps: the caller's steps may differ in length (a live stream after missed deadlines): a
+    slewed joint is then braked for the edges in a way that holds whatever the later steps are (within
+    amax dt**2 / 8 of an edge it stops short). Off, the braking is exact for steps of dt_s.
     """
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, got {dt_s}")
@@ -225,11 +247,12 @@ def safe_command(
     if ok:
         return SafeCommand(command_rad=goal.copy(), velocity_rad_s=v_fast, changes=(), rejected=False,
                            max_change_rad=0.0)
-    return _full_path(goal, prev, prev_v, dt_s, limits, previous_goal_rad, accel_dt)
+    return _full_path(goal, prev, prev_v, dt_s, limits, previous_goal_rad, accel_dt, uneven_steps)
 
 
 def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: float,
-               limits: JointLimits, previous_goal_rad: np.ndarray | None, accel_dt_s: float) -> SafeCommand:
+               limits: JointLimits, previous_goal_rad: np.ndarray | None, accel_dt_s: float,
+               uneven_steps: bool = False) -> SafeCommand:
     """safe_command for goals the fast path does not pass (see its docstring)."""
     changes: list[CommandChange] = []
     bad = ~np.isfinite(goal)
@@ -258,8 +281,9 @@ def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: flo
     #    goal, as the pass test above does, a goal on an edge left no room at all and froze the
     #    joint where it was; and the cap guarded the goal's side only, while a moving goal's
     #    term can drive the joint the other way: session 11's review.)
-    up = np.minimum(vmax, _brake_speed(limits.max_rad - prev, amax, dt_s))
-    down = np.minimum(vmax, _brake_speed(prev - limits.min_rad, amax, dt_s))
+    brake = _brake_speed_uneven if uneven_steps else _brake_speed
+    up = np.minimum(vmax, brake(limits.max_rad - prev, amax, dt_s))
+    down = np.minimum(vmax, brake(prev - limits.min_rad, amax, dt_s))
     if previous_goal_rad is None:
         v_brake = _brake_speed(np.abs(dist), amax, dt_s)
         v_speed = np.clip(v_want, -np.minimum(v_brake, down), np.minimum(v_brake, up))
@@ -273,7 +297,8 @@ def _full_path(goal: np.ndarray, prev: np.ndarray, prev_v: np.ndarray, dt_s: flo
         w = np.sign(gap) * np.minimum(np.abs(gap) / dt_s, _brake_speed(np.abs(gap), amax, dt_s))
         v_speed = np.clip(u + w, -down, up)
     # From a brakeable state (the last command could stop before its edge) slowing by amax dt
-    # stays within these caps, so the acceleration window below always meets them.
+    # stays within these caps, so the acceleration window below always meets them (on even ticks;
+    # with uneven_steps, for any steps).
     v = np.clip(v_speed, prev_v - dv_max, prev_v + dv_max)
     v = np.clip(v, -vmax, vmax)
     # The acceleration limit wins over the goal: a joint arriving fast may pass its goal
