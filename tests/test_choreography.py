@@ -452,6 +452,18 @@ def test_a_song_without_beats_sways_by_default():
     assert ch.beat_source == "none" and [s.kind for s in ch.segments] == ["hold"]
 
 
+def test_the_steady_grid_keeps_its_bars_across_a_quiet_gap():
+    """9 beats (not whole bars) dropped in a quiet passage: the bars after it still start on the
+    accented beats (they were counted after the drop and shifted by a beat: review)."""
+    beats = np.arange(0.25, 40.0, 0.5)
+    quiet = lambda t: np.where((t > 10.1) & (t < 14.4), 1e-4, 1.0)      # noqa: E731
+    song = _untracked(make_analysis(beats, duration_s=40.0, tempo_bpm=120.0, downbeats_s=beats[::4], loudness=quiet))
+    ch = run(song, no_beat="tempo")
+    assert ch.beat_source == "tempo" and not np.any((ch.beats_s > 10.6) & (ch.beats_s < 14.0))
+    on_accent = np.abs((ch.downbeats_s - 0.25) / 2.0 - np.round((ch.downbeats_s - 0.25) / 2.0)) < 0.02
+    assert on_accent.all(), ch.downbeats_s[~on_accent]
+
+
 def test_the_steady_grid_has_no_beats_in_silence():
     """The steady-grid fallback drops its beats where the song is silent, as the trackers do."""
     quiet = lambda t: np.where((t > 8.0) & (t < 13.0), 1e-4, 1.0)      # noqa: E731 - 80 dB down

@@ -139,6 +139,18 @@ def test_commands_go_through_the_safety_function():
     assert np.isfinite(res.commanded_rad).all()
 
 
+def test_the_clamp_bound_failure_names_the_first_tick_over_it():
+    """A ramp at 5 rad/s against 3.3: the lag passes the 10 deg bound at t = 0.50 s and peaks at 0.70 s;
+    live play stops at the first, so the report names it (it named the largest: review)."""
+    p = load_profile("op3")
+    j = p.joint_names.index("head_pan")
+    pos = np.tile(np.array(p.stand_pose_rad), (200, 1))
+    pos[:, j] = p.stand_pose_rad[j] + np.clip((np.arange(200) - 50) / RATE_HZ, 0, 0.25) * 5.0
+    res = simulate(JointTrajectory(p.joint_names, RATE_HZ, pos), p, settle_s=0.0)
+    c = res.check("safety_clamps")
+    assert c.status == "FAIL" and "stop at t = 0.50 s" in c.detail and "at most 33.8 deg" in c.detail
+
+
 def test_missing_model_and_bad_settle_raise(tmp_path):
     p = load_profile("op3")
     gone = replace(p, mjcf=str(tmp_path / "nope.xml"))

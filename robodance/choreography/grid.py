@@ -204,13 +204,29 @@ def beat_grid(analysis: MusicAnalysis, *, tempo_fallback: bool = True) -> BeatGr
         tempo = float(analysis.tempo_bpm)
         usable = tempo_fallback and np.isfinite(tempo) and MIN_TEMPO_BPM <= tempo <= MAX_TEMPO_BPM
         steady, fit = _steady_grid(analysis, beats, 60.0 / tempo) if usable else (beats, float("nan"))
-        if usable and fit >= GRID_FIT_MIN:
-            loud = audible(analysis, steady)
-            beats = steady[loud]
+        loud = audible(analysis, steady) if usable and fit >= GRID_FIT_MIN else np.zeros(0, dtype=bool)
+        if loud.sum() >= 2:
+            # bars are counted on the whole steady grid, then its beats in quiet passages dropped (a gap
+            # that is not whole bars shifted every bar after it: review)
+            down = _downbeat_indices(analysis, steady, bpb, use_given=False, notes=[])
+            keep = np.flatnonzero(loud)
+            beats = steady[keep]
             source = "tempo"
             msg = (f"the song has fewer than 2 beats; dancing on a steady grid at {tempo:.1f} bpm "
                    f"({beats.size} beats" + (f"; {int((~loud).sum())} in quiet passages dropped" if (~loud).any() else "")
                    + ")")
+            notes.append(msg)
+            log.warning(msg)
+            bar = np.searchsorted(keep, down[np.isin(down, keep)])
+            if bar.size == 0:
+                bar = np.arange(0, beats.size, bpb)
+            return BeatGrid(beats_s=beats, downbeat_index=bar.astype(np.int64), beats_per_bar=bpb, source=source,
+                            notes=tuple(notes))
+        elif usable and fit >= GRID_FIT_MIN:
+            beats = np.zeros(0)
+            source = "none"
+            msg = (f"the song has fewer than 2 beats and is too quiet for a steady grid at {tempo:.1f} bpm; "
+                   "the robot will only sway gently")
         elif usable:
             beats = np.zeros(0)
             source = "none"

@@ -757,10 +757,11 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     bound = profile.bus.max_clamp_change_rad
     over = ""
     if dev.size and float(dev.max()) > bound:
-        kk, jj = np.unravel_index(int(np.argmax(dev)), dev.shape)
-        over = (f"; live play would stop {when(n_dance0 + int(kk))}: the clamp moves {profile.joint_names[jj]} by "
+        kk = int(np.argmax(dev.max(axis=1) > bound))             # the first tick over: where live stops
+        jj = int(np.argmax(dev[kk]))
+        over = (f"; live play would stop {when(n_dance0 + kk)}: the clamp moves {profile.joint_names[jj]} by "
                 f"{math.degrees(float(dev[kk, jj])):.1f} deg, above the profile's bound "
-                f"(max_clamp_change_deg {math.degrees(bound):g})")
+                f"(max_clamp_change_deg {math.degrees(bound):g}; at most {math.degrees(float(dev.max())):.1f} deg)")
     st = FAIL if rejected or over else WARN if ticks_changed else PASS
     checks.append(Check("safety_clamps", st, round(frac_c, 4), 0.0,
                         f"{n_changed} joint-tick changes by safe_command" + ("; non-finite goals held" if rejected else "")
