@@ -2,7 +2,8 @@
 
 Runs bench_beats.py with analysis.DSP_LEVEL set to MODE, so the default (DSP) tracker's grid is kept ("off")
 or thinned / doubled where the learned beat activation marks another level ("net",
-beats.level_from_activation). Registered rule and results: models/beatnet.md, "Session 11".
+beats.level_from_activation); "empty" asks the learned tracker when the DSP one finds no beat (study 6,
+analysis.DSP_EMPTY_FALLBACK). Registered rules and results: models/beatnet.md, "Session 11".
 
     python benchmarks/study_level.py MODE [bench_beats.py arguments]
     e.g. python benchmarks/study_level.py net --sets devg --game-midi FOLDER --trackers robodance --quiet
@@ -21,9 +22,12 @@ def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] in ("-h", "--help"):
         print(__doc__)
         return
-    if len(sys.argv) < 2 or sys.argv[1] not in ("off", "net"):
-        raise SystemExit("usage: study_level.py {off,net} [bench_beats.py arguments]")
-    analysis.DSP_LEVEL = sys.argv[1]
+    if len(sys.argv) < 2 or sys.argv[1] not in ("off", "net", "empty"):
+        raise SystemExit("usage: study_level.py {off,net,empty} [bench_beats.py arguments]")
+    if sys.argv[1] == "empty":
+        analysis.DSP_EMPTY_FALLBACK = True
+    else:
+        analysis.DSP_LEVEL = sys.argv[1]
     here = Path(__file__).resolve().parent
     sys.argv = ["bench_beats.py"] + sys.argv[2:]
     sys.path.insert(0, str(here))

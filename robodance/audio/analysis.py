@@ -103,6 +103,9 @@ DSP_DOWNBEATS = "combined"
 #: "off" or "net" (session 11's study 5, opt-in): the DSP grid at the metrical level the network's beat
 #: activation marks (beats.level_from_activation); unchanged when the weights are missing.
 DSP_LEVEL = "off"
+#: True (session 11's study 6, opt-in): the default tracker asks the learned one (with its belief gate) when
+#: the DSP tracker finds no beat at all.
+DSP_EMPTY_FALLBACK = False
 
 
 def grid_tempo_bpm(beats_s: np.ndarray) -> float:
@@ -179,7 +182,8 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     bass_chroma = bass_chroma * has_bass[None, :]
 
     if tracker == "auto":
-        tracker = {"learned": "auto-learned", "committee": "committee"}.get(AUTO_TRACKER, "dsp")
+        tracker = {"learned": "auto-learned", "committee": "committee"}.get(
+            AUTO_TRACKER, "auto-dsp" if DSP_EMPTY_FALLBACK else "dsp")
 
     def dsp_member():
         res = bt.track_beats(onset_all, onset_low, rms, frame_rate_hz=frame_rate_hz)
@@ -225,6 +229,13 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
 
     if tracker == "dsp":
         result, beats_s, act = dsp_member()
+    elif tracker == "auto-dsp":
+        result, beats_s, act = dsp_member()
+        if not result.beat_frames.size:            # no beat for the DSP: the network, if it believes one
+            learned = learned_member(fallback=False, missing_ok=True)
+            if learned is not None and learned[0].beat_frames.size:
+                log.info("the DSP tracker found no beat; the learned tracker found %d", learned[0].beat_frames.size)
+                result, beats_s, act = learned
     elif tracker == "learned":
         result, beats_s, act = learned_member(fallback=False, missing_ok=False)
     elif tracker == "auto-learned":
