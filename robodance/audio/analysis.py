@@ -103,9 +103,10 @@ DSP_DOWNBEATS = "combined"
 #: "off" or "net" (session 11's study 5, opt-in): the DSP grid at the metrical level the network's beat
 #: activation marks (beats.level_from_activation); unchanged when the weights are missing.
 DSP_LEVEL = "off"
-#: True (session 11's study 6, opt-in): the default tracker asks the learned one (with its belief gate) when
-#: the DSP tracker finds no beat at all.
-DSP_EMPTY_FALLBACK = False
+#: The default tracker asks the learned one (with its belief gate) when the DSP tracker finds no beat at all
+#: (session 11's registered study 6, shipped: (F + AMLt) / 2 on the unheard dev sets 0.706 -> 0.708, dev-x
+#: 0.630 -> 0.663, no set lower, beatless sounds unchanged; Hungarian Dance No. 5 gets its beats).
+DSP_EMPTY_FALLBACK = True
 
 
 def grid_tempo_bpm(beats_s: np.ndarray) -> float:
