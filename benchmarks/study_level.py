@@ -24,10 +24,9 @@ def main() -> None:
         return
     if len(sys.argv) < 2 or sys.argv[1] not in ("off", "net", "empty"):
         raise SystemExit("usage: study_level.py {off,net,empty} [bench_beats.py arguments]")
-    if sys.argv[1] == "empty":
-        analysis.DSP_EMPTY_FALLBACK = True
-    else:
-        analysis.DSP_LEVEL = sys.argv[1]
+    # "off" is the default before session 11 (the base of studies 5 and 6); each variant changes one thing
+    analysis.DSP_EMPTY_FALLBACK = sys.argv[1] == "empty"
+    analysis.DSP_LEVEL = "net" if sys.argv[1] == "net" else "off"
     here = Path(__file__).resolve().parent
     sys.argv = ["bench_beats.py"] + sys.argv[2:]
     sys.path.insert(0, str(here))

@@ -62,7 +62,7 @@ def _baud_rate(text: str) -> int:
 
 def _add_tracker_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tracker", choices=("auto", "dsp", "learned", "committee"), default="auto",
-                   help="beat tracker: auto (= dsp for now), dsp, learned (the opt-in network in models/), or committee "
+                   help="beat tracker: auto (dsp; the network where dsp finds no beat), dsp, learned (the opt-in network in models/), or committee "
                         "(of learned, dsp and librosa: the one the other two back)")
 
 

@@ -166,14 +166,16 @@ def build_report(dance, sim_result=None) -> CheckReport:
     checks = trajectory_checks(dance.trajectory, dance.profile, limit_report=dance.limit_report,
                                downbeats_s=dance.choreography.downbeats_s, ranges=ranges)
     beats = np.asarray(dance.choreography.beats_s, dtype=np.float64)
-    planned = accents_on_beats(dance.raw_trajectory, beats)
-    if planned.sum() >= 4:
+    lag = next((i for i, c in enumerate(checks) if c.name == "beat_lag_s"), None)
+    planned = accents_on_beats(dance.raw_trajectory, beats) if lag is not None else np.zeros(0, dtype=bool)
+    if planned.sum() >= 4:          # (no beat_lag_s: a non-finite trajectory, which fails on its own)
         # the limits may keep every beat's time and still move the robot's stops off it
         kept = float((planned & accents_on_beats(dance.trajectory, beats)).sum() / planned.sum())
-        checks.insert(checks.index(next(c for c in checks if c.name == "beat_lag_s")) + 1, Check(
+        checks.insert(lag + 1, Check(
             "beat_accents_kept", "PASS" if kept >= MIN_ACCENTS_KEPT else "WARN", round(kept, 3), MIN_ACCENTS_KEPT,
             f"share of the retargeted dance's motion accents on beats ({int(planned.sum())} of {beats.size} beats, "
-            f"within {ACCENT_TOLERANCE_S * 1000:.0f} ms) that the streamed trajectory keeps after the limits"))
+            f"within {ACCENT_TOLERANCE_S * 1000:.0f} ms) that the streamed trajectory keeps (after the collision "
+            "repair and the limits)"))
     extra: dict[str, object] = {
         "robot": dance.profile.name,
         "seed": dance.seed,

@@ -384,3 +384,33 @@ def test_motion_accents_are_found_on_the_beats_and_not_half_a_tick_late():
     assert on.all()
     late = accents_on_beats(JointTrajectory(PROFILE.joint_names, rate, q, t0_s=0.06), beats)
     assert not late.any()
+
+
+def test_uneven_steps_still_reach_a_goal_on_the_edge():
+    """With uneven_steps a still goal on the range edge is reached (the bound alone left the joint up to
+    amax dt**2 / 8 short for ever, and the live stop loops ran out their time: review)."""
+    i = PROFILE.joint_names.index("head_pan")
+    prev, v = _inside(np.zeros(N)), np.zeros(N)
+    prev[i] = LIM.max_rad[i] - 0.2
+    g = prev.copy()
+    g[i] = LIM.max_rad[i]
+    for _ in range(100):
+        r = safe_command(g, previous_rad=prev, previous_velocity_rad_s=v, dt_s=0.01, limits=LIM, previous_goal_rad=g,
+                         uneven_steps=True)
+        prev, v = r.command_rad, r.velocity_rad_s
+    assert prev[i] == LIM.max_rad[i] and v[i] == 0.0
+
+
+def test_a_report_of_a_non_finite_trajectory_fails_it_without_crashing(short_song):
+    """build_report on a trajectory with a NaN: the finite check FAILs (the accent check crashed with
+    StopIteration looking for beat_lag_s, which a non-finite trajectory does not get: review)."""
+    from dataclasses import replace
+
+    from robodance.pipeline import make_dance
+    from robodance.report import build_report
+
+    d = make_dance(short_song, seed=0)
+    q = d.trajectory.positions_rad.copy()
+    q[10, 3] = np.nan
+    rep = build_report(replace(d, trajectory=replace(d.trajectory, positions_rad=q)))
+    assert rep.verdict == "FAIL" and [c.name for c in rep.checks if c.status == "FAIL"] == ["finite"]

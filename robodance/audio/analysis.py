@@ -135,7 +135,8 @@ def analyze(samples: np.ndarray, *, sample_rate_hz: int, tracker: str = "auto") 
     tracker: "learned" decodes the beat/downbeat activations of the shipped TCN
     (:mod:`robodance.audio.beatnet`, weights in models/beatnet.npz; AudioError if
     they are missing), "dsp" uses the signal-processing onset envelope with phase
-    correction and bass-harmony downbeats, "auto" (default) AUTO_TRACKER, falling
+    correction and bass-harmony downbeats, "auto" (default) AUTO_TRACKER ("dsp": the DSP tracker, asking the
+    learned one, with its belief gate, when it finds no beat at all: DSP_EMPTY_FALLBACK), falling
     back to the DSP tracker when AUTO_TRACKER is "learned" and the weights are missing, the network
     finds no beat, or its grid is not believed (median beat activation below
     ``beats.ACT_MIN_MEDIAN_BEAT``; the explicit "learned" tracker then gives no beats);

@@ -111,12 +111,16 @@ def _brake_speed_uneven(dist: np.ndarray, amax: np.ndarray, dt_s: float) -> np.n
     time between their middles. So braking at amax puts each step's velocity on one straight line
     through the steps' middles, and a step covers exactly the line's integral over it; the distance
     after this step is then at most (v - amax dt / 2)**2 / (2 amax), for any later steps. In all,
-    (v + amax dt / 2)**2 / (2 amax) <= dist, solved for v. Within amax dt**2 / 8 of
+    (v + amax dt / 2)**2 / (2 amax) <= dist, solved for v; or a last step onto the edge slow enough to stop
+    after any next step (v <= amax dt / 2). Within amax dt**2 / 8 of
     :func:`_brake_speed`, which is exact only when every later step is dt_s long: after a tick braked
     at that cap, a 10 ms step after a 50 ms one met the edge at 1.6 rad/s and the range clip broke the
     acceleration limit by up to 3x (session 11's review).
     """
-    return np.maximum(0.0, np.sqrt(2.0 * amax * np.maximum(dist, 0.0)) - 0.5 * amax * dt_s)
+    d_ = np.maximum(dist, 0.0)
+    # the last step may land on the edge itself when it can stop there on any next step (v <= amax dt / 2):
+    # without it a still goal on the edge stayed up to amax dt**2 / 8 short for ever (review)
+    return np.maximum(np.sqrt(2.0 * amax * d_) - 0.5 * amax * dt_s, np.minimum(d_ / dt_s, 0.5 * amax * dt_s))
 
 
 def _edge_brake(at: np.ndarray, v: np.ndarray, limits: JointLimits, amax: np.ndarray, dt_s: float) -> np.ndarray:
@@ -199,8 +203,8 @@ def safe_command(
     the time between the middles of the two steps; None means previous_dt_s = dt_s.
 
     uneven_steps: the caller's steps may differ in length (a live stream after missed deadlines): a
-    slewed joint is then braked for the edges in a way that holds whatever the later steps are (within
-    amax dt**2 / 8 of an edge it stops short). Off, the braking is exact for steps of dt_s.
+    slewed joint is then braked for the edges in a way that holds whatever the later steps are. Off, the
+    braking is exact for steps of dt_s.
     """
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, got {dt_s}")
