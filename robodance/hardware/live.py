@@ -258,7 +258,10 @@ def configure_for_streaming(bus: SdkBus, profile: RobotProfile, *, rate_hz: floa
         if m.accel_register:
             err |= bus.write(i, m.accel_register,
                              _ceil_units(2.0 * j.max_acceleration_rad_s2, m.accel_unit_rad_s2, m.accel_max_units))
-        if err & (0x7F if m.protocol == tables.DXL2 else 0x4A):
+        # a refusal: any error of a Protocol 2.0 status; Protocol 1.0's angle-limit, range and instruction
+        # bits; Feetech's angle bit only (its bit 3 is over-current, a state, not a refused write: review)
+        refused = 0x7F if m.protocol == tables.DXL2 else (0x02 if m.protocol in (tables.STS, tables.SCS) else 0x4A)
+        if err & refused:
             warnings.append(f"servo {i} ({j.name}) refused its speed/acceleration profile (error {err:#04x}); "
                             "it relies on the software clamp alone")
     bus.reply_delay_s = slowest * 2e-6
