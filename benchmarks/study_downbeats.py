@@ -30,8 +30,13 @@ def main() -> None:
     if len(sys.argv) < 2 or sys.argv[1] not in ("dsp", "learned", "combined", "combined_hmm"):
         raise SystemExit("usage: study_downbeats.py {dsp,learned,combined,combined_hmm} [bench_beats.py arguments]")
     analysis.DSP_DOWNBEATS = sys.argv[1]
+    run_bench_beats(sys.argv[2:])
+
+
+def run_bench_beats(args: list[str]) -> None:
+    """bench_beats.py with ``args``, in this process (so the analysis switches set here apply)."""
     here = Path(__file__).resolve().parent
-    sys.argv = ["bench_beats.py"] + sys.argv[2:]
+    sys.argv = ["bench_beats.py"] + list(args)
     sys.path.insert(0, str(here))
     runpy.run_path(str(here / "bench_beats.py"), run_name="__main__")
 

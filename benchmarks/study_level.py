@@ -11,7 +11,6 @@ analysis.DSP_EMPTY_FALLBACK). Registered rules and results: models/beatnet.md, "
 
 from __future__ import annotations
 
-import runpy
 import sys
 from pathlib import Path
 
@@ -27,10 +26,10 @@ def main() -> None:
     # "off" is the default before session 11 (the base of studies 5 and 6); each variant changes one thing
     analysis.DSP_EMPTY_FALLBACK = sys.argv[1] == "empty"
     analysis.DSP_LEVEL = "net" if sys.argv[1] == "net" else "off"
-    here = Path(__file__).resolve().parent
-    sys.argv = ["bench_beats.py"] + sys.argv[2:]
-    sys.path.insert(0, str(here))
-    runpy.run_path(str(here / "bench_beats.py"), run_name="__main__")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from study_downbeats import run_bench_beats
+
+    run_bench_beats(sys.argv[2:])
 
 
 if __name__ == "__main__":
