@@ -80,7 +80,8 @@ def _pass_brake_speed(dist: np.ndarray, amax: np.ndarray, dt_s: float) -> np.nda
     """The pass test's (and the fast path's) speed bound for a joint that ends this tick ``dist``
     from an edge: v**2/(2 amax) + v*dt_s/2 <= dist, solved for v. It over-counts the discrete
     stopping distance from there (by v dt_s - amax dt_s**2 f (1 - f) / 2 >= 0, v = (n + f) amax dt_s),
-    so a goal it passes can always stop (on even ticks)."""
+    so a goal it passes can always stop; on uneven steps too, since the room it leaves is at least
+    (v - amax dt_s / 2)**2 / (2 amax) (see :func:`_brake_speed_uneven`; second review)."""
     return amax * (np.sqrt(0.25 * dt_s**2 + 2.0 * np.maximum(dist, 0.0) / amax) - 0.5 * dt_s)
 
 
@@ -222,8 +223,8 @@ def safe_command(
     # fast path (the common streaming case, once per control tick): every goal in range (checked
     # itself: from a previous command outside the range, "room" alone passed a goal outside it) and
     # reachable within the speed and acceleration limits, with room to brake before the edge
-    # it is heading to (v**2/(2 amax) + |v| dt/2 <= distance: the braking bound of
-    # _brake_speed without the square root), passes unchanged. Any NaN fails a comparison.
+    # it is heading to (v**2/(2 amax) + |v| dt/2 <= distance: the bound of _pass_brake_speed
+    # without the square root), passes unchanged. Any NaN fails a comparison.
     # The full path below would pass the same goals; this is only fewer numpy calls (and,
     # where numba loads, one compiled call: safety_jit.fast_pass).
     inv_dt, vmax_tol, adt_tol, inv_2a, half_dt = _tick_constants(limits, dt_s, accel_dt)
