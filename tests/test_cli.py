@@ -308,20 +308,21 @@ def test_sighup_unwinds_like_sigterm(tmp_path, monkeypatch, capsys):
     # session's own output at /dev/null (the real hang-up is tested in a child process below)
     monkeypatch.setattr("robodance.terminal.hang_up", lambda: None)
     mp4 = tmp_path / "dance.mp4"
-    before = signal.getsignal(signal.SIGHUP)
-    assert main(["play", "--sim", "--video", str(mp4)]) == 129
-    assert "the terminal closed (SIGHUP)" in capsys.readouterr().err
-    assert not mp4.exists()
-    assert signal.getsignal(signal.SIGHUP) is before
-    # under nohup (SIGHUP ignored) the run goes on, as it did before robodance caught SIGHUP
-    monkeypatch.setattr(video, "render_video", lambda sim, profile, *, out_path, **kw: (
-        Path(out_path).write_bytes(b"an mp4"), os.kill(os.getpid(), signal.SIGHUP)))
-    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    runner = signal.getsignal(signal.SIGHUP)        # SIG_IGN when the tests themselves run under nohup
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
     try:
+        assert main(["play", "--sim", "--video", str(mp4)]) == 129
+        assert "the terminal closed (SIGHUP)" in capsys.readouterr().err
+        assert not mp4.exists()
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_DFL
+        # under nohup (SIGHUP ignored) the run goes on, as it did before robodance caught SIGHUP
+        monkeypatch.setattr(video, "render_video", lambda sim, profile, *, out_path, **kw: (
+            Path(out_path).write_bytes(b"an mp4"), os.kill(os.getpid(), signal.SIGHUP)))
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
         assert main(["play", "--sim", "--video", str(mp4)]) == 0
         assert mp4.exists() and signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
     finally:
-        signal.signal(signal.SIGHUP, before)
+        signal.signal(signal.SIGHUP, runner)
 
 
 def test_main_runs_outside_the_main_thread(capsys):
@@ -458,8 +459,11 @@ def test_a_real_terminal_hangup_ends_with_129(short_song, tmp_path):
     import select
     import sys as _sys
 
+    import signal
+
     pid, master = pty.fork()
     if pid == 0:                                              # the child: robodance on the pty
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)          # not ignored, even if the tests run under nohup
         os.execv(_sys.executable, [_sys.executable, "-m", "robodance", "check", str(short_song)])
     out, t0 = b"", time.monotonic()
     try:
