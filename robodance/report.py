@@ -25,6 +25,8 @@ MIN_BAR_MOTION_RAD = 0.15
 MAX_BEAT_LAG_WARN_S = 0.05
 #: A motion accent (a minimum of the joints' summed speed, 50 ms Gaussian smoothing) is "on" a beat within this (s).
 ACCENT_TOLERANCE_S = 0.05
+#: Summed joint speeds closer than this (rad/s) are equal when finding accents (a still hold is one plateau).
+ACCENT_SPEED_NOISE_RAD_S = 1e-5
 #: The streamed dance must keep at least this share of the planned dance's accents on beats (WARN below).
 #: Session 11, cc-recordings, both robots: 0.63-0.86 once shrunk moves stopped on their beats; 0.20-0.59
 #: before, when the robot's stops came 40-60 ms late and the report still said the beat times were kept.
@@ -36,9 +38,13 @@ def accents_on_beats(traj: JointTrajectory, beats_s: np.ndarray, *, tolerance_s:
     """(B,) bool: beats with a motion accent of ``traj`` within ``tolerance_s``.
 
     A motion accent is a local minimum of the summed |joint velocity| smoothed by a 50 ms Gaussian:
-    where the dance stops or turns (the kinematic beat of the eval's Bailando BAS, in joint space).
+    where the dance stops or turns (the kinematic beat of the eval's Bailando BAS, in joint space). A
+    still stretch is one plateau, as the eval's kinematic beats take it (speed steps below
+    ACCENT_SPEED_NOISE_RAD_S are no change: rounding noise in a hold made hundreds of "accents": review).
     """
     from scipy.ndimage import gaussian_filter1d
+
+    from robodance.eval.beats import plateau_minima
 
     beats = np.asarray(beats_s, dtype=np.float64)
     q = np.asarray(traj.positions_rad, dtype=np.float64)
@@ -46,7 +52,7 @@ def accents_on_beats(traj: JointTrajectory, beats_s: np.ndarray, *, tolerance_s:
         return np.zeros(beats.size, dtype=bool)
     r = float(traj.rate_hz)
     speed = gaussian_filter1d(np.abs(np.diff(q, axis=0)).sum(axis=1) * r, 0.05 * r)
-    i = np.flatnonzero((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])) + 1
+    i = plateau_minima(speed, atol=ACCENT_SPEED_NOISE_RAD_S)
     if i.size == 0:
         return np.zeros(beats.size, dtype=bool)
     t = (i + 0.5) / r + float(traj.t0_s)

@@ -384,6 +384,8 @@ def test_motion_accents_are_found_on_the_beats_and_not_half_a_tick_late():
     assert on.all()
     late = accents_on_beats(JointTrajectory(PROFILE.joint_names, rate, q, t0_s=0.06), beats)
     assert not late.any()
+    noise = 1e-12 * np.random.default_rng(0).standard_normal(q.shape)      # a still hold, rounding noise
+    assert not accents_on_beats(JointTrajectory(PROFILE.joint_names, rate, noise), beats).any()
 
 
 def test_uneven_steps_still_reach_a_goal_on_the_edge():
