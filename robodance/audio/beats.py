@@ -367,6 +367,14 @@ def choose_phase(
     return b, "none"
 
 
+def loud_frames(frames: np.ndarray, rms: np.ndarray, *, quiet_db: float = QUIET_DB) -> np.ndarray:
+    """(N,) bool: the RMS around each frame (~0.5 s smoothing) is within ``quiet_db`` dB of the song's
+    loudest frame. rms: (F,) float RMS envelope on the frames' grid, with a positive peak."""
+    smooth = uniform_filter1d(np.asarray(rms, dtype=np.float64), 21, mode="nearest")
+    level_db = 20 * np.log10(np.maximum(smooth[np.clip(frames, 0, rms.size - 1)], 1e-12) / float(np.max(rms)))
+    return level_db > -quiet_db
+
+
 def drop_quiet_beats(beat_frames: np.ndarray, rms: np.ndarray, *, quiet_db: float = QUIET_DB) -> np.ndarray:
     """Remove beats in passages more than ``quiet_db`` dB below the song's loudest frame.
 
@@ -374,12 +382,9 @@ def drop_quiet_beats(beat_frames: np.ndarray, rms: np.ndarray, *, quiet_db: floa
     """
     if beat_frames.size == 0:
         return beat_frames
-    peak = float(rms.max())
-    if peak <= 0:
+    if float(rms.max()) <= 0:
         return beat_frames[:0]
-    smooth = uniform_filter1d(rms.astype(np.float64), 21, mode="nearest")
-    level_db = 20 * np.log10(np.maximum(smooth[np.clip(beat_frames, 0, rms.size - 1)], 1e-12) / peak)
-    return beat_frames[level_db > -quiet_db]
+    return beat_frames[loud_frames(beat_frames, rms, quiet_db=quiet_db)]
 
 
 def trim_weak_ends(beat_frames: np.ndarray, onset: np.ndarray, *, ratio: float = 0.5, run: int = 1) -> np.ndarray:

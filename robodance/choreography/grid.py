@@ -27,9 +27,6 @@ MAX_TEMPO_BPM = 300.0
 #: solo trumpet's grid 2.2, the humpback whale's 1.06 and Hungarian Dance No. 5's 1.16, a full routine
 #: on a grid the music did not follow; songs with tracked beats 2.2-4.3.)
 GRID_FIT_MIN = 1.5
-#: Steady-grid beats in passages this far below the song's loudest (dB, smoothed RMS) are dropped,
-#: as the beat trackers drop theirs (robodance.audio.beats.QUIET_DB): no dancing through silence.
-GRID_QUIET_DB = 40.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,16 +113,16 @@ def _steady_grid(analysis: MusicAnalysis, beats: np.ndarray, period_s: float) ->
 
 
 def audible(analysis: MusicAnalysis, times_s: np.ndarray) -> np.ndarray:
-    """(N,) bool: the smoothed RMS at each time is within GRID_QUIET_DB of the song's loudest."""
+    """(N,) bool: the music is audible at each time, by the beat trackers' own quiet rule
+    (robodance.audio.beats.loud_frames: within QUIET_DB of the loudest, smoothed); all True
+    without a usable loudness envelope. No dancing through silence."""
+    from robodance.audio.beats import loud_frames
+
     rms = np.asarray(analysis.rms, dtype=np.float64)
     fr = float(analysis.frame_rate_hz)
     if rms.size == 0 or not np.isfinite(rms).all() or not (np.isfinite(fr) and fr > 0) or rms.max() <= 0:
         return np.ones(len(times_s), dtype=bool)
-    from scipy.ndimage import uniform_filter1d
-
-    smooth = uniform_filter1d(rms, 21, mode="nearest")            # ~0.5 s at 43 frames/s
-    idx = np.clip(np.rint(np.asarray(times_s) * fr).astype(np.int64), 0, rms.size - 1)
-    return 20 * np.log10(np.maximum(smooth[idx], 1e-12) / rms.max()) > -GRID_QUIET_DB
+    return loud_frames(np.rint(np.asarray(times_s) * fr).astype(np.int64), rms)
 
 
 def _downbeat_indices(analysis: MusicAnalysis, beats: np.ndarray, beats_per_bar: int,
@@ -204,7 +201,8 @@ def beat_grid(analysis: MusicAnalysis, *, tempo_fallback: bool = True) -> BeatGr
         tempo = float(analysis.tempo_bpm)
         usable = tempo_fallback and np.isfinite(tempo) and MIN_TEMPO_BPM <= tempo <= MAX_TEMPO_BPM
         steady, fit = _steady_grid(analysis, beats, 60.0 / tempo) if usable else (beats, float("nan"))
-        loud = audible(analysis, steady) if usable and fit >= GRID_FIT_MIN else np.zeros(0, dtype=bool)
+        fits = usable and fit >= GRID_FIT_MIN
+        loud = audible(analysis, steady) if fits else np.zeros(0, dtype=bool)
         if loud.sum() >= 2:
             # bars are counted on the whole steady grid, then its beats in quiet passages dropped (a gap
             # that is not whole bars shifted every bar after it: review)
@@ -222,7 +220,7 @@ def beat_grid(analysis: MusicAnalysis, *, tempo_fallback: bool = True) -> BeatGr
                 bar = np.arange(0, beats.size, bpb)
             return BeatGrid(beats_s=beats, downbeat_index=bar.astype(np.int64), beats_per_bar=bpb, source=source,
                             notes=tuple(notes))
-        elif usable and fit >= GRID_FIT_MIN:
+        elif fits:
             beats = np.zeros(0)
             source = "none"
             msg = (f"the song has fewer than 2 beats and is too quiet for a steady grid at {tempo:.1f} bpm; "
