@@ -747,13 +747,15 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
 
     n_changed = sum(r[3] for r in changes.values())
     rejected = any(k[1] == "nan" for k in changes)
-    ticks_changed = _ticks_with_changes(cmd_h[n_dance0:], sched[n_dance0:], limits)
-    frac_c = ticks_changed / max(1, k_total - n_dance0)
-    # the live stream stops a dance whose command the clamp must move further than the profile's
+    # |command - goal| of every playback tick: a tick changed beyond 1e-9 rad (a non-finite goal counts as
+    # changed); the live stream stops a dance whose command the clamp must move further than the profile's
     # bound (hardware.live, clamp_bound): the dry run fails it too, naming where (session 11's review:
     # a dance `check` only warned about could be stopped on the robot)
-    dev = np.abs(cmd_h[n_dance0:] - sched[n_dance0:])
-    dev = np.where(np.isfinite(dev), dev, 0.0)
+    diff = np.abs(cmd_h[n_dance0:] - sched[n_dance0:])
+    finite = np.isfinite(diff)
+    ticks_changed = int((~finite | (diff > 1e-9)).any(axis=1).sum())
+    frac_c = ticks_changed / max(1, k_total - n_dance0)
+    dev = np.where(finite, diff, 0.0)
     bound = profile.bus.max_clamp_change_rad
     over = ""
     if dev.size and float(dev.max()) > bound:
@@ -812,10 +814,3 @@ def _stance_slip(on: np.ndarray, xy: np.ndarray, *, dt: float) -> np.ndarray:
         rel = cum[idx] - cum[idx[start]]
         net[f] = float(np.hypot(rel[:, 0], rel[:, 1]).max())
     return net
-
-
-def _ticks_with_changes(cmd: np.ndarray, goals: np.ndarray, limits: JointLimits) -> int:
-    """Number of playback ticks whose command differs from the goal (beyond 1e-9 rad)."""
-    diff = np.abs(cmd - goals)
-    diff = np.where(np.isfinite(diff), diff, np.inf)
-    return int((diff > 1e-9).any(axis=1).sum())
