@@ -417,6 +417,17 @@ def source_names(songs: Sequence[Path], dance_dirs: Sequence[Path]) -> list[str]
 MAX_SEEDS = 1000
 
 
+def _srm_said(pairs: Sequence[MotionPair]) -> str:
+    """What the SRM did over ``pairs`` made with --seam srm ("" for other seams), for the report's notes."""
+    regions = [p.srm_regions for p in pairs if p.srm_regions is not None]
+    if not regions:
+        return ""
+    zeros = sum(r == 0 for r in regions)
+    return (f"SRM regenerated {sum(regions)} region(s) over {len(regions)} dance(s)"
+            + (f"; {zeros} of them had no abnormal frame and are the plain concatenation (as seam_none)"
+               if zeros else ""))
+
+
 def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Sequence[Path] = (),
              robot: str = "op3", simulate: bool = True, options=None, controls: Sequence[str] = (),
              reference_paths=None, config: EvalConfig = EvalConfig(),  # noqa: B008 - frozen dataclass
@@ -456,12 +467,8 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     notes = []
     for c in controls:
         evals += evaluate_control(pairs, c, config=config, generated=made)
-        regions = [p.srm_regions for p in made.get(c, []) if p.srm_regions is not None]
-        zeros = sum(r == 0 for r in regions)
-        did = (f" The SRM regenerated {sum(regions)} region(s) over {len(regions)} dance(s)"
-               + (f"; {zeros} of them had no abnormal frame and are the plain concatenation (as seam_none)"
-                  if zeros else "") + "." if regions else "")
-        notes.append(f"{c}: {CONTROLS[c]}.{did}")
+        did = _srm_said(made.get(c, []))
+        notes.append(f"{c}: {CONTROLS[c]}." + (f" The {did}." if did else ""))
     made_with: dict[tuple, list[MotionPair]] = {}
     for p in pairs:
         key = (p.robot, None if p.options is None else tuple(sorted(p.options.items())))
@@ -469,12 +476,8 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     for (rob, opts), group in made_with.items():
         how = ("choreography not recorded (a dance folder written before robodance recorded it)" if opts is None
                else "choreography " + ", ".join(f"{k}={v}" for k, v in opts))
-        regions = [p.srm_regions for p in group if p.srm_regions is not None]
-        if regions:     # --seam srm: say what the SRM did (on the built-in library, often nothing)
-            how += (f"; the SRM regenerated {sum(regions)} region(s) over {len(regions)} dance(s)"
-                    + (f", {sum(r == 0 for r in regions)} without an abnormal frame (the plain concatenation)"
-                       if 0 in regions else ""))
-        notes.append(f"pipeline dances ({len(group)}): robot {rob}; {how}.")
+        did = _srm_said(group)          # --seam srm: what the SRM did (on the built-in library, often nothing)
+        notes.append(f"pipeline dances ({len(group)}): robot {rob}; {how}" + (f"; the {did}" if did else "") + ".")
     src = {p.robot_source for p in pairs if p.robot_m is not None}
     if src:
         notes.append("robot side from " + ", ".join(
