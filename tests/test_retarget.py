@@ -396,6 +396,27 @@ def test_pitch_held_through_the_singularity():
     assert np.abs(np.diff(q["l_sho_roll"])).max() < D(2)
 
 
+def test_pitch_change_across_the_axis_is_spread_over_the_pass():
+    # arm circle through the pitch axis (the library's arm_circles): forward (pitch -90) swept
+    # sideways in the horizontal plane (pitch stays -90), then down from the side (pitch 0).
+    # The pitch must change by 90 deg while the arm passes the axis; spread over the pass
+    # (frames within 15 deg of it: 30 here), not held and snapped at its far side (the old
+    # hold-then-blend did it over 11 frames at up to 8.3 deg per frame).
+    fwd = [(math.cos(b), math.sin(b), 0.0) for b in np.radians(np.arange(0, 90, 1.0))]
+    down = [(0.0, math.cos(c), -math.sin(c)) for c in np.radians(np.arange(0, 91, 1.0))]
+    frames = [make_pose(l_upper=u) for u in fwd + down]
+    q = retarget_angles(np.array(frames), fps=50.0, config=NO_FILTER, reference=REF)
+    pitch, roll = q["l_sho_pitch"], q["l_sho_roll"]
+    assert pitch[0] == pytest.approx(-D(90)) and pitch[-1] == pytest.approx(0.0, abs=1e-9)
+    assert np.abs(np.diff(pitch)).max() < D(5)
+    assert np.all(np.diff(pitch[60:120]) >= -1e-12)          # monotone: no overshoot
+    # outside the pass the arm direction is exact
+    u = np.array(fwd + down)
+    far = np.hypot(u[:, 0], u[:, 2]) >= math.sin(D(15)) + 1e-9
+    fk = np.stack([-np.sin(roll) * np.sin(pitch), np.cos(roll), -np.sin(roll) * np.cos(pitch)], 1)
+    assert np.abs(fk[far] - u[far]).max() < 1e-9
+
+
 def test_lowpass_is_applied_to_keypoints_before_angles():
     rng = np.random.default_rng(1)
     base = np.repeat(make_pose(l_upper=(0.3, 1, -1))[None], 300, 0)

@@ -27,8 +27,9 @@ and so (§2, both branches; the second is (−r, p + π))
 
 Positive l_sho_roll lowers the left arm; negative raises it above the horizontal (the
 branch (−r, p + π) is picked when it fits the joint limits better, with hysteresis).
-Shoulder pitch is undefined when the arm points along ±y (sin r = 0): it is held at its
-last well-defined value there and blended back in. Elbows and knees use the
+Shoulder pitch is undefined when the arm points along ±y (sin r = 0): near that axis it
+is filled by a monotone cubic between the well-defined frames on either side (the
+change a pass needs spreads over the pass instead of snapping at its end). Elbows and knees use the
 well-conditioned θ = atan2(‖u × v‖, u·v) (0 = straight) with the OP3 signs
 l_el = −θ, r_el = +θ, l_knee = +θ, r_knee = −θ; by default the elbow is signed and
 scaled by the cosine between the human's bend and the robot's elbow plane (see
@@ -118,9 +119,10 @@ class RetargetConfig:
         hip roll of both legs, clipped to +-max_sway_rad.
     hip_yaw_gain / max_hip_yaw_rad: human foot heading -> hip yaw (0: keep the stand
         value; any hip yaw with both feet planted makes the feet slip).
-    pitch_hold_below_rad / pitch_blend_until_rad: the shoulder pitch is held where the
-        upper arm is within the first angle of the shoulder-pitch axis (±y) and blended
-        back to the measured pitch until the second.
+    pitch_free_below_rad: where the upper arm is within this angle of the shoulder-pitch
+        axis (±y) the pitch is ill-defined (it spins fast as the arm passes the axis); it
+        is filled there by a monotone cubic (PCHIP) between the well-defined frames on
+        either side, so the change the pass needs is spread over the whole stretch.
     branch_hysteresis_rad: limit-violation difference needed to switch the shoulder
         branch (r, p) <-> (−r, p + π).
     elbow_mode: "projected" (default): elbow = θ · cos φ, φ the angle between the human's
@@ -146,8 +148,10 @@ class RetargetConfig:
     max_sway_rad: float = 0.05
     hip_yaw_gain: float = 0.0
     max_hip_yaw_rad: float = 0.15
-    pitch_hold_below_rad: float = math.radians(4.0)
-    pitch_blend_until_rad: float = math.radians(15.0)
+    # 15 deg: the arm direction error the fill can leave is at most sin(15 deg) = 0.26 x the
+    # pitch change, and an arm circle passing the axis gets about 0.2 s for a 1.3 rad change
+    # (the earlier hold-then-blend did it in 3 frames at 60 fps: 0.6 rad steps).
+    pitch_free_below_rad: float = math.radians(15.0)
     branch_hysteresis_rad: float = 0.1
     elbow_mode: str = "projected"
     clip_to_limits: bool = True
@@ -159,8 +163,8 @@ class RetargetConfig:
             raise ValueError(f"leg_mode must be 'stable' or 'copy', found {self.leg_mode!r}")
         if not self.knee_delta_min_rad <= 0.0 <= self.knee_delta_max_rad:
             raise ValueError("knee_delta_min_rad <= 0 <= knee_delta_max_rad is required")
-        if not 0.0 <= self.pitch_hold_below_rad < self.pitch_blend_until_rad <= math.pi / 2:
-            raise ValueError("0 <= pitch_hold_below_rad < pitch_blend_until_rad <= pi/2 is required")
+        if not 0.0 <= self.pitch_free_below_rad < math.pi / 2:
+            raise ValueError("0 <= pitch_free_below_rad < pi/2 is required")
         if self.max_sway_rad < 0 or self.max_hip_yaw_rad < 0:
             raise ValueError("max_sway_rad and max_hip_yaw_rad must be >= 0")
 
@@ -284,17 +288,31 @@ def _shoulder(u: np.ndarray, *, side: str, limits: dict[str, tuple[float, float]
         choose_b = np.where(lead, first_b, choose_b)
     roll = np.where(choose_b, r_b, r_a)
     pitch = np.where(choose_b, p_b, p_a)
-    # pitch is undefined where the arm lies on the pitch axis (s -> 0): hold and blend
-    s0, s1 = math.sin(cfg.pitch_hold_below_rad), math.sin(cfg.pitch_blend_until_rad)
-    w = np.clip((s - s0) / (s1 - s0), 0.0, 1.0)
-    valid = w >= 1.0
-    held_idx = _ffill_index(valid)
-    held = pitch[held_idx]
-    if held.size:
-        none_yet = ~np.maximum.accumulate(valid)
-        held = np.where(none_yet, stand_pitch, held)
-    pitch = held + w * _wrap(pitch - held)
-    return pitch, roll
+    return _fill_free_pitch(pitch, s >= math.sin(cfg.pitch_free_below_rad), stand_pitch), roll
+
+
+def _fill_free_pitch(pitch: np.ndarray, defined: np.ndarray, stand_pitch: float) -> np.ndarray:
+    """Pitch (T,) with the frames where it is ill-defined filled from the defined ones.
+
+    Offline, both sides of a pass near the pitch axis are known, so the pitch moves from
+    the value before the pass to the value after it across the whole pass (monotone
+    cubic, scipy's PchipInterpolator: no overshoot) instead of holding the old value and
+    snapping at the far side. The defined values are unwrapped first, so a pass that
+    flips the branch does not read as a 2 pi turn. Before the first and after the last
+    defined frame the nearest defined value is held; no defined frame: the stand pitch.
+    """
+    idx = np.flatnonzero(defined)
+    if idx.size == 0:
+        return np.full(pitch.shape, stand_pitch, dtype=np.float64)
+    vals = np.unwrap(pitch[idx])
+    if idx.size == pitch.size:
+        return vals
+    if idx.size == 1:
+        return np.full(pitch.shape, vals[0], dtype=np.float64)
+    from scipy.interpolate import PchipInterpolator
+
+    t = np.clip(np.arange(pitch.size, dtype=np.float64), idx[0], idx[-1])
+    return PchipInterpolator(idx.astype(np.float64), vals)(t)
 
 
 def _elbow_plane_cosine(upper: np.ndarray, fore: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
