@@ -400,12 +400,12 @@ def test_pitch_change_across_the_axis_is_spread_over_the_pass():
     # arm circle through the pitch axis (the library's arm_circles): forward (pitch -90) swept
     # sideways in the horizontal plane (pitch stays -90), then down from the side (pitch 0).
     # The pitch must change by 90 deg while the arm passes the axis; spread over the pass
-    # (frames within 15 deg of it: 30 here), not held and snapped at its far side (the old
-    # hold-then-blend did it over 11 frames at up to 8.3 deg per frame).
+    # (frames within 15 deg of it: 30 here, 0.3 s at 100 fps), not held and snapped at its far
+    # side (the old hold-then-blend did it over 11 frames at up to 8.3 deg per frame).
     fwd = [(math.cos(b), math.sin(b), 0.0) for b in np.radians(np.arange(0, 90, 1.0))]
     down = [(0.0, math.cos(c), -math.sin(c)) for c in np.radians(np.arange(0, 91, 1.0))]
     frames = [make_pose(l_upper=u) for u in fwd + down]
-    q = retarget_angles(np.array(frames), fps=50.0, config=NO_FILTER, reference=REF)
+    q = retarget_angles(np.array(frames), fps=100.0, config=NO_FILTER, reference=REF)
     pitch, roll = q["l_sho_pitch"], q["l_sho_roll"]
     assert pitch[0] == pytest.approx(-D(90)) and pitch[-1] == pytest.approx(0.0, abs=1e-9)
     assert np.abs(np.diff(pitch)).max() < D(5)
@@ -415,6 +415,43 @@ def test_pitch_change_across_the_axis_is_spread_over_the_pass():
     far = np.hypot(u[:, 0], u[:, 2]) >= math.sin(D(15)) + 1e-9
     fk = np.stack([-np.sin(roll) * np.sin(pitch), np.cos(roll), -np.sin(roll) * np.cos(pitch)], 1)
     assert np.abs(fk[far] - u[far]).max() < 1e-9
+
+
+def test_arm_held_on_the_axis_keeps_its_pitch_then_turns_within_the_limit():
+    # a bent arm held out sideways for 2 s (the pitch also sets the elbow's bend plane, so it
+    # must not drift during the hold), then swung forward: the pitch turns over the last
+    # pitch_turn_max_s (0.4 s) of the stretch, not across the whole hold nor in one frame
+    fps = 50.0
+    low = [(0.0, math.cos(c), -math.sin(c)) for c in np.radians(np.arange(40, 0, -2.0))]
+    hold = [(0.0, 1.0, -0.02)] * 100         # just below the axis (exactly on it, p_a is atan2(-0, -0))
+    fwd = [(math.sin(b), math.cos(b), 0.0) for b in np.radians(np.arange(2, 90, 2.0))]
+    ups = low + hold + fwd
+    frames = [make_pose(l_upper=u, l_fore=(0.0, 0.0, 1.0)) for u in ups]
+    q = retarget_angles(np.array(frames), fps=fps, config=NO_FILTER, reference=REF)
+    pitch = q["l_sho_pitch"]
+    u = np.array(ups)
+    free = np.flatnonzero(np.hypot(u[:, 0], u[:, 2]) < math.sin(D(15)))
+    first, last = int(free[0]), int(free[-1])
+    turn = int(round(0.4 * fps))
+    assert np.allclose(pitch[first:last + 1 - turn], pitch[first - 1], atol=1e-12)     # held
+    assert abs(pitch[last + 1] - pitch[first - 1]) > D(60)                              # it did turn
+    assert np.abs(np.diff(pitch)).max() < 1.6 * abs(pitch[last + 1] - pitch[first - 1]) / turn
+
+
+def test_branch_flip_between_defined_frames_carries_no_two_pi():
+    # the arm comes down sideways from forward-and-up (branch B, pitch about -2 + pi) while the
+    # roll falls below horizontal, where branch A fits: the pitch flips by slightly more than
+    # pi between two well-defined frames. Unwrapping the defined pitches (session 12's first
+    # version) added -2 pi to every frame after the flip; clipped, the arm then stayed at
+    # -pi/2 for the rest of the move.
+    rs, ps = np.linspace(1.5, 0.6, 120), np.linspace(-2.0, -1.9, 120)
+    ups = [(-math.sin(r) * math.sin(p), math.cos(r), -math.sin(r) * math.cos(p)) for r, p in zip(rs, ps)]
+    q = retarget_angles(np.array([make_pose(l_upper=u) for u in ups]), fps=60.0, config=NO_FILTER,
+                        reference=REF)
+    assert np.all(np.abs(q["l_sho_pitch"]) <= math.pi + 1e-9)
+    pitch, roll = q["l_sho_pitch"], q["l_sho_roll"]
+    fk = np.stack([-np.sin(roll) * np.sin(pitch), np.cos(roll), -np.sin(roll) * np.cos(pitch)], 1)
+    assert np.abs(fk - np.array(ups)).max() < 1e-9      # every frame is well defined: exact
 
 
 def test_lowpass_is_applied_to_keypoints_before_angles():

@@ -123,6 +123,8 @@ class RetargetConfig:
         axis (±y) the pitch is ill-defined (it spins fast as the arm passes the axis); it
         is filled there by a monotone cubic (PCHIP) between the well-defined frames on
         either side, so the change the pass needs is spread over the whole stretch.
+    pitch_turn_max_s: a stretch near the axis longer than this holds the pitch before it and
+        makes the change over its last this-many seconds.
     branch_hysteresis_rad: limit-violation difference needed to switch the shoulder
         branch (r, p) <-> (−r, p + π).
     elbow_mode: "projected" (default): elbow = θ · cos φ, φ the angle between the human's
@@ -152,6 +154,7 @@ class RetargetConfig:
     # pitch change, and an arm circle passing the axis gets about 0.2 s for a 1.3 rad change
     # (the earlier hold-then-blend did it in 3 frames at 60 fps: 0.6 rad steps).
     pitch_free_below_rad: float = math.radians(15.0)
+    pitch_turn_max_s: float = 0.4
     branch_hysteresis_rad: float = 0.1
     elbow_mode: str = "projected"
     clip_to_limits: bool = True
@@ -165,6 +168,8 @@ class RetargetConfig:
             raise ValueError("knee_delta_min_rad <= 0 <= knee_delta_max_rad is required")
         if not 0.0 <= self.pitch_free_below_rad < math.pi / 2:
             raise ValueError("0 <= pitch_free_below_rad < pi/2 is required")
+        if not self.pitch_turn_max_s > 0:
+            raise ValueError("pitch_turn_max_s must be > 0")
         if self.max_sway_rad < 0 or self.max_hip_yaw_rad < 0:
             raise ValueError("max_sway_rad and max_hip_yaw_rad must be >= 0")
 
@@ -258,8 +263,8 @@ def _violation(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 
 def _shoulder(u: np.ndarray, *, side: str, limits: dict[str, tuple[float, float]],
-              stand_pitch: float, cfg: RetargetConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(pitch, roll) (T,) rad of one shoulder from the upper-arm direction u (T, 3)."""
+              stand_pitch: float, fps: float, cfg: RetargetConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(pitch, roll) (T,) rad of one shoulder from the upper-arm direction u (T, 3) at ``fps``."""
     ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
     s = np.hypot(ux, uz)                      # |sin roll|
     if side == "l":
@@ -274,6 +279,7 @@ def _shoulder(u: np.ndarray, *, side: str, limits: dict[str, tuple[float, float]
     rlo, rhi = limits[f"{side}_sho_roll"]
     cost_a = _violation(r_a, rlo, rhi) + _violation(p_a, plo, phi)
     cost_b = _violation(r_b, rlo, rhi) + _violation(p_b, plo, phi)
+    defined = s >= math.sin(cfg.pitch_free_below_rad)
     # branch with hysteresis: switch only when the other branch is clearly better
     d = cost_a - cost_b
     decided = np.abs(d) > cfg.branch_hysteresis_rad
@@ -286,33 +292,46 @@ def _shoulder(u: np.ndarray, *, side: str, limits: dict[str, tuple[float, float]
         first_b = d[0] > 0
         lead = ~np.maximum.accumulate(np.abs(d) > cfg.branch_hysteresis_rad)
         choose_b = np.where(lead, first_b, choose_b)
+    defined = s >= math.sin(cfg.pitch_free_below_rad)
     roll = np.where(choose_b, r_b, r_a)
     pitch = np.where(choose_b, p_b, p_a)
-    return _fill_free_pitch(pitch, s >= math.sin(cfg.pitch_free_below_rad), stand_pitch), roll
+    return _fill_free_pitch(pitch, defined, stand_pitch,
+                            max_frames=int(round(cfg.pitch_turn_max_s * fps))), roll
 
 
-def _fill_free_pitch(pitch: np.ndarray, defined: np.ndarray, stand_pitch: float) -> np.ndarray:
+def _fill_free_pitch(pitch: np.ndarray, defined: np.ndarray, stand_pitch: float, *,
+                     max_frames: int) -> np.ndarray:
     """Pitch (T,) with the frames where it is ill-defined filled from the defined ones.
 
-    Offline, both sides of a pass near the pitch axis are known, so the pitch moves from
-    the value before the pass to the value after it across the whole pass (monotone
-    cubic, scipy's PchipInterpolator: no overshoot) instead of holding the old value and
-    snapping at the far side. The defined values are unwrapped first, so a pass that
-    flips the branch does not read as a 2 pi turn. Before the first and after the last
-    defined frame the nearest defined value is held; no defined frame: the stand pitch.
+    Offline, both sides of a pass near the pitch axis are known, so across a short pass
+    the pitch moves from the value before it to the value after it over the whole pass
+    (monotone cubic, scipy's PchipInterpolator: no overshoot) instead of holding the old
+    value and snapping at the far side. A stretch longer than ``max_frames`` (an arm held
+    out sideways) holds the value before it and makes the change over its last
+    ``max_frames``: the pitch also turns the elbow's bend plane, so a held bent arm stays
+    still. The defined values are used as they are (each is its branch's pitch, which the
+    branch choice checked against the limits; unwrapping them carried a 2 pi offset past a
+    branch flip between two defined frames, review, session 12). Before the first and
+    after the last defined frame the nearest defined value is held; no defined frame: the
+    stand pitch.
     """
     idx = np.flatnonzero(defined)
     if idx.size == 0:
         return np.full(pitch.shape, stand_pitch, dtype=np.float64)
-    vals = np.unwrap(pitch[idx])
     if idx.size == pitch.size:
-        return vals
+        return pitch.astype(np.float64, copy=True)
     if idx.size == 1:
-        return np.full(pitch.shape, vals[0], dtype=np.float64)
+        return np.full(pitch.shape, pitch[idx[0]], dtype=np.float64)
     from scipy.interpolate import PchipInterpolator
 
+    knots, vals = idx.astype(np.float64), pitch[idx].astype(np.float64)
+    gap = np.diff(idx)
+    long_ = np.flatnonzero(gap > max(1, max_frames))
+    if long_.size:           # a knot holding the value before each long stretch
+        knots = np.insert(knots, long_ + 1, idx[long_ + 1] - max(1, max_frames))
+        vals = np.insert(vals, long_ + 1, vals[long_])
     t = np.clip(np.arange(pitch.size, dtype=np.float64), idx[0], idx[-1])
-    return PchipInterpolator(idx.astype(np.float64), vals)(t)
+    return PchipInterpolator(knots, vals)(t)
 
 
 def _elbow_plane_cosine(upper: np.ndarray, fore: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
@@ -434,7 +453,8 @@ def retarget_angles(
     for side, el_sign in (("l", -1.0), ("r", 1.0)):
         upper = _bone(p, r_up, f"{side}_shoulder", f"{side}_elbow")
         fore = _bone(p, r_up, f"{side}_elbow", f"{side}_wrist")
-        pitch, roll = _shoulder(upper, side=side, limits=lim, stand_pitch=stand[f"{side}_sho_pitch"], cfg=cfg)
+        pitch, roll = _shoulder(upper, side=side, limits=lim, stand_pitch=stand[f"{side}_sho_pitch"],
+                                fps=fps, cfg=cfg)
         q[f"{side}_sho_pitch"] = pitch
         q[f"{side}_sho_roll"] = roll
         theta = _angle_between(upper, fore)
