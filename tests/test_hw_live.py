@@ -104,6 +104,26 @@ def test_play_on_port_dances_and_holds(robot, tmp_path):
         assert not any(rig.emu.servo(j.servo_id).watchdog_tripped for j in p.joints)
 
 
+def test_the_ramp_is_the_plan_the_simulation_checks(tmp_path):
+    """Live ramps from the present pose with robodance.robot.ramp, the plan the simulation ramps
+    with from its stand pose (until session 12 the simulation used its own cosine ramp at a
+    quarter of each joint's velocity limit, so check validated a ramp the robot did not make)."""
+    from robodance.robot.ramp import ramp_duration_s, ramp_goals, ramp_steps
+    from robodance.robot.safety import JointLimits
+
+    p = load_profile("op3")
+    rig = Rig(p, pose_rad=np.array(p.stand_pose_rad), tmp_path=tmp_path)
+    traj = wave(p, seconds=0.5, amp_rad=0.3)
+    assert rig.play(traj) == 0
+    ticks = rig.runlog()["ticks"]
+    phase = np.array(ticks["phase"])
+    cmd = np.array(ticks["commanded_rad"], dtype=float)[phase == 0]
+    start = np.array(ticks["present_rad"], dtype=float)[phase == 0][0]
+    target = traj.positions_rad[0]
+    n = ramp_steps(ramp_duration_s(start, target, JointLimits.from_profile(p), p.bus.ramp_speed_rad_s), RATE)
+    np.testing.assert_allclose(cmd[:n], ramp_goals(start, target, n), atol=5e-6)   # the log keeps 6 decimals
+
+
 @pytest.mark.parametrize("ramp_speed", [2.0, 10.0])
 def test_a_fast_ramp_stays_between_its_start_and_target_within_the_limits(ramp_speed, tmp_path):
     """A ramp speed above what the joints can do is slowed to their limits: the minimum-jerk curve

@@ -285,3 +285,20 @@ def test_a_time_before_the_song_says_which_part_of_the_run_it_is():
     said = [_at(k, times, 2, 2, 6) for k in range(10)]
     assert "settle" in said[1] and "ramp" in said[3] and "lead-in" in said[5]
     assert said[6] == "at t = 0.50 s" and "(" not in said[9]
+
+
+def test_the_simulation_ramps_as_the_robot_does(profile):
+    """The ramp from the stand pose to the first frame is the live stream's plan
+    (robodance.robot.ramp: minimum jerk, the profile's ramp speed, inside the limits), so
+    check validates the ramp the robot makes (it had its own cosine ramp until session 12)."""
+    from robodance.robot.ramp import ramp_duration_s, ramp_steps
+    from robodance.robot.safety import JointLimits
+
+    traj = hold(profile, duration_s=1.0, rate_hz=RATE_HZ)
+    first = _pose(profile, l_sho_roll=math.degrees(profile.stand_pose_rad[profile.joint_names.index("l_sho_roll")]) - 20)
+    traj = replace(traj, positions_rad=np.repeat(first[None], traj.n_frames, axis=0))
+    res = simulate(traj, profile, settle_s=0.2)
+    want = ramp_steps(ramp_duration_s(np.array(profile.stand_pose_rad), first, JointLimits.from_profile(profile),
+                                      profile.bus.ramp_speed_rad_s), RATE_HZ) / RATE_HZ
+    assert res.ramp_s == pytest.approx(want)
+    assert want > 1.0                        # 20 deg at 0.3 rad/s: more than the 0.5 s floor

@@ -45,6 +45,7 @@ from robodance.hardware.motion_clock import MotionClock
 from robodance.hardware.sdk_fixes import is_pseudo_terminal
 from robodance.hardware.servo_lag import servo_lag_s
 from robodance.robot.profile import RobotProfile
+from robodance.robot.ramp import ramp_duration_s, ramp_goals, ramp_steps
 from robodance.robot.safety import JointLimits, safe_command
 from robodance.robot.safety import warm_up as safety_warm_up
 from robodance.types import JointTrajectory
@@ -431,11 +432,6 @@ def sample_trajectory(traj: JointTrajectory, t_s: float) -> np.ndarray:
     return (1.0 - a) * p[i] + a * p[i + 1]
 
 
-def _min_jerk(s: float) -> float:
-    s = min(max(s, 0.0), 1.0)
-    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
-
-
 def wire_times(bus: SdkBus) -> tuple[float, float]:
     """(goal write + the position request's fixed part, one more servo's position read: request
     byte, reply and its Return Delay Time) on the wire, seconds (servo-buses.md §6)."""
@@ -819,20 +815,10 @@ class LiveRun:
 
     def ramp(self, target_rad: np.ndarray, *, phase: int) -> None:
         start = self.prev.copy()
-        d = np.abs(target_rad - start)
-        dist = float(np.max(d)) if self.n else 0.0
-        # ramp_speed is the mean speed of the joint that moves furthest; the minimum-jerk curve peaks
-        # at 1.875 d / T in speed and 5.77 d / T**2 in acceleration, and those peaks must stay inside
-        # every joint's limits (90 %): a ramp the clamp has to slew lags, then overshoots its target
-        # when the curve brakes (a 2 rad/s ramp overshot the op3's knees by 19 deg)
-        lim = self.limits
-        T = max(0.5, dist / self.profile.bus.ramp_speed_rad_s,
-                float(np.max(1.875 * d / (0.9 * lim.max_velocity_rad_s), initial=0.0)),
-                float(np.max(np.sqrt(5.7735 * d / (0.9 * lim.max_acceleration_rad_s2)), initial=0.0)))
-        steps = int(math.ceil(T * self.rate_hz))
-        for k in range(1, steps + 1):
-            s = _min_jerk(k / steps)
-            self.tick(start + (target_rad - start) * s, phase=phase, read=(phase != PHASE_STOP))
+        # the same plan the simulation validates (robodance.robot.ramp)
+        T = ramp_duration_s(start, target_rad, self.limits, self.profile.bus.ramp_speed_rad_s)
+        for goal in ramp_goals(start, target_rad, ramp_steps(T, self.rate_hz)):
+            self.tick(goal, phase=phase, read=(phase != PHASE_STOP))
         # settle: let the clamp bring the velocity to zero
         for _ in range(int(self.rate_hz)):
             if np.max(np.abs(self.prev_v)) < 1e-6 and np.max(np.abs(self.prev - target_rad)) < 1e-9:

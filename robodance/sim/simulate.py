@@ -1,8 +1,9 @@
 """Play a JointTrajectory on the robot's MuJoCo twin and judge it: PASS / WARN / FAIL.
 
 ``simulate(traj, profile, seed=..., settle_s=...)`` loads the profile's MJCF, puts the
-robot on the floor in its stand pose, holds that pose for ``settle_s``, ramps slowly to
-the trajectory's first frame and plays the trajectory. Every control tick (one per
+robot on the floor in its stand pose, holds that pose for ``settle_s``, ramps to the
+trajectory's first frame as the live stream does (robodance.robot.ramp) and plays the
+trajectory. Every control tick (one per
 trajectory row, at ``traj.rate_hz``) goes through the ONE safety function
 :func:`robodance.robot.safety.safe_command` before it becomes the position actuators'
 ``ctrl``; the physics then steps a whole number of times per tick (the model's timestep,
@@ -48,6 +49,7 @@ import numpy as np
 from robodance.errors import ProfileError, SimulationError
 from robodance.robot.profile import RobotProfile
 from robodance.robot.safety import JointLimits, safe_command
+from robodance.robot.ramp import ramp_duration_s, ramp_goals, ramp_steps
 from robodance.types import Check, JointTrajectory, LimitChange, worst_status
 
 log = logging.getLogger(__name__)
@@ -459,8 +461,8 @@ def simulate(
 
     traj.positions_rad: (T, n) rad in the profile's joint convention (any joint order;
     names must match the profile). settle_s: seconds to hold the stand pose first (>= 0).
-    ramp_s: seconds of the cosine ramp from the stand pose to frame 0 (None: at most a
-    quarter of each joint's velocity limit, at least 0.5 s). seed: perturbs the initial
+    ramp_s: seconds of the ramp from the stand pose to frame 0 (None: the live stream's,
+    :func:`robodance.robot.ramp.ramp_duration_s`; the minimum-jerk curve either way). seed: perturbs the initial
     joint angles by N(0, 1 mrad); the same seed gives an identical result. lead_s: each
     pose is commanded this far ahead of its time (rounded to whole ticks; None: the
     profile's ``bus.command_lead_s``), as the live stream does; the tracking checks and
@@ -527,20 +529,19 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
         raise SimulationError("the trajectory's first frame is not finite; cannot ramp to it")
     first_c = np.clip(first, limits.min_rad, limits.max_rad)
     if ramp_s is None:
-        ramp_s = max(0.5, float(np.max(np.abs(first_c - stand) / (0.25 * limits.max_velocity_rad_s))))
+        ramp_s = ramp_duration_s(stand, first_c, limits, profile.bus.ramp_speed_rad_s)
     if not (math.isfinite(ramp_s) and ramp_s >= 0):
         raise SimulationError(f"ramp_s must be a finite number >= 0, found {ramp_s}")
-    n_ramp = int(math.ceil(ramp_s / dt - 1e-9))
+    n_ramp = ramp_steps(ramp_s, 1.0 / dt)
     n_play = goals.shape[0]
     n_pre = n_settle + n_ramp + n_lead          # the tick at song time t0
     k_total = n_pre + n_play
 
-    # ---- the goal of every tick: hold, cosine ramp, then the trajectory
+    # ---- the goal of every tick: hold, the ramp live makes (minimum jerk), then the trajectory
     sched = np.empty((k_total, n))
     sched[:n_settle] = stand
     if n_ramp:
-        u = np.arange(1, n_ramp + 1) / n_ramp
-        sched[n_settle:n_settle + n_ramp] = stand + np.outer(0.5 - 0.5 * np.cos(np.pi * u), first_c - stand)
+        sched[n_settle:n_settle + n_ramp] = ramp_goals(stand, first_c, n_ramp)
     sched[n_settle + n_ramp:k_total - n_lead] = goals
     sched[k_total - n_lead:] = goals[-1]
     # ---- recorders (one row per control tick, the state at the end of the tick)
