@@ -179,6 +179,14 @@ def _dance(args, progress):
                       options=_options(args), tracker=args.tracker, progress=progress)
 
 
+def _limit_text(c) -> str:
+    """The limit column: which side of a numeric limit passes (fall 0.99 against 0.85 passes,
+    velocity 0.97 against 1.0 too; the bare numbers did not say so)."""
+    if isinstance(c.limit, (int, float)) and not isinstance(c.limit, bool):
+        return f"{'>=' if c.bound == 'min' else '<='} {c.limit}"
+    return "" if c.limit is None else str(c.limit)
+
+
 def _print_report(rep) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -188,7 +196,7 @@ def _print_report(rep) -> None:
     for col in ("check", "status", "value", "limit"):
         t.add_column(col)
     for c in rep.checks:
-        t.add_row(c.name, f"[{colour.get(c.status, 'white')}]{c.status}[/]", str(c.value), str(c.limit))
+        t.add_row(c.name, f"[{colour.get(c.status, 'white')}]{c.status}[/]", str(c.value), _limit_text(c))
     con = Console()
     con.print(t)
     from robodance.paths import asset_dir

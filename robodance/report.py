@@ -78,7 +78,7 @@ class CheckReport:
             "verdict": self.verdict,
             "checks": [
                 {"name": c.name, "status": c.status, "value": num(c.value), "limit": num(c.limit),
-                 **({"detail": c.detail} if c.detail else {})}
+                 "bound": c.bound, **({"detail": c.detail} if c.detail else {})}
                 for c in self.checks
             ],
             "timings_s": {k: round(v, 4) for k, v in self.timings_s.items()},
@@ -157,7 +157,7 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
         if not ok and song_s < SHORT_SONG_S:
             detail += f"; the song is only {song_s:.1f} s, too short for the arms to sweep half their range"
         checks.append(Check("arm_range_fraction", "PASS" if ok else "FAIL", round(rng["arms"], 3),
-                            MIN_ARM_RANGE_FRACTION, detail))
+                            MIN_ARM_RANGE_FRACTION, detail, bound="min"))
     bars = bar_motion(traj, downbeats_s)
     if bars.size:
         still = int(np.count_nonzero(bars < MIN_BAR_MOTION_RAD))
@@ -181,7 +181,7 @@ def build_report(dance, sim_result=None) -> CheckReport:
             "beat_accents_kept", "PASS" if kept >= MIN_ACCENTS_KEPT else "WARN", round(kept, 3), MIN_ACCENTS_KEPT,
             f"share of the retargeted dance's motion accents on beats ({int(planned.sum())} of {beats.size} beats, "
             f"within {ACCENT_TOLERANCE_S * 1000:.0f} ms) that the streamed trajectory keeps (after the collision "
-            "repair and the limits)"))
+            "repair and the limits)", bound="min"))
     extra: dict[str, object] = {
         "robot": dance.profile.name,
         "seed": dance.seed,
@@ -197,7 +197,7 @@ def build_report(dance, sim_result=None) -> CheckReport:
         what = (f"a steady grid at the song's tempo estimate ({60.0 / np.median(np.diff(grid)):.0f} bpm)"
                 if src == "tempo" and len(grid) >= 2 else "no grid: the robot only sways")
         checks.insert(0, Check("beats_found", "WARN", int(len(dance.analysis.beats_s)), 2,
-                               f"the song has no steady beat; the dance follows {what}"))
+                               f"the song has no steady beat; the dance follows {what}", bound="min"))
         # without a beat the idle sway (or a fallback grid with no beats in the song's silences) is what
         # the robot should do, not a dance that failed to move: the range check warns, beside beats_found
         why = ("the robot only sways (no beat grid), which is not meant to sweep the arms" if src == "none" else

@@ -100,6 +100,7 @@ class Check:
     value: float | str | None
     limit: float | str | None
     detail: str = ""
+    bound: str = "max"   # "max": the value must stay at or below the limit; "min": at or above it
 
 
 _STATUS_ORDER = {"PASS": 0, "WARN": 1, "FAIL": 2}

@@ -24,8 +24,14 @@ def test_check_json_on_a_short_song_passes(robot, short_song, capsys):
     kept = next(c for c in rep["checks"] if c["name"] == "beat_accents_kept")
     assert kept["status"] == "PASS" and kept["value"] >= 0.5   # the limits keep the dance's stops on its beats
     for c in rep["checks"]:
-        assert set(c) >= {"name", "status", "value", "limit"}
+        assert set(c) >= {"name", "status", "value", "limit", "bound"}
         assert c["status"] in ("PASS", "WARN", "FAIL")
+        num = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (c["value"], c["limit"]))
+        if c["status"] == "PASS" and num:   # the bound says which side of the limit passes
+            assert (c["value"] <= c["limit"]) if c["bound"] == "max" else (c["value"] >= c["limit"]), c
+    bounds = {c["name"]: c["bound"] for c in rep["checks"]}
+    assert bounds["fall"] == bounds["arm_range_fraction"] == bounds["joint_limit"] == "min"
+    assert bounds["velocity_limits"] == bounds["self_collision"] == "max"
     assert {"audio", "choreography", "retarget", "limits", "simulation"} <= set(rep["timings_s"])
     assert rep["duration_s"] == pytest.approx(16.0, abs=0.1)
 

@@ -664,10 +664,11 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
         checks.append(Check("fall", FAIL, round(up_min, 4), th.fall_up_z,
                             f"fell {when(kf)} (torso up-z {up_h[kf]:.2f}, height "
                             f"{height_h[kf]:.3f} m; limits up-z {th.fall_up_z}, height "
-                            f"{th.fall_height_fraction * stand_height:.3f} m)"))
+                            f"{th.fall_height_fraction * stand_height:.3f} m)", bound="min"))
     else:
         checks.append(Check("fall", PASS, round(up_min, 4), th.fall_up_z,
-                            f"min torso up-z {up_min:.3f}, min height {h_min:.3f} m of {stand_height:.3f} m standing"))
+                            f"min torso up-z {up_min:.3f}, min height {h_min:.3f} m of {stand_height:.3f} m standing",
+                            bound="min"))
 
     tilt = np.arccos(np.clip(up_h, -1.0, 1.0))
     tilt_max = float(np.degrees(tilt.max()))
@@ -689,7 +690,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     st = FAIL if mmin < th.joint_margin_fail_rad else WARN if mmin < th.joint_margin_warn_rad else PASS
     checks.append(Check("joint_limit", st, round(mmin, 4), round(th.joint_margin_warn_rad, 4),
                         f"closest: {profile.joint_names[jj]} {when(n_settle + kk)} "
-                        f"(margin to its range, rad)"))
+                        f"(margin to its range, rad)", bound="min"))
 
     # at either end of the range (a lowered range may be asymmetric); an end at or past zero
     # (a one-sided actuator) is not a torque limit of a servo
@@ -744,7 +745,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     checks.append(Check("com_margin_m", st, round(mm, 4) if math.isfinite(mm) else "no foot contact",
                         th.com_margin_warn_m,
                         f"{when(n_settle + km)}" + (f"; {no_support} ticks without foot contact"
-                                                                       if no_support else "")))
+                                                                       if no_support else ""), bound="min"))
 
     n_changed = sum(r[3] for r in changes.values())
     rejected = any(k[1] == "nan" for k in changes)
