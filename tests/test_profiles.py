@@ -177,6 +177,23 @@ def test_a_watchdog_on_servos_without_one_is_refused_not_ignored():
     assert parse_profile(raw).bus.watchdog_ms == 50
 
 
+def test_a_servo_model_in_any_case_is_stored_as_the_tables_spell_it():
+    """Written "sts3215", the model passed the profile check but missed every exact lookup after
+    it: the simulation's stall-torque cap (PASS on 10x the real torque) and the watchdog refusal
+    (QA, session 12)."""
+    from robodance.hardware.tables import STALL_TORQUE_NM
+
+    raw = _minimal(model="sts3215")
+    raw["bus"].update(kind="feetech", protocol=0)
+    p = parse_profile(raw)
+    assert p.joints[0].servo_model == "STS3215" and "STS3215" in STALL_TORQUE_NM
+    raw["bus"]["watchdog_ms"] = 50
+    with pytest.raises(ProfileError, match="STS3215 servos have no bus watchdog"):
+        parse_profile(raw)
+    with pytest.raises(ProfileError, match="joint 'a': unknown servo model 'xm999'"):
+        parse_profile(_minimal(model="xm999"))
+
+
 def test_a_byte_order_mark_is_no_error_and_a_misplaced_key_is_named(tmp_path):
     src = (REPO / "hardware" / "op3.toml").read_text()
     p = tmp_path / "bom.toml"

@@ -194,6 +194,18 @@ def _known(table: dict, keys: set[str], where: str) -> None:
 ROBOT_KEYS = {"name", "description", "mjcf", "on_stop"}
 BUS_KEYS = {"kind", "protocol", "baud", "rate_hz", "return_delay_us", "watchdog_ms", "max_clamp_change_deg",
             "ramp_speed_rad_s", "sit_pose_deg", "command_lead_ms"}
+def _servo_model(raw, where: str) -> str:
+    """The servo table's own spelling of ``raw`` (matched ignoring case): every later lookup
+    (stall torque, watchdog, the bus check) uses it. Written "sts3215", the name used to pass
+    the profile check and miss the torque table and the watchdog refusal (QA, session 12)."""
+    from robodance.hardware import tables
+
+    try:
+        return tables.model(str(raw)).name
+    except ProfileError as e:
+        raise ProfileError(f"{where}: {e}") from None
+
+
 JOINT_KEYS = {"name", "group", "id", "model", "sign", "offset_deg", "min_deg", "max_deg", "stand_deg",
               "max_velocity_rad_s", "max_acceleration_rad_s2"}
 PROTOCOLS = {"dynamixel": (1.0, 2.0), "feetech": (0.0, 1.0)}
@@ -276,7 +288,7 @@ def parse_profile(raw: dict, *, source: str = "") -> RobotProfile:
                 raise ProfileError(f"{jw}: stand_deg {math.degrees(st):g} lies outside its limits")
             joints.append(
                 JointSpec(
-                    name=name, group=group, servo_id=sid, servo_model=str(_req(jt, "model", jw)),
+                    name=name, group=group, servo_id=sid, servo_model=_servo_model(_req(jt, "model", jw), jw),
                     sign=int(sign), offset_rad=math.radians(_num(jt, "offset_deg", jw, 0.0, lo=-180.0, hi=180.0)),
                     min_rad=lo, max_rad=hi, max_velocity_rad_s=vmax, max_acceleration_rad_s2=amax,
                 )
