@@ -144,6 +144,42 @@ def test_limits_outside_the_servo_range_are_refused_without_a_port(tmp_path):
         load_profile(p)
 
 
+def _op3_with_model(tmp_path, edit_xml):
+    """A copy of the op3 profile whose model is sim/op3.xml edited by ``edit_xml``."""
+    xml = (REPO / "sim" / "op3.xml").read_text()
+    (tmp_path / "m.xml").write_text(edit_xml(xml))
+    src = (REPO / "hardware" / "op3.toml").read_text().replace('mjcf = "op3.xml"', 'mjcf = "m.xml"', 1)
+    p = tmp_path / "p.toml"
+    p.write_text(src)
+    return load_profile(p)
+
+
+def test_a_profile_range_wider_than_its_model_is_refused(tmp_path):
+    """The model's stops are the robot's: a dance planned for a wider range drives the joint into
+    them. It was a log warning; check passed (WARN) and play streamed it (QA, session 12)."""
+    from robodance.sim.simulate import check_model
+
+    old = '<joint name="l_el" axis="1 0 0" range="-1.570796327 1.570796327"/>'
+    prof = _op3_with_model(tmp_path, lambda x: x.replace(old, old.replace("-1.570796327 1.570796327", "-0.6 0.6")))
+    with pytest.raises(ProfileError, match=r"joint 'l_el' may move -90.0..90.0 deg in the profile, but its model .* "
+                                           r"stops it at -34.4..34.4 deg"):
+        check_model(prof)
+
+
+@pytest.mark.parametrize("actuator", ['<motor name="l_el" joint="l_el"/>',
+                                      '<velocity name="l_el" joint="l_el" kv="1"/>'])
+def test_a_model_whose_actuator_is_not_a_position_servo_is_refused(tmp_path, actuator):
+    """A <motor> or <velocity> actuator reads the position goal as a torque or a speed; the
+    simulation then failed on self-collision or tracking instead of saying why (QA, session 12)."""
+    from robodance.sim.simulate import check_model
+
+    old = '<position name="l_el" joint="l_el" class="robot"/>'
+    prof = _op3_with_model(tmp_path, lambda x: x.replace(old, actuator))
+    with pytest.raises(ProfileError, match="the actuator of joint 'l_el' .* is not a position servo"):
+        check_model(prof)
+    check_model(_op3_with_model(tmp_path, lambda x: x))          # the unedited copy loads
+
+
 def test_a_profile_that_leaves_out_an_actuated_joint_is_refused(tmp_path):
     """Dropping a joint from the profile would leave its servo uncommanded on the robot."""
     import numpy as np

@@ -162,6 +162,10 @@ class _Index:
     collision_geoms: np.ndarray                  # robot geoms that can collide
 
 
+#: How far a profile's joint range may exceed its model's (rad): rounding of degrees in the profile.
+RANGE_TOLERANCE_RAD = 1e-3
+
+
 @functools.lru_cache(maxsize=8)
 def _compile(path: str, mtime_ns: int, timestep: float | None):
     import mujoco
@@ -216,10 +220,15 @@ def _index(model, profile: RobotProfile) -> _Index:
         if model.jnt_limited[jid]:
             spec = profile.joints[i]
             lo, hi = model.jnt_range[jid]
-            if spec.min_rad < lo - 1e-6 or spec.max_rad > hi + 1e-6:
-                log.warning("robot %s joint %s: profile range [%.3f, %.3f] rad exceeds the model's mechanical "
-                            "range [%.3f, %.3f] rad; the simulated stops will bind first",
-                            profile.name, name, spec.min_rad, spec.max_rad, lo, hi)
+            if spec.min_rad < lo - RANGE_TOLERANCE_RAD or spec.max_rad > hi + RANGE_TOLERANCE_RAD:
+                # the model's stops are the robot's (or the model is wrong): a dance planned for the
+                # profile's range would drive the joint into them. It was a log line, and check
+                # passed and play streamed such a profile (QA, session 12)
+                raise ProfileError(
+                    f"robot {profile.name!r}: joint {name!r} may move {math.degrees(spec.min_rad):.1f}.."
+                    f"{math.degrees(spec.max_rad):.1f} deg in the profile, but its model "
+                    f"{profile.mjcf_path()} stops it at {math.degrees(lo):.1f}..{math.degrees(hi):.1f} deg; "
+                    "narrow min_deg/max_deg to the model's range (or correct the model's joint range)")
         qadr[i] = model.jnt_qposadr[jid]
         dofadr[i] = model.jnt_dofadr[jid]
         for a in range(model.nu):
@@ -228,6 +237,14 @@ def _index(model, profile: RobotProfile) -> _Index:
                 break
         if act[i] < 0:
             raise ProfileError(f"robot {profile.name!r}: no actuator drives joint {name!r} in {profile.mjcf_path()}")
+        a = act[i]
+        if not (int(model.actuator_gaintype[a]) == int(mj.mjtGain.mjGAIN_FIXED) and model.actuator_gainprm[a, 0] > 0
+                and int(model.actuator_biastype[a]) == int(mj.mjtBias.mjBIAS_AFFINE)
+                and model.actuator_biasprm[a, 1] < 0):
+            # a <motor> or <velocity> actuator reads the position goal as a torque or a speed
+            raise ProfileError(f"robot {profile.name!r}: the actuator of joint {name!r} in {profile.mjcf_path()} "
+                               "is not a position servo; use <position joint=... kp=...> (the servos hold "
+                               "position goals)")
     driven = set(act.tolist())
     undriven = sorted({mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, int(model.actuator_trnid[a, 0])) or "?"
                        for a in range(model.nu) if int(model.actuator_trntype[a]) == int(mj.mjtTrn.mjTRN_JOINT)
