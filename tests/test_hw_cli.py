@@ -267,6 +267,16 @@ def test_a_bad_baud_rate_is_refused_by_the_parser(value, capsys):
     assert "--baud" in capsys.readouterr().err
 
 
+def test_check_with_a_song_and_a_port_is_refused_not_half_done(short_song, capsys):
+    """check --port verifies only the bus; given a song too, it printed READY and exit 0 without
+    the dance's dry run, and the user took the dance as checked (QA, session 12)."""
+    from robodance.cli import main
+
+    assert main(["check", str(short_song), "--port", "/dev/null"]) == 2
+    err = capsys.readouterr().err
+    assert "takes no song" in err and "robodance check SONG" in err
+
+
 def test_a_calibration_offset_too_large_for_a_float_is_refused(tmp_path):
     from robodance.errors import ProfileError
 
