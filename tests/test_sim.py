@@ -272,9 +272,15 @@ def test_servos_weaker_than_the_model_limit_the_simulated_torque():
     np.testing.assert_array_equal(again.joint_positions_rad, strong.joint_positions_rad)
     w210 = replace(p, joints=tuple(replace(j, servo_model="XM430-W210") if j.group == "head" else j
                                    for j in p.joints))
-    note = simulate(hold(p, duration_s=1.0, rate_hz=RATE_HZ), w210, settle_s=0.2).torque_note
-    assert note == "the XM430-W210 stall torque is not in robodance's servo tables: head_pan, head_tilt keep " \
-                   "the model's torque limit"
+    res = simulate(hold(p, duration_s=1.0, rate_hz=RATE_HZ), w210, settle_s=0.2)
+    assert res.torque_note == "the XM430-W210 stall torque is not in robodance's servo tables: head_pan, " \
+                              "head_tilt keep the model's torque limit"
+    # measured against the model's limit, the torque check cannot PASS (QA, session 12: an SCS0009
+    # micro servo on the model's 2.94 N*m joints did)
+    sat = res.check("torque_saturation")
+    assert sat.status == "WARN" and "XM430-W210 stall torque is not in robodance's servo tables" in sat.detail
+    assert simulate(hold(p, duration_s=1.0, rate_hz=RATE_HZ), p, settle_s=0.2).check("torque_saturation").status \
+        == "PASS"
 
 
 def test_a_time_before_the_song_says_which_part_of_the_run_it_is():

@@ -320,7 +320,7 @@ def _servo_strength(model, profile: RobotProfile, idx: _Index):
                   "(the model allowed more)" for m, names in lowered.items()]
     notes += [f"the {m} stall torque is not in robodance's servo tables: {_joints(names, profile)} keep the "
               "model's torque limit" for m, names in unknown.items()]
-    return model, "; ".join(notes)
+    return model, "; ".join(notes), tuple(unknown)
 
 
 def _at(k: int, state_times: np.ndarray, n_settle: int, n_ramp: int, n_pre: int) -> str:
@@ -512,7 +512,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     n_sub, timestep = _check_rates(float(traj.rate_hz), float(load_model(profile).opt.timestep))
     model = load_model(profile, timestep=timestep)
     idx = _index(model, profile)
-    capped, torque_note = _servo_strength(model, profile, idx)
+    capped, torque_note, unknown_stall = _servo_strength(model, profile, idx)
     if capped is not model:                      # a copy with lowered limits: its own index
         model, idx = capped, _index(capped, profile)
     goals = _reorder(traj, profile)
@@ -718,12 +718,20 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     js = int(np.argmax(frac))
     fmax = float(frac[js])
     st = FAIL if fmax > th.saturation_fail else WARN if fmax > th.saturation_warn else PASS
+    unknown_note = ""
+    if unknown_stall:
+        # measured against the model's torque limit, not the servos': it cannot PASS (an SCS0009
+        # micro servo on the model's 2.94 N*m joints passed; QA, session 12)
+        st = WARN if st == PASS else st
+        unknown_note = (f"; the {', '.join(unknown_stall)} stall torque is not in robodance's servo tables, so "
+                        "this is against the model's torque limit, not the servos'")
     with np.errstate(divide="ignore", invalid="ignore"):
         load = np.where(f >= 0, f / np.where(hi > 0, hi, np.inf), f / np.where(lo < 0, lo, -np.inf))
     mean_load = np.abs(load).mean(axis=0) if sat.shape[0] else np.zeros(n)
     checks.append(Check("torque_saturation", st, round(fmax, 4), th.saturation_warn,
                         f"worst {profile.joint_names[js]}; highest mean |torque| "
-                        f"{100 * float(mean_load.max()):.0f}% of stall ({profile.joint_names[int(mean_load.argmax())]})"))
+                        f"{100 * float(mean_load.max()):.0f}% of stall ({profile.joint_names[int(mean_load.argmax())]})"
+                        + unknown_note))
 
     err = joint_q[play] - goals
     err = np.where(np.isfinite(err), err, 0.0)
