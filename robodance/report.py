@@ -100,18 +100,20 @@ def motion_range(traj: JointTrajectory, profile: RobotProfile) -> dict[str, floa
     return joint_groups_range(traj, profile, margin_rad=LimitConfig().margin_rad)
 
 
-def bar_motion(traj: JointTrajectory, downbeats_s: np.ndarray) -> np.ndarray:
-    """(n_bars,) peak-to-peak travel (rad) of the most-moving joint in each bar."""
+def bar_motion(traj: JointTrajectory, downbeats_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """((n_bars,) bar start times s, (n_bars,) peak-to-peak travel (rad) of the most-moving joint in
+    each bar), over the bars with at least two samples."""
     t = traj.times_s
     q = traj.positions_rad
     edges = np.asarray(downbeats_s, dtype=np.float64)
-    out = []
+    starts, out = [], []
     for a, b in zip(edges[:-1], edges[1:]):
         m = (t >= a) & (t < b)
         if m.sum() < 2:
             continue
+        starts.append(float(a))
         out.append(float((q[m].max(axis=0) - q[m].min(axis=0)).max()))
-    return np.array(out)
+    return np.array(starts), np.array(out)
 
 
 def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_report: LimitReport,
@@ -158,11 +160,12 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
             detail += f"; the song is only {song_s:.1f} s, too short for the arms to sweep half their range"
         checks.append(Check("arm_range_fraction", "PASS" if ok else "FAIL", round(rng["arms"], 3),
                             MIN_ARM_RANGE_FRACTION, detail, bound="min"))
-    bars = bar_motion(traj, downbeats_s)
+    bar_starts, bars = bar_motion(traj, downbeats_s)
     if bars.size:
-        still = int(np.count_nonzero(bars < MIN_BAR_MOTION_RAD))
-        checks.append(Check("bars_without_motion", "PASS" if still == 0 else "FAIL", still, 0,
-                            f"bars (of {bars.size}) where no joint travels {MIN_BAR_MOTION_RAD} rad"))
+        still = bars < MIN_BAR_MOTION_RAD
+        where = (f"; the first starts at t = {bar_starts[np.argmax(still)]:.2f} s" if still.any() else "")
+        checks.append(Check("bars_without_motion", "PASS" if not still.any() else "FAIL", int(still.sum()), 0,
+                            f"bars (of {bars.size}) where no joint travels {MIN_BAR_MOTION_RAD} rad{where}"))
     return checks
 
 

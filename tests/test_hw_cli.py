@@ -302,7 +302,7 @@ def test_bus_settings_that_cannot_work_are_found_without_hardware():
     with pytest.raises(ProfileError, match="feetech-servo-sdk opens only"):
         check_bus_settings(sts, baud=2000000)
     # 20 goals at 115200 baud take longer than a 10 ms period
-    with pytest.raises(ProfileError, match=r"too slow for streaming at 100 Hz: the goal write .* stream at --rate-hz 55"):
+    with pytest.raises(ProfileError, match=r"too slow for streaming at 100 Hz \(the profile's rate_hz\): the goal write .* stream at --rate-hz 55"):
         check_bus_settings(op3, baud=115200)
     # the rate it names is the fastest that works (it named 400 where 450 passed)
     check_bus_settings(op3, baud=115200, rate_hz=55)

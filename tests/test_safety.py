@@ -369,6 +369,24 @@ def test_a_short_song_that_fails_the_arm_range_says_why(seconds, hinted):
     assert ("too short" in arm.detail) == hinted
 
 
+def test_a_bar_without_motion_is_named_by_its_time():
+    """bars_without_motion said how many bars held still but not where (QA, session 12)."""
+    from robodance.report import trajectory_checks
+    from robodance.types import JointTrajectory, LimitReport
+
+    p = load_profile("op3")
+    rate = 50.0
+    t = np.arange(0, 8, 1 / rate)
+    q = np.tile(np.array(p.stand_pose_rad), (t.size, 1))
+    j = p.joint_names.index("l_sho_pitch")
+    q[:, j] += 0.3 * np.sin(2 * np.pi * t) * ((t < 4.0) | (t >= 6.0))     # still from 4 s to 6 s
+    tr = JointTrajectory(p.joint_names, rate, q)
+    (bars,) = [c for c in trajectory_checks(tr, p, limit_report=LimitReport(), downbeats_s=np.arange(0, 8.01, 2.0))
+               if c.name == "bars_without_motion"]
+    assert bars.status == "FAIL" and bars.value == 1
+    assert "the first starts at t = 4.00 s" in bars.detail
+
+
 def test_motion_accents_are_found_on_the_beats_and_not_half_a_tick_late():
     """report.accents_on_beats: a joint that stops on every beat has its accents there; the same
     motion 60 ms late has none within the 50 ms tolerance (the beat_accents_kept check)."""

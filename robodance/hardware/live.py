@@ -483,7 +483,8 @@ def check_bus_settings(profile: RobotProfile, *, baud: int | None = None, rate_h
         while best > 0 and write_s + per_servo_s > 0.7 / best:     # the same test as above, in floats
             best -= 1
         hint = f"stream at --rate-hz {best:g} or less, or " if best else ""
-        raise ProfileError(f"{where} {bus.baud} is too slow for streaming at {rate:g} Hz: the goal write to {n} "
+        asked = " (--rate-hz)" if rate_hz else " (the profile's rate_hz)"
+        raise ProfileError(f"{where} {bus.baud} is too slow for streaming at {rate:g} Hz{asked}: the goal write to {n} "
                            f"servos and one position reply take {1000 * (write_s + per_servo_s):.1f} ms of the "
                            f"{1000 / rate:g} ms period; {hint}raise the baud rate (in the servos and the profile)")
     group = read_group_size(bus, rate)
