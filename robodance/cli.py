@@ -376,10 +376,16 @@ def _check_live_inputs(args) -> None:
 
 
 def cmd_check(args) -> int:
-    if args.port is not None and args.song is not None:
+    if args.port is not None:
         # the bus check alone printed READY and the user took the dance as checked (QA, session 12)
-        raise InputError("check --port verifies the servo bus and takes no song; run 'robodance check SONG' "
-                         "for the dance's dry run ('robodance play SONG --port PORT' runs both before it moves)")
+        given = (["a song"] if args.song is not None else []) + [
+            flag for flag, on in (("--seed", args.seed != 0), ("--method", args.method is not None),
+                                  ("--seam", args.seam is not None), ("--no-beat-align", args.no_beat_align),
+                                  ("--tracker", args.tracker != "auto")) if on]
+        if given:
+            raise InputError(f"check --port verifies the servo bus and takes no dance ({', '.join(given)} given); "
+                             "run 'robodance check SONG' for the dance's dry run ('robodance play SONG --port "
+                             "PORT' runs both before it moves)")
     if args.port is not None:
         from robodance.cli_hardware import check_port
         from robodance.robot.profile import load_profile

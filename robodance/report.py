@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from robodance.robot.profile import RobotProfile
-from robodance.types import Check, JointTrajectory, LimitReport, worst_status
+from robodance.types import Check, JointTrajectory, LimitReport, shown, worst_status
 
 #: A dance must sweep at least this fraction of each arm joint's usable range (mean over the arm joints).
 MIN_ARM_RANGE_FRACTION = 0.5
@@ -130,7 +130,8 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
     lo = np.array([j.min_rad for j in profile.joints])
     hi = np.array([j.max_rad for j in profile.joints])
     over = float(max(0.0, (q - hi).max(), (lo - q).max()))
-    checks.append(Check("position_limits", "PASS" if over <= 1e-9 else "FAIL", round(over, 6), 0.0,
+    checks.append(Check("position_limits", "PASS" if over <= 1e-9 else "FAIL",
+                        shown(over, 0.0, passing=over <= 1e-9, digits=6), 0.0,
                         "largest excursion beyond a joint's range (rad)"))
     dt = 1.0 / traj.rate_hz
     v = np.diff(q, axis=0) / dt
@@ -139,16 +140,18 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
     amax = np.array([j.max_acceleration_rad_s2 for j in profile.joints])
     vr = float((np.abs(v) / vmax).max()) if len(v) else 0.0
     ar = float((np.abs(a) / amax).max()) if len(a) else 0.0
-    checks.append(Check("velocity_limits", "PASS" if vr <= 1.0 + 1e-6 else "FAIL", round(vr, 3), 1.0,
+    checks.append(Check("velocity_limits", "PASS" if vr <= 1.0 + 1e-6 else "FAIL",
+                        shown(vr, 1.0, passing=vr <= 1.0 + 1e-6, digits=3), 1.0,
                         "peak |joint velocity| / limit"))
     checks.append(Check("acceleration_limits", "PASS" if ar <= 1.0 + 1e-6 else ("WARN" if ar <= 1.25 else "FAIL"),
-                        round(ar, 3), 1.0, "peak |joint acceleration| / limit"))
+                        shown(ar, 1.0, passing=ar <= 1.0 + 1e-6, digits=3), 1.0, "peak |joint acceleration| / limit"))
     # last-resort clamps add lag; clamp_position only pulls a keyframe inside the margin
     n_clamp = sum(1 for c in limit_report.changes if c.kind in ("clamp_velocity", "clamp_acceleration"))
     n_shrink = sum(1 for c in limit_report.changes if c.kind == "shrink")
     n_retime = sum(1 for c in limit_report.changes if c.kind == "retime")
     lag = float(limit_report.max_lag_s)
-    checks.append(Check("beat_lag_s", "PASS" if lag <= MAX_BEAT_LAG_WARN_S else "WARN", round(lag, 4),
+    checks.append(Check("beat_lag_s", "PASS" if lag <= MAX_BEAT_LAG_WARN_S else "WARN",
+                        shown(lag, MAX_BEAT_LAG_WARN_S, passing=lag <= MAX_BEAT_LAG_WARN_S),
                         MAX_BEAT_LAG_WARN_S,
                         f"limits: {n_shrink} segments shrunk, {n_retime} retimed, {n_clamp} last-resort clamps"))
     rng = motion_range(traj, profile) if ranges is None else ranges
@@ -158,7 +161,8 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
         song_s = (traj.n_frames - 1) / traj.rate_hz
         if not ok and song_s < SHORT_SONG_S:
             detail += f"; the song is only {song_s:.1f} s, too short for the arms to sweep half their range"
-        checks.append(Check("arm_range_fraction", "PASS" if ok else "FAIL", round(rng["arms"], 3),
+        checks.append(Check("arm_range_fraction", "PASS" if ok else "FAIL",
+                            shown(rng["arms"], MIN_ARM_RANGE_FRACTION, passing=ok, bound="min", digits=3),
                             MIN_ARM_RANGE_FRACTION, detail, bound="min"))
     bar_starts, bars = bar_motion(traj, downbeats_s)
     if bars.size:
@@ -181,7 +185,8 @@ def build_report(dance, sim_result=None) -> CheckReport:
         # the limits may keep every beat's time and still move the robot's stops off it
         kept = float((planned & accents_on_beats(dance.trajectory, beats)).sum() / planned.sum())
         checks.insert(lag + 1, Check(
-            "beat_accents_kept", "PASS" if kept >= MIN_ACCENTS_KEPT else "WARN", round(kept, 3), MIN_ACCENTS_KEPT,
+            "beat_accents_kept", "PASS" if kept >= MIN_ACCENTS_KEPT else "WARN",
+            shown(kept, MIN_ACCENTS_KEPT, passing=kept >= MIN_ACCENTS_KEPT, bound="min", digits=3), MIN_ACCENTS_KEPT,
             f"share of the retargeted dance's motion accents on beats ({int(planned.sum())} of {beats.size} beats, "
             f"within {ACCENT_TOLERANCE_S * 1000:.0f} ms) that the streamed trajectory keeps (after the collision "
             "repair and the limits)", bound="min"))
@@ -199,8 +204,9 @@ def build_report(dance, sim_result=None) -> CheckReport:
         grid = dance.choreography.beats_s
         what = (f"a steady grid at the song's tempo estimate ({60.0 / np.median(np.diff(grid)):.0f} bpm)"
                 if src == "tempo" and len(grid) >= 2 else "no grid: the robot only sways")
-        checks.insert(0, Check("beats_found", "WARN", int(len(dance.analysis.beats_s)), 2,
-                               f"the song has no steady beat; the dance follows {what}", bound="min"))
+        # no numeric limit: the grid decides on the beats left after cleaning, not on this count
+        checks.insert(0, Check("beats_found", "WARN", int(len(dance.analysis.beats_s)), None,
+                               f"the song has no steady beat; the dance follows {what}"))
         # without a beat the idle sway (or a fallback grid with no beats in the song's silences) is what
         # the robot should do, not a dance that failed to move: the range check warns, beside beats_found
         why = ("the robot only sways (no beat grid), which is not meant to sweep the arms" if src == "none" else

@@ -6,6 +6,7 @@ out. Arrays are numpy; shapes, dtypes and units are in the field docs.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -101,6 +102,22 @@ class Check:
     limit: float | str | None
     detail: str = ""
     bound: str = "max"   # "max": the value must stay at or below the limit; "min": at or above it
+
+
+def shown(value: float, limit: float, *, passing: bool, bound: str = "max", digits: int = 4) -> float:
+    """``value`` rounded for a Check, never on the wrong side of ``limit`` (as the Check shows it):
+    a check that does not pass rounds away from the limit, with more digits where needed (a
+    velocity 1.0004x its limit printed FAIL 1.0 <= 1.0). Rounding is monotone, so a passing
+    value stays on the passing side of a limit given to ``digits`` or fewer."""
+    v = float(value)
+    if passing or not math.isfinite(v):
+        return round(v, digits)
+    for d in range(digits, 10):
+        f = 10.0 ** d
+        r = math.ceil(v * f) / f if bound == "max" else math.floor(v * f) / f
+        if (r > limit) if bound == "max" else (r < limit):
+            return r
+    return v
 
 
 _STATUS_ORDER = {"PASS": 0, "WARN": 1, "FAIL": 2}

@@ -274,7 +274,10 @@ def test_check_with_a_song_and_a_port_is_refused_not_half_done(short_song, capsy
 
     assert main(["check", str(short_song), "--port", "/dev/null"]) == 2
     err = capsys.readouterr().err
-    assert "takes no song" in err and "robodance check SONG" in err
+    assert "takes no dance (a song given)" in err and "robodance check SONG" in err
+    # the dance options were dropped without a word too (review, session 12)
+    assert main(["check", "--port", "/dev/null", "--seed", "3", "--no-beat-align"]) == 2
+    assert "(--seed, --no-beat-align given)" in capsys.readouterr().err
 
 
 def test_a_calibration_offset_too_large_for_a_float_is_refused(tmp_path):

@@ -167,10 +167,15 @@ def test_a_profile_range_wider_than_its_model_is_refused(tmp_path):
 
 
 @pytest.mark.parametrize("actuator", ['<motor name="l_el" joint="l_el"/>',
-                                      '<velocity name="l_el" joint="l_el" kv="1"/>'])
+                                      '<velocity name="l_el" joint="l_el" kv="1"/>',
+                                      '<intvelocity name="l_el" joint="l_el" kp="10" actrange="-3 3"/>',
+                                      '<position name="l_el" joint="l_el" class="robot" gear="2"/>',
+                                      '<position name="l_el" joint="l_el" class="robot" gear="-1"/>'])
 def test_a_model_whose_actuator_is_not_a_position_servo_is_refused(tmp_path, actuator):
     """A <motor> or <velocity> actuator reads the position goal as a torque or a speed; the
-    simulation then failed on self-collision or tracking instead of saying why (QA, session 12)."""
+    simulation then failed on self-collision or tracking instead of saying why (QA, session 12); a
+    gear other than 1 settles at goal / gear (a 1 s hold tracked half the goal and PASSed), an
+    integrating actuator reads it as a speed (review, session 12)."""
     from robodance.sim.simulate import check_model
 
     old = '<position name="l_el" joint="l_el" class="robot"/>'
@@ -178,6 +183,16 @@ def test_a_model_whose_actuator_is_not_a_position_servo_is_refused(tmp_path, act
     with pytest.raises(ProfileError, match="the actuator of joint 'l_el' .* is not a position servo"):
         check_model(prof)
     check_model(_op3_with_model(tmp_path, lambda x: x))          # the unedited copy loads
+
+
+def test_a_joint_with_two_actuators_is_refused_by_name(tmp_path):
+    """A damper beside the servo was refused as 'actuates joints the profile does not list: l_el'."""
+    from robodance.sim.simulate import check_model
+
+    old = '<position name="l_el" joint="l_el" class="robot"/>'
+    prof = _op3_with_model(tmp_path, lambda x: x.replace(old, old + '<velocity name="l_el_d" joint="l_el" kv="1"/>'))
+    with pytest.raises(ProfileError, match="joint 'l_el' has 2 actuators"):
+        check_model(prof)
 
 
 def test_a_profile_that_leaves_out_an_actuated_joint_is_refused(tmp_path):

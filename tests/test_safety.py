@@ -369,6 +369,27 @@ def test_a_short_song_that_fails_the_arm_range_says_why(seconds, hinted):
     assert ("too short" in arm.detail) == hinted
 
 
+def test_a_check_that_does_not_pass_never_shows_a_value_on_the_passing_side():
+    """A velocity 1.0004x its limit printed 'FAIL 1.0 <= 1.0' (rounded to 3 decimals; review,
+    session 12): the shown value rounds away from the limit when the check does not pass."""
+    from robodance.report import trajectory_checks
+    from robodance.types import JointTrajectory, LimitReport, shown
+
+    p = load_profile("op3")
+    rate = 100.0
+    q = np.tile(np.array(p.stand_pose_rad), (200, 1))
+    j = p.joint_names.index("l_el")
+    v = 1.0004 * p.joints[j].max_velocity_rad_s
+    q[100:, j] += v / rate * np.arange(1, 101)          # one ramp at 1.0004x the velocity limit
+    checks = {c.name: c for c in trajectory_checks(JointTrajectory(p.joint_names, rate, q), p,
+                                                   limit_report=LimitReport(), downbeats_s=np.zeros(0))}
+    vel = checks["velocity_limits"]
+    assert vel.status == "FAIL" and vel.value > vel.limit
+    assert shown(0.03486, 0.0349, passing=False, bound="min") < 0.0349
+    assert shown(0.034907, 0.0349, passing=True, bound="min") >= 0.0349
+    assert shown(1e-6, 0.0, passing=False) > 0.0
+
+
 def test_a_bar_without_motion_is_named_by_its_time():
     """bars_without_motion said how many bars held still but not where (QA, session 12)."""
     from robodance.report import trajectory_checks

@@ -32,7 +32,7 @@ class BusReport:
     def to_json(self) -> dict:
         return {"robot": self.robot, "port": self.port, "baud": self.baud, "ready": self.ok,
                 "checks": [{"name": c.name, "status": c.status, "value": c.value, "limit": c.limit,
-                            **({"detail": c.detail} if c.detail else {})} for c in self.checks]}
+                            "bound": c.bound, **({"detail": c.detail} if c.detail else {})} for c in self.checks]}
 
 
 def check_bus(profile: RobotProfile, port: str, *, baud: int | None = None, serial_factory=None, clock=None,

@@ -50,7 +50,7 @@ from robodance.errors import ProfileError, SimulationError
 from robodance.robot.profile import RobotProfile
 from robodance.robot.safety import JointLimits, safe_command
 from robodance.robot.ramp import ramp_duration_s, ramp_goals, ramp_steps
-from robodance.types import Check, JointTrajectory, LimitChange, worst_status
+from robodance.types import Check, JointTrajectory, LimitChange, shown, worst_status
 
 log = logging.getLogger(__name__)
 
@@ -200,6 +200,21 @@ def check_model(profile: RobotProfile) -> None:
     _index(load_model(profile), profile)
 
 
+def _is_position_servo(model, a: int) -> bool:
+    """Actuator ``a`` holds its control as the joint position: force = kp (ctrl - q) - kv qdot
+    (gain fixed > 0, affine bias with -kp on the length), gear 1 on the joint, and no activation
+    state other than a first-order filter of the control (an integrator makes it a speed)."""
+    import mujoco as mj
+
+    gear = model.actuator_gear[a]
+    dyn = int(model.actuator_dyntype[a])
+    return (int(model.actuator_gaintype[a]) == int(mj.mjtGain.mjGAIN_FIXED) and model.actuator_gainprm[a, 0] > 0
+            and int(model.actuator_biastype[a]) == int(mj.mjtBias.mjBIAS_AFFINE)
+            and abs(model.actuator_biasprm[a, 1] + model.actuator_gainprm[a, 0]) <= 1e-9 * model.actuator_gainprm[a, 0]
+            and abs(gear[0] - 1.0) <= 1e-12 and not np.any(gear[1:])
+            and dyn in (int(mj.mjtDyn.mjDYN_NONE), int(mj.mjtDyn.mjDYN_FILTER), int(mj.mjtDyn.mjDYN_FILTEREXACT)))
+
+
 def _index(model, profile: RobotProfile) -> _Index:
     import mujoco
 
@@ -231,20 +246,21 @@ def _index(model, profile: RobotProfile) -> _Index:
                     "narrow min_deg/max_deg to the model's range (or correct the model's joint range)")
         qadr[i] = model.jnt_qposadr[jid]
         dofadr[i] = model.jnt_dofadr[jid]
-        for a in range(model.nu):
-            if int(model.actuator_trntype[a]) == int(mj.mjtTrn.mjTRN_JOINT) and model.actuator_trnid[a, 0] == jid:
-                act[i] = a
-                break
-        if act[i] < 0:
+        on_joint = [a for a in range(model.nu)
+                    if int(model.actuator_trntype[a]) == int(mj.mjtTrn.mjTRN_JOINT) and model.actuator_trnid[a, 0] == jid]
+        if not on_joint:
             raise ProfileError(f"robot {profile.name!r}: no actuator drives joint {name!r} in {profile.mjcf_path()}")
-        a = act[i]
-        if not (int(model.actuator_gaintype[a]) == int(mj.mjtGain.mjGAIN_FIXED) and model.actuator_gainprm[a, 0] > 0
-                and int(model.actuator_biastype[a]) == int(mj.mjtBias.mjBIAS_AFFINE)
-                and model.actuator_biasprm[a, 1] < 0):
-            # a <motor> or <velocity> actuator reads the position goal as a torque or a speed
+        if len(on_joint) > 1:
+            raise ProfileError(f"robot {profile.name!r}: joint {name!r} has {len(on_joint)} actuators in "
+                               f"{profile.mjcf_path()}; its servo is one <position> actuator (model damping "
+                               "as the joint's damping)")
+        a = act[i] = on_joint[0]
+        if not _is_position_servo(model, a):
+            # a <motor>, <velocity> or <intvelocity> actuator reads the position goal as a torque or a
+            # speed, and a gear other than 1 settles at goal / gear (review, session 12)
             raise ProfileError(f"robot {profile.name!r}: the actuator of joint {name!r} in {profile.mjcf_path()} "
-                               "is not a position servo; use <position joint=... kp=...> (the servos hold "
-                               "position goals)")
+                               "is not a position servo; use <position joint=... kp=...> with gear 1 (the "
+                               "servos hold position goals)")
     driven = set(act.tolist())
     undriven = sorted({mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, int(model.actuator_trnid[a, 0])) or "?"
                        for a in range(model.nu) if int(model.actuator_trntype[a]) == int(mj.mjtTrn.mjTRN_JOINT)
@@ -678,7 +694,12 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     fallen = (up_h < th.fall_up_z) | (height_h < th.fall_height_fraction * stand_height)
     if fallen.any():
         kf = int(np.argmax(fallen))
-        checks.append(Check("fall", FAIL, round(up_min, 4), th.fall_up_z,
+        if up_h[kf] < th.fall_up_z:
+            val, lim = shown(up_min, th.fall_up_z, passing=False, bound="min"), th.fall_up_z
+        else:     # sank with the torso upright: the height fell below its limit (review, session 12)
+            lim = th.fall_height_fraction
+            val = shown(h_min / stand_height, lim, passing=False, bound="min")
+        checks.append(Check("fall", FAIL, val, lim,
                             f"fell {when(kf)} (torso up-z {up_h[kf]:.2f}, height "
                             f"{height_h[kf]:.3f} m; limits up-z {th.fall_up_z}, height "
                             f"{th.fall_height_fraction * stand_height:.3f} m)", bound="min"))
@@ -690,14 +711,15 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     tilt = np.arccos(np.clip(up_h, -1.0, 1.0))
     tilt_max = float(np.degrees(tilt.max()))
     st = FAIL if tilt_max >= th.tilt_fail_deg else WARN if tilt_max > th.tilt_warn_deg else PASS
-    checks.append(Check("tilt_max_deg", st, round(tilt_max, 2), round(th.tilt_fail_deg, 2),
-                        f"{when(int(tilt.argmax()))}; WARN above {th.tilt_warn_deg:g} deg"))
+    checks.append(Check("tilt_max_deg", st, shown(tilt_max, th.tilt_warn_deg, passing=st == PASS, digits=2),
+                        th.tilt_warn_deg, f"{when(int(tilt.argmax()))}; FAIL at {th.tilt_fail_deg:.2f} deg"))
 
     t_self = float(self_hit.sum() * dt)
     st = PASS if t_self == 0 else WARN if t_self <= th.self_collision_warn_s + 1e-12 else FAIL
     detail = "; ".join(f"{a}-{b} from t = {t:.2f} s" for (a, b), t in sorted(self_pairs.items(), key=lambda x: x[1]))
-    checks.append(Check("self_collision", st, round(t_self, 4), th.self_collision_warn_s,
-                        detail or "no contact between robot bodies"))
+    checks.append(Check("self_collision", st, shown(t_self, 0.0, passing=st == PASS), 0.0,
+                        (detail or "no contact between robot bodies")
+                        + (f"; FAIL beyond {th.self_collision_warn_s:g} s" if st != PASS else "")))
 
     lo = np.array([j.min_rad for j in profile.joints])
     hi = np.array([j.max_rad for j in profile.joints])
@@ -705,7 +727,9 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     kk, jj = np.unravel_index(int(np.argmin(marg)), marg.shape)
     mmin = float(marg[kk, jj])
     st = FAIL if mmin < th.joint_margin_fail_rad else WARN if mmin < th.joint_margin_warn_rad else PASS
-    checks.append(Check("joint_limit", st, round(mmin, 4), round(th.joint_margin_warn_rad, 4),
+    checks.append(Check("joint_limit", st,
+                        shown(mmin, round(th.joint_margin_warn_rad, 4), passing=st == PASS, bound="min"),
+                        round(th.joint_margin_warn_rad, 4),
                         f"closest: {profile.joint_names[jj]} {when(n_settle + kk)} "
                         f"(margin to its range, rad)", bound="min"))
 
@@ -728,7 +752,8 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     with np.errstate(divide="ignore", invalid="ignore"):
         load = np.where(f >= 0, f / np.where(hi > 0, hi, np.inf), f / np.where(lo < 0, lo, -np.inf))
     mean_load = np.abs(load).mean(axis=0) if sat.shape[0] else np.zeros(n)
-    checks.append(Check("torque_saturation", st, round(fmax, 4), th.saturation_warn,
+    checks.append(Check("torque_saturation", st, shown(fmax, th.saturation_warn, passing=fmax <= th.saturation_warn),
+                        th.saturation_warn,
                         f"worst {profile.joint_names[js]}; highest mean |torque| "
                         f"{100 * float(mean_load.max()):.0f}% of stall ({profile.joint_names[int(mean_load.argmax())]})"
                         + unknown_note))
@@ -740,10 +765,12 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     emax = float(abs(err[kk, jj]))
     st = FAIL if rms > th.tracking_rms_fail_rad else WARN if rms > th.tracking_rms_warn_rad else PASS
     per_joint = np.sqrt(np.mean(err ** 2, axis=0))
-    checks.append(Check("tracking_rms_rad", st, round(rms, 4), th.tracking_rms_warn_rad,
+    checks.append(Check("tracking_rms_rad", st, shown(rms, th.tracking_rms_warn_rad, passing=st == PASS),
+                        th.tracking_rms_warn_rad,
                         f"worst joint {profile.joint_names[int(per_joint.argmax())]} {per_joint.max():.3f} rad"))
     st = FAIL if emax > th.tracking_max_fail_rad else WARN if emax > th.tracking_max_warn_rad else PASS
-    checks.append(Check("tracking_max_rad", st, round(emax, 4), th.tracking_max_warn_rad,
+    checks.append(Check("tracking_max_rad", st, shown(emax, th.tracking_max_warn_rad, passing=st == PASS),
+                        th.tracking_max_warn_rad,
                         f"{profile.joint_names[jj]} at t = {t0 + kk * dt:.2f} s"))
 
     # the furthest a planted foot moved from where it touched down; the path summed over the
@@ -753,7 +780,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     fs = int(np.argmax(slip))
     smax = float(slip[fs])
     st = FAIL if smax > th.foot_slip_fail_m else WARN if smax > th.foot_slip_warn_m else PASS
-    checks.append(Check("foot_slip_m", st, round(smax, 4), th.foot_slip_warn_m,
+    checks.append(Check("foot_slip_m", st, shown(smax, th.foot_slip_warn_m, passing=st == PASS), th.foot_slip_warn_m,
                         f"{'left' if fs == 0 else 'right'} foot, furthest from where it touched down while in contact"))
 
     # compact the foot-floor contact points to the front of each row
@@ -767,7 +794,9 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     mm = float(margin[km])
     st = FAIL if mm < th.com_margin_fail_m else WARN if mm < th.com_margin_warn_m else PASS
     no_support = int(np.isinf(margin).sum())
-    checks.append(Check("com_margin_m", st, round(mm, 4) if math.isfinite(mm) else "no foot contact",
+    checks.append(Check("com_margin_m", st,
+                        shown(mm, th.com_margin_warn_m, passing=st == PASS, bound="min") if math.isfinite(mm)
+                        else "no foot contact",
                         th.com_margin_warn_m,
                         f"{when(n_settle + km)}" + (f"; {no_support} ticks without foot contact"
                                                                        if no_support else ""), bound="min"))
@@ -792,7 +821,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
                 f"{math.degrees(float(dev[kk, jj])):.1f} deg, above the profile's bound "
                 f"(max_clamp_change_deg {math.degrees(bound):g}; at most {math.degrees(float(dev.max())):.1f} deg)")
     st = FAIL if rejected or over else WARN if ticks_changed else PASS
-    checks.append(Check("safety_clamps", st, round(frac_c, 4), 0.0,
+    checks.append(Check("safety_clamps", st, shown(frac_c, 0.0, passing=st == PASS), 0.0,
                         f"{n_changed} joint-tick changes by safe_command" + ("; non-finite goals held" if rejected else "")
                         + over))
 
