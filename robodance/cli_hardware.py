@@ -94,6 +94,10 @@ def cmd_emulate(args) -> int:
 
     try:
         profile = load_profile(args.robot)
+        from robodance.hardware.live import check_bus_settings
+
+        # a baud the SDK will not open: an emulator at it could only be reached by nothing (QA, session 12)
+        check_bus_settings(profile, baud=args.baud, streaming=False)
         faults = [f for spec in args.fault for f in Fault.parse(spec)]
         pose = None if args.pose == "stand" else [0.0] * profile.n_joints
         bus = EmulatedBus.from_profile(profile, clock=MonotonicClock(), baud=args.baud, faults=faults, pose_rad=pose)

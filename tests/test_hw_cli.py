@@ -201,6 +201,14 @@ def test_a_broken_calibration_file_is_reported_not_ignored(tmp_path, capsys):
     assert not any(sv.torque for sv in emu.servos.values())
 
 
+def test_emulate_refuses_a_baud_the_sdk_cannot_open(capsys):
+    """emulate --baud 12345 served a bus nothing could open (check and play refuse that baud; QA)."""
+    from robodance.cli import main
+
+    assert main(["emulate", "--robot", "op3", "--baud", "12345"]) == 2
+    assert "the dynamixel-sdk opens only" in capsys.readouterr().err
+
+
 def test_emulate_and_calibrate_parsers_register():
     import argparse
 
