@@ -111,8 +111,9 @@ def handler(args) -> int:
         given = [o for o, v in (("--method", args.method), ("--seam", args.seam), ("--robot", args.robot),
                                 ("--no-beat-align", args.no_beat_align or None)) if v is not None]
         if given:
-            raise InputError(f"{', '.join(given)} choose how a dance is made; the --dance folders are made already "
-                             "(for the robot their choreography.json names): give SONGs to make new dances")
+            raise InputError(f"{', '.join(given)} {'chooses' if len(given) == 1 else 'choose'} how a new dance is "
+                             "made, and the --dance folders hold dances made already (their choreography.json names "
+                             "the robot); give SONGs to make new dances")
     config = EvalConfig(legacy=not args.modern, clip_s=args.clip_s, hit_tolerance_s=args.hit_tolerance_s,
                         fid_public=args.fid_public)
 

@@ -479,9 +479,44 @@ def test_how_a_dance_was_made_is_recorded_and_reported(played, tmp_path, capsys)
     assert any("choreography not recorded" in n for n in json.loads(capsys.readouterr().out)["notes"])
     for opt in (["--method", "random"], ["--seam", "none"], ["--no-beat-align"], ["--robot", "sts_kit"]):
         assert main(["eval", "--dance", str(played), "--no-sim", *opt]) == 2
-        assert "the --dance folders are made already" in capsys.readouterr().err
+        assert "the --dance folders hold dances made already" in capsys.readouterr().err
     assert main(["eval", str(played), "--no-sim"]) == 2
     assert "is a folder, not a song" in capsys.readouterr().err
+
+
+def test_dances_made_differently_are_not_averaged_into_one_row(played, tmp_path, capsys):
+    """A default dance and a --no-beat-align one were averaged into one "pipeline" row, and neither
+    the table nor the JSON said which dance was made how (QA, session 12)."""
+    from robodance.cli import main
+
+    nba = _copy_dance(played, tmp_path / "nba", lambda c: c["options"].update(beat_align=False))
+    assert main(["eval", "--dance", str(played), "--dance", str(nba), "--no-sim"]) == 2
+    err = capsys.readouterr().err
+    assert "made differently and would be averaged into one row" in err and "beat_align=False" in err
+    # one setting: each dance in the JSON says how it was made, and a saved FAIL verdict is noted
+    fail = _copy_dance(played, tmp_path / "fail")
+    rep = json.loads((fail / "report.json").read_text())
+    rep["verdict"] = "FAIL"
+    (fail / "report.json").write_text(json.dumps(rep))
+    assert main(["eval", "--dance", str(played), "--dance", str(fail), "--no-sim", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["dances"][0]["choreography"] == {"method": "rule", "seam": "blend", "beat_align": True}
+    assert out["dances"][0]["robot_name"] == "op3"
+    assert any(n.startswith("dance folder fail: its play report says FAIL") for n in out["notes"])
+
+
+def test_the_reference_caveat_describes_the_set_given(played, shared_data, capsys):
+    """The caveat described the built-in clips whatever --reference gave, and one short clip got no
+    warning (QA, session 12)."""
+    from robodance.cli import main
+
+    clip = shared_data / "motion" / "cmu" / "01_01.bvh"
+    assert main(["eval", "--dance", str(played), "--no-sim", "--reference", str(clip), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["caveats"][1].startswith("Reference set: the motions given with --reference")
+    assert any("feature windows (fewer than" in n for n in out["notes"])
+    assert main(["eval", "--dance", str(played), "--no-sim", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["caveats"][1].startswith("Reference set: the real clips listed below")
 
 
 def test_a_bad_song_fails_before_any_dance_is_made(short_song, tmp_path, monkeypatch):
@@ -510,7 +545,8 @@ def test_report_says_what_its_rows_average_and_what_could_not_be_computed():
     half = E.evaluate_dance(human_m=_dance(), human_fps=50.0, beats_s=BEATS + 0.25, song="a", variant="half_beat",
                             config=cfg)
     rep = R.build_report([with_beats, without, half], reference=None, config=cfg)
-    assert any(n.startswith("pipeline: BAS and Beat Hit Rate average 1 of its 2 dances") for n in rep.notes)
+    assert any(n.startswith("pipeline: 1 of its 2 dances have no music beat in their span")
+               and "average the other 1" in n for n in rep.notes)
     assert not any(n.startswith("half_beat:") for n in rep.notes)
     assert any(n.startswith("no reference motions") for n in rep.notes)
     assert rep.to_json()["rows"]["pipeline"]["human"]["n_dances"] == 2

@@ -116,6 +116,8 @@ class DanceEval:
     robot: MotionMetrics | None = None
     robot_source: str = ""
     ssim: dict[str, float] = field(default_factory=dict)
+    robot_name: str = ""                 # the robot profile of the dance
+    choreography: dict | None = None     # how it was made (ChoreographyOptions.ablation(); None: not recorded)
 
 
 def evaluate_dance(*, human_m: np.ndarray, human_fps: float, beats_s: np.ndarray, song: str, seed: int = 0,

@@ -56,20 +56,32 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
 #: a control is "separated" from the pipeline on a metric when |Δ| > this x the spread
 SEPARATION_FACTOR = 2.0
 
+REFERENCE_CAVEAT_DEFAULT = ("Reference set: the real clips listed below (about 82 s of dance, 63 s of it one "
+                            "Bandai clip),")
+REFERENCE_CAVEAT_GIVEN = "Reference set: the motions given with --reference (listed below),"
+REFERENCE_CAVEAT_COMMON = (
+    "cut into overlapping windows and (unless fid_public) mirrored left-right; the windows are strongly "
+    "correlated, so FID uses Ledoit-Wolf shrunk covariances (unless fid_public) and the reference row's "
+    "FID columns give the reference's own split-half FID (first half of each clip against the second): "
+    "the floor a generated set cannot be expected to beat.")
+#: Fewer reference windows than this: FID against the set is not to be trusted (a note says so).
+MIN_REFERENCE_WINDOWS = 30
+
 CAVEATS = (
     ("Features go through robodance's 19-joint skeleton mapped onto SMPL-24 "
      "(robodance.eval.smpl: belly/spine/collars interpolated, hands extrapolated): absolute "
      "FID_k/FID_g/Div numbers are NOT comparable to published AIST++ numbers; compare rows of "
      "this report only."),
-    ("Reference set: the real clips listed below (about 82 s of dance, 63 s of it one Bandai clip), cut "
-     "into overlapping windows and (unless fid_public) mirrored left-right; the windows are strongly "
-     "correlated, so FID uses Ledoit-Wolf shrunk covariances (unless fid_public) and the reference row's "
-     "FID columns give the reference's own split-half FID (first half of each clip against the second): "
-     "the floor a generated set cannot be expected to beat."),
+    (REFERENCE_CAVEAT_DEFAULT + " " + REFERENCE_CAVEAT_COMMON),
     ("Robot rows: forward kinematics of the robot's motion, keypoints scaled uniformly to the "
      "human standing height for FID/Div/PFC/skating; BAS and Beat Hit Rate are scale-free; "
      "SSIM compares each skeleton normalised by its own height."),
-    "PFC depends strongly on clip length (dance-metrics.md §6): these are whole dances.",
+    "PFC depends strongly on clip length (EDGE defines it on 5 s clips): these are whole dances.",
+    ("Beat Hit Rate is a percentage in the tables and a fraction (0-1) in report.json. Beat Coverage = "
+     "motion beats / music beats (Dancing2Music): above 1 when the dance has more speed minima than the "
+     "music has beats."),
+    ("FID, Div and Diversity are set statistics: they need 2 or more dances in a row (\"–\" otherwise) "
+     "and are noisy for a handful; the benchmark uses 31 songs x 5 seeds."),
     ("BAS (Bailando) averages over music beats (rewards many speed minima); BAS (FACT) over "
      "motion beats. They are different metrics and must not be compared with each other."),
 )
@@ -92,6 +104,14 @@ class EvalReport:
     #: control -> side -> metric -> {delta, spread, ratio, separated} against the pipeline row
     separation: dict[str, dict[str, dict[str, dict]]] = field(default_factory=dict)
     separation_factor: float = SEPARATION_FACTOR
+    reference_default: bool = True      # the built-in reference clips (False: --reference)
+
+    def caveats(self) -> list[str]:
+        """The report's caveats, the reference one describing the set actually used."""
+        out = list(CAVEATS)
+        if not self.reference_default:
+            out[1] = REFERENCE_CAVEAT_GIVEN + " " + REFERENCE_CAVEAT_COMMON
+        return out
 
     def to_json(self) -> dict:
         def num(v):
@@ -109,6 +129,7 @@ class EvalReport:
             "reference_clips": list(self.reference_names),
             "dances": [
                 {"song": d.song, "seed": d.seed, "variant": d.variant, "robot_source": d.robot_source,
+                 "robot_name": d.robot_name, "choreography": d.choreography,
                  "human": clean(d.human.summary()),
                  "robot": clean(d.robot.summary()) if d.robot else None,
                  "ssim": clean(d.ssim)}
@@ -119,13 +140,14 @@ class EvalReport:
             "separation_factor": self.separation_factor,
             "separation": {var: {side: {k: clean(v) for k, v in ms.items()} for side, ms in sides.items()}
                            for var, sides in self.separation.items()},
-            "caveats": list(CAVEATS),
+            "caveats": self.caveats(),
             "notes": list(self.notes),
         }
 
 
 def build_report(dances: Sequence[DanceEval], *, reference: ReferenceFeatures | None,
-                 config: EvalConfig = EvalConfig(), notes: Sequence[str] = ()) -> EvalReport:  # noqa: B008
+                 config: EvalConfig = EvalConfig(), notes: Sequence[str] = (),  # noqa: B008
+                 reference_default: bool = True) -> EvalReport:
     """Aggregate per-variant, per-side metrics over ``dances``."""
     rows: dict[str, dict[str, dict[str, float]]] = {}
     spread: dict[str, dict[str, dict[str, float]]] = {}
@@ -151,16 +173,24 @@ def build_report(dances: Sequence[DanceEval], *, reference: ReferenceFeatures | 
         n = sum(1 for d in dances if d.variant == var)
         k = sum(1 for d in dances if d.variant == var and d.human.beat_hit.n_music_beats > 0)
         if k < n:
-            notes.append(f"{var}: BAS and Beat Hit Rate average {k} of its {n} dances; the songs of the others have "
-                         "no music beat in the dance's span (the metrics are undefined there)")
+            notes.append(f"{var}: {n - k} of its {n} dances have no music beat in their span, where BAS and Beat Hit "
+                         "Rate are undefined; " + (f"those columns average the other {k}" if k else
+                                                   "so those columns are empty"))
+        if n < 2 and var == "pipeline":
+            notes.append(f"{var}: one dance; FID, Div and Diversity need two or more (give --seeds 2 or more songs)")
     if reference is None:
         notes.append("no reference motions: FID_k, FID_g, Div_k and Div_g are not computed, and Diversity / "
                      "Multimodality normalise the features over the generated dances themselves")
+    elif len(reference.kinetic) < MIN_REFERENCE_WINDOWS:
+        notes.append(f"the reference set has only {len(reference.kinetic)} feature windows (fewer than "
+                     f"{MIN_REFERENCE_WINDOWS}): FID against it is not to be trusted, and its split-half floor "
+                     "may not be computable (\"–\")")
     return EvalReport(
         config=config, rows=rows,
         reference=reference_row(reference, config) if reference is not None else None,
         reference_names=reference.names if reference is not None else (),
         dances=tuple(dances), notes=tuple(notes), spread=spread, spread_method=method, separation=sep,
+        reference_default=reference_default,
     )
 
 
@@ -254,7 +284,7 @@ def to_markdown(report: EvalReport, *, figures: Sequence[str] = ()) -> str:
         out += [f"- {s}" for s in separated_summary(report)]
         out += ["", "### Seed-to-seed spread", "", spread_table(report), ""]
     out.append("## Caveats")
-    out += [f"- {s}" for s in CAVEATS]
+    out += [f"- {s}" for s in report.caveats()]
     if report.notes:
         out += ["", "## Notes"] + [f"- {s}" for s in report.notes]
     if report.reference_names:

@@ -373,9 +373,10 @@ def evaluate_pairs(pairs: Sequence[MotionPair], *, variant: str, config: EvalCon
     out = []
     for p in pairs:
         beats = p.beats_s if shift_fraction is None else shift_beats(p.beats_s, fraction=shift_fraction)
-        out.append(evaluate_dance(human_m=p.human_m, human_fps=p.human_fps, beats_s=beats, song=p.song,
-                                  seed=p.seed, robot_m=p.robot_m, robot_fps=p.robot_fps,
-                                  robot_source=p.robot_source, variant=variant, config=config))
+        d = evaluate_dance(human_m=p.human_m, human_fps=p.human_fps, beats_s=beats, song=p.song,
+                           seed=p.seed, robot_m=p.robot_m, robot_fps=p.robot_fps,
+                           robot_source=p.robot_source, variant=variant, config=config)
+        out.append(replace(d, robot_name=p.robot, choreography=p.options))
     return out
 
 
@@ -463,6 +464,7 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     made = generate_variants(songs, seeds=seeds, robot=robot, simulate=simulate, variants=variants,
                              progress=progress, names=names[:len(songs)]) if songs else {"pipeline": []}
     pairs = made["pipeline"] + loaded
+    _refuse_mixed(pairs)
     evals = evaluate_pairs(pairs, variant="pipeline", config=config)
     notes = []
     for c in controls:
@@ -483,5 +485,39 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
         notes.append("robot side from " + ", ".join(
             {"sim": "MuJoCo simulation (FK of simulated qpos, free base)",
              "trajectory": "FK of the commanded joint trajectory (base fixed, no physics)"}[s] for s in sorted(src)))
+    for d in dance_dirs:
+        verdict = _saved_verdict(Path(d))
+        if verdict == "FAIL":
+            notes.append(f"dance folder {Path(d).name}: its play report says FAIL (the robot would not have been "
+                         "given it); it is scored all the same")
     reference = load_reference(reference_paths, config=config)
-    return build_report(evals, reference=reference, config=config, notes=notes), pairs
+    return build_report(evals, reference=reference, config=config, notes=notes,
+                        reference_default=reference_paths is None), pairs
+
+
+def _refuse_mixed(pairs: Sequence[MotionPair]) -> None:
+    """One "pipeline" row averages its dances: dances made on different robots or with different
+    choreography switches (a saved --no-beat-align dance beside a default one) would be averaged
+    into it and the report could not say which was which (QA, session 12). Dances whose folder
+    records no switches are let through (the notes say so)."""
+    kinds: dict[tuple, list[str]] = {}
+    for p in pairs:
+        key = (p.robot, None if p.options is None else tuple(sorted(p.options.items())))
+        kinds.setdefault(key, []).append(f"{p.song} seed {p.seed}")
+    known = {k: v for k, v in kinds.items() if k[1] is not None}
+    robots = {k[0] for k in kinds}
+    if len(known) > 1 or len(robots) > 1:
+        said = "; ".join(f"{', '.join(v[:3])}{' ...' if len(v) > 3 else ''}: robot {rob}, "
+                         + ("switches not recorded" if opts is None else ", ".join(f"{a}={b}" for a, b in opts))
+                         for (rob, opts), v in kinds.items())
+        raise InputError(f"these dances were made differently and would be averaged into one row ({said}); "
+                         "evaluate each robot and choreography setting in its own run")
+
+
+def _saved_verdict(folder: Path) -> str | None:
+    """The verdict in a dance folder's report.json (written by play --out), if readable."""
+    try:
+        rep = json.loads((folder / "report.json").read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    return rep.get("verdict") if isinstance(rep, dict) else None
