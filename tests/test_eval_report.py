@@ -484,7 +484,7 @@ def test_how_a_dance_was_made_is_recorded_and_reported(played, tmp_path, capsys)
     assert "is a folder, not a song" in capsys.readouterr().err
 
 
-def test_dances_made_differently_are_not_averaged_into_one_row(played, tmp_path, capsys):
+def test_dances_made_differently_are_not_averaged_into_one_row(played, short_song, tmp_path, capsys, monkeypatch):
     """A default dance and a --no-beat-align one were averaged into one "pipeline" row, and neither
     the table nor the JSON said which dance was made how (QA, session 12)."""
     from robodance.cli import main
@@ -503,6 +503,19 @@ def test_dances_made_differently_are_not_averaged_into_one_row(played, tmp_path,
     assert out["dances"][0]["choreography"] == {"method": "rule", "seam": "blend", "beat_align": True}
     assert out["dances"][0]["robot_name"] == "op3"
     assert any(n.startswith("dance folder fail: its play report says FAIL") for n in out["notes"])
+    # refused before any dance is made (review: it generated every dance first), and a folder whose
+    # options are not a choreography's is refused, not a crash (a list value was unhashable)
+    import robodance.pipeline as P
+
+    def no_dance(*a, **k):
+        raise AssertionError("a dance was generated before the refusal")
+
+    monkeypatch.setattr(P, "make_dance", no_dance)
+    assert main(["eval", str(short_song), "--method", "random", "--dance", str(played), "--no-sim"]) == 2
+    assert "made differently" in capsys.readouterr().err
+    odd = _copy_dance(played, tmp_path / "odd", lambda c: c["options"].update(method=["rule"]))
+    assert main(["eval", "--dance", str(odd), "--no-sim"]) == 2
+    assert "are not a robodance choreography's" in capsys.readouterr().err
 
 
 def test_the_reference_caveat_describes_the_set_given(played, shared_data, capsys):

@@ -170,7 +170,9 @@ def test_a_profile_range_wider_than_its_model_is_refused(tmp_path):
                                       '<velocity name="l_el" joint="l_el" kv="1"/>',
                                       '<intvelocity name="l_el" joint="l_el" kp="10" actrange="-3 3"/>',
                                       '<position name="l_el" joint="l_el" class="robot" gear="2"/>',
-                                      '<position name="l_el" joint="l_el" class="robot" gear="-1"/>'])
+                                      '<position name="l_el" joint="l_el" class="robot" gear="-1"/>',
+                                      '<general name="l_el" joint="l_el" gainprm="21.1" biasprm="5 -21.1 0" '
+                                      'biastype="affine"/>'])
 def test_a_model_whose_actuator_is_not_a_position_servo_is_refused(tmp_path, actuator):
     """A <motor> or <velocity> actuator reads the position goal as a torque or a speed; the
     simulation then failed on self-collision or tracking instead of saying why (QA, session 12); a

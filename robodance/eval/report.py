@@ -109,7 +109,9 @@ class EvalReport:
     def caveats(self) -> list[str]:
         """The report's caveats, the reference one describing the set actually used."""
         out = list(CAVEATS)
-        if not self.reference_default:
+        if self.reference is None:
+            out[1] = "Reference set: none (see the notes): FID_k, FID_g, Div_k and Div_g are not computed."
+        elif not self.reference_default:
             out[1] = REFERENCE_CAVEAT_GIVEN + " " + REFERENCE_CAVEAT_COMMON
         return out
 

@@ -251,6 +251,13 @@ def load_dance_dir(path: Path, *, robot: str | None = None, simulate: bool = Fal
     hm, beats = _align(np.asarray(poses.positions_m, np.float64), poses.fps, beats, None, None, traj.t0_s)
     opts = chor.get("options")
     opts = opts if isinstance(opts, dict) and set(opts) == {"method", "seam", "beat_align"} else None
+    if opts is not None:
+        from robodance.choreography.core import METHODS, SEAMS
+
+        if opts["method"] not in METHODS or opts["seam"] not in SEAMS or not isinstance(opts["beat_align"], bool):
+            # a list value crashed the grouping (unhashable), and an unknown one read as a real setting
+            raise InputError(f"{cj}: options {opts} are not a robodance choreography's (method one of "
+                             f"{', '.join(METHODS)}, seam one of {', '.join(SEAMS)}, beat_align true or false)")
     return MotionPair(song=path.name, seed=seed, beats_s=beats, human_m=hm, human_fps=float(poses.fps),
                       robot_m=np.asarray(rp.positions_m, np.float64), robot_fps=rp.fps, robot_source=rp.source,
                       robot=prof.name, options=opts)
@@ -459,6 +466,15 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     # folder fails in a second, not after minutes of generation
     loaded = [replace(load_dance_dir(Path(d), simulate=simulate, progress=progress), song=n)
               for d, n in zip(dance_dirs, names[len(songs):])]
+    if songs:
+        # how the new dances will be made, checked against the saved ones before minutes of generation
+        from robodance.choreography import ChoreographyOptions
+        from robodance.robot.profile import load_profile
+
+        _refuse_mixed(loaded + [MotionPair(song=names[0], seed=0, beats_s=np.zeros(0), human_m=np.zeros((0, 0, 3)),
+                                           human_fps=1.0, robot_m=None, robot_fps=None, robot_source="",
+                                           robot=load_profile(robot).name,
+                                           options=(options or ChoreographyOptions()).ablation())])
     variants = {"pipeline": options}
     variants.update({c: control_options(c, options) for c in generated})
     made = generate_variants(songs, seeds=seeds, robot=robot, simulate=simulate, variants=variants,
@@ -485,10 +501,9 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
         notes.append("robot side from " + ", ".join(
             {"sim": "MuJoCo simulation (FK of simulated qpos, free base)",
              "trajectory": "FK of the commanded joint trajectory (base fixed, no physics)"}[s] for s in sorted(src)))
-    for d in dance_dirs:
-        verdict = _saved_verdict(Path(d))
-        if verdict == "FAIL":
-            notes.append(f"dance folder {Path(d).name}: its play report says FAIL (the robot would not have been "
+    for d, n in zip(dance_dirs, names[len(songs):]):
+        if _saved_verdict(Path(d)) == "FAIL":
+            notes.append(f"dance folder {n}: its play report says FAIL (the robot would not have been "
                          "given it); it is scored all the same")
     reference = load_reference(reference_paths, config=config)
     return build_report(evals, reference=reference, config=config, notes=notes,

@@ -211,6 +211,7 @@ def _is_position_servo(model, a: int) -> bool:
     return (int(model.actuator_gaintype[a]) == int(mj.mjtGain.mjGAIN_FIXED) and model.actuator_gainprm[a, 0] > 0
             and int(model.actuator_biastype[a]) == int(mj.mjtBias.mjBIAS_AFFINE)
             and abs(model.actuator_biasprm[a, 1] + model.actuator_gainprm[a, 0]) <= 1e-9 * model.actuator_gainprm[a, 0]
+            and model.actuator_biasprm[a, 0] == 0.0          # else it holds ctrl + b0 / kp
             and abs(gear[0] - 1.0) <= 1e-12 and not np.any(gear[1:])
             and dyn in (int(mj.mjtDyn.mjDYN_NONE), int(mj.mjtDyn.mjDYN_FILTER), int(mj.mjtDyn.mjDYN_FILTEREXACT)))
 
@@ -727,9 +728,11 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     kk, jj = np.unravel_index(int(np.argmin(marg)), marg.shape)
     mmin = float(marg[kk, jj])
     st = FAIL if mmin < th.joint_margin_fail_rad else WARN if mmin < th.joint_margin_warn_rad else PASS
+    # the limit shown to 6 decimals: the status compares with the exact one (review, session 12: at 4
+    # decimals a WARN margin of 0.034903 showed beside 0.0349)
     checks.append(Check("joint_limit", st,
-                        shown(mmin, round(th.joint_margin_warn_rad, 4), passing=st == PASS, bound="min"),
-                        round(th.joint_margin_warn_rad, 4),
+                        shown(mmin, round(th.joint_margin_warn_rad, 6), passing=st == PASS, bound="min"),
+                        round(th.joint_margin_warn_rad, 6),
                         f"closest: {profile.joint_names[jj]} {when(n_settle + kk)} "
                         f"(margin to its range, rad)", bound="min"))
 
