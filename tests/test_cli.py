@@ -452,7 +452,7 @@ def test_ctrl_d_at_the_stream_prompt_is_a_no(short_song, monkeypatch, capsys):
 
 
 @pytest.mark.skipif(not hasattr(os, "openpty") or not hasattr(__import__("signal"), "SIGHUP"), reason="POSIX pty")
-def test_a_real_terminal_hangup_ends_with_129(short_song, tmp_path):
+def test_a_real_terminal_hangup_ends_with_129(tmp_path):
     """On a real hang-up Linux disables the terminal's files before SIGHUP: isatty() is then False
     and writes fail (EIO), so the first fix missed it and the stop's message made the exit 1."""
     import pty
@@ -460,6 +460,13 @@ def test_a_real_terminal_hangup_ends_with_129(short_song, tmp_path):
     import sys as _sys
 
     import signal
+    import soundfile as sf
+
+    # a song long enough that the check is still running when the terminal goes away (with the
+    # 16 s song the child finished first on a loaded machine: exit 0, session 12)
+    y, _ = click_song(90.0, tempo_bpm=120.0, sample_rate_hz=22050)
+    short_song = tmp_path / "click90.wav"
+    sf.write(short_song, y, 22050)
 
     pid, master = pty.fork()
     if pid == 0:                                              # the child: robodance on the pty
