@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from robodance.robot.profile import RobotProfile
-from robodance.types import Check, JointTrajectory, LimitReport, shown, worst_status
+from robodance.types import Check, JointTrajectory, LimitReport, worst_status
 
 #: A dance must sweep at least this fraction of each arm joint's usable range (mean over the arm joints).
 MIN_ARM_RANGE_FRACTION = 0.5
@@ -130,9 +130,8 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
     lo = np.array([j.min_rad for j in profile.joints])
     hi = np.array([j.max_rad for j in profile.joints])
     over = float(max(0.0, (q - hi).max(), (lo - q).max()))
-    checks.append(Check("position_limits", "PASS" if over <= 1e-9 else "FAIL",
-                        shown(over, 0.0, passing=over <= 1e-9, digits=6), 0.0,
-                        "largest excursion beyond a joint's range (rad)"))
+    checks.append(Check.measured("position_limits", "PASS" if over <= 1e-9 else "FAIL", over, 0.0,
+                                 "largest excursion beyond a joint's range (rad)", digits=6))
     dt = 1.0 / traj.rate_hz
     v = np.diff(q, axis=0) / dt
     a = np.diff(q, n=2, axis=0) / dt**2
@@ -140,20 +139,20 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
     amax = np.array([j.max_acceleration_rad_s2 for j in profile.joints])
     vr = float((np.abs(v) / vmax).max()) if len(v) else 0.0
     ar = float((np.abs(a) / amax).max()) if len(a) else 0.0
-    checks.append(Check("velocity_limits", "PASS" if vr <= 1.0 + 1e-6 else "FAIL",
-                        shown(vr, 1.0, passing=vr <= 1.0 + 1e-6, digits=3), 1.0,
-                        "peak |joint velocity| / limit"))
-    checks.append(Check("acceleration_limits", "PASS" if ar <= 1.0 + 1e-6 else ("WARN" if ar <= 1.25 else "FAIL"),
-                        shown(ar, 1.0, passing=ar <= 1.0 + 1e-6, digits=3), 1.0, "peak |joint acceleration| / limit"))
+    checks.append(Check.measured("velocity_limits", "PASS" if vr <= 1.0 + 1e-6 else "FAIL", vr, 1.0,
+                                 "peak |joint velocity| / limit", digits=3))
+    checks.append(Check.measured("acceleration_limits",
+                                 "PASS" if ar <= 1.0 + 1e-6 else ("WARN" if ar <= 1.25 else "FAIL"), ar, 1.0,
+                                 "peak |joint acceleration| / limit", digits=3))
     # last-resort clamps add lag; clamp_position only pulls a keyframe inside the margin
     n_clamp = sum(1 for c in limit_report.changes if c.kind in ("clamp_velocity", "clamp_acceleration"))
     n_shrink = sum(1 for c in limit_report.changes if c.kind == "shrink")
     n_retime = sum(1 for c in limit_report.changes if c.kind == "retime")
     lag = float(limit_report.max_lag_s)
-    checks.append(Check("beat_lag_s", "PASS" if lag <= MAX_BEAT_LAG_WARN_S else "WARN",
-                        shown(lag, MAX_BEAT_LAG_WARN_S, passing=lag <= MAX_BEAT_LAG_WARN_S),
-                        MAX_BEAT_LAG_WARN_S,
-                        f"limits: {n_shrink} segments shrunk, {n_retime} retimed, {n_clamp} last-resort clamps"))
+    checks.append(Check.measured("beat_lag_s", "PASS" if lag <= MAX_BEAT_LAG_WARN_S else "WARN", lag,
+                                 MAX_BEAT_LAG_WARN_S,
+                                 f"limits: {n_shrink} segments shrunk, {n_retime} retimed, {n_clamp} last-resort "
+                                 "clamps"))
     rng = motion_range(traj, profile) if ranges is None else ranges
     if "arms" in rng:
         ok = rng["arms"] >= MIN_ARM_RANGE_FRACTION
@@ -161,9 +160,8 @@ def trajectory_checks(traj: JointTrajectory, profile: RobotProfile, *, limit_rep
         song_s = (traj.n_frames - 1) / traj.rate_hz
         if not ok and song_s < SHORT_SONG_S:
             detail += f"; the song is only {song_s:.1f} s, too short for the arms to sweep half their range"
-        checks.append(Check("arm_range_fraction", "PASS" if ok else "FAIL",
-                            shown(rng["arms"], MIN_ARM_RANGE_FRACTION, passing=ok, bound="min", digits=3),
-                            MIN_ARM_RANGE_FRACTION, detail, bound="min"))
+        checks.append(Check.measured("arm_range_fraction", "PASS" if ok else "FAIL", rng["arms"],
+                                     MIN_ARM_RANGE_FRACTION, detail, bound="min", digits=3))
     bar_starts, bars = bar_motion(traj, downbeats_s)
     if bars.size:
         still = bars < MIN_BAR_MOTION_RAD
@@ -184,12 +182,11 @@ def build_report(dance, sim_result=None) -> CheckReport:
     if planned.sum() >= 4:          # (no beat_lag_s: a non-finite trajectory, which fails on its own)
         # the limits may keep every beat's time and still move the robot's stops off it
         kept = float((planned & accents_on_beats(dance.trajectory, beats)).sum() / planned.sum())
-        checks.insert(lag + 1, Check(
-            "beat_accents_kept", "PASS" if kept >= MIN_ACCENTS_KEPT else "WARN",
-            shown(kept, MIN_ACCENTS_KEPT, passing=kept >= MIN_ACCENTS_KEPT, bound="min", digits=3), MIN_ACCENTS_KEPT,
+        checks.insert(lag + 1, Check.measured(
+            "beat_accents_kept", "PASS" if kept >= MIN_ACCENTS_KEPT else "WARN", kept, MIN_ACCENTS_KEPT,
             f"share of the retargeted dance's motion accents on beats ({int(planned.sum())} of {beats.size} beats, "
             f"within {ACCENT_TOLERANCE_S * 1000:.0f} ms) that the streamed trajectory keeps (after the collision "
-            "repair and the limits)", bound="min"))
+            "repair and the limits)", bound="min", digits=3))
     extra: dict[str, object] = {
         "robot": dance.profile.name,
         "seed": dance.seed,

@@ -103,6 +103,17 @@ class Check:
     detail: str = ""
     bound: str = "max"   # "max": the value must stay at or below the limit; "min": at or above it
 
+    @classmethod
+    def measured(cls, name: str, status: str, value, limit: float, detail: str = "", *, bound: str = "max",
+                 digits: int = 4, passing: bool | None = None) -> "Check":
+        """A check of a measured number, its value rounded by :func:`shown` against this check's own
+        limit and bound (``passing`` defaults to status == "PASS"; a non-number value, e.g. "no foot
+        contact", is kept as it is)."""
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = shown(value, limit, passing=status == "PASS" if passing is None else passing,
+                          bound=bound, digits=digits)
+        return cls(name, status, value, limit, detail, bound)
+
 
 def shown(value: float, limit: float, *, passing: bool, bound: str = "max", digits: int = 4) -> float:
     """``value`` rounded for a Check, never on the wrong side of ``limit`` (as the Check shows it):

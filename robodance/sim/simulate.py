@@ -50,7 +50,7 @@ from robodance.errors import ProfileError, SimulationError
 from robodance.robot.profile import RobotProfile
 from robodance.robot.safety import JointLimits, safe_command
 from robodance.robot.ramp import ramp_duration_s, ramp_goals, ramp_steps
-from robodance.types import Check, JointTrajectory, LimitChange, shown, worst_status
+from robodance.types import Check, JointTrajectory, LimitChange, worst_status
 
 log = logging.getLogger(__name__)
 
@@ -695,30 +695,28 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     fallen = (up_h < th.fall_up_z) | (height_h < th.fall_height_fraction * stand_height)
     if fallen.any():
         kf = int(np.argmax(fallen))
-        if up_h[kf] < th.fall_up_z:
-            val, lim = shown(up_min, th.fall_up_z, passing=False, bound="min"), th.fall_up_z
-        else:     # sank with the torso upright: the height fell below its limit (review, session 12)
-            lim = th.fall_height_fraction
-            val = shown(h_min / stand_height, lim, passing=False, bound="min")
-        checks.append(Check("fall", FAIL, val, lim,
+        # sank with the torso upright: the height fell below its limit, shown instead (review, session 12)
+        val, lim = ((up_min, th.fall_up_z) if up_h[kf] < th.fall_up_z
+                    else (h_min / stand_height, th.fall_height_fraction))
+        checks.append(Check.measured("fall", FAIL, val, lim,
                             f"fell {when(kf)} (torso up-z {up_h[kf]:.2f}, height "
                             f"{height_h[kf]:.3f} m; limits up-z {th.fall_up_z}, height "
                             f"{th.fall_height_fraction * stand_height:.3f} m)", bound="min"))
     else:
-        checks.append(Check("fall", PASS, round(up_min, 4), th.fall_up_z,
+        checks.append(Check.measured("fall", PASS, up_min, th.fall_up_z,
                             f"min torso up-z {up_min:.3f}, min height {h_min:.3f} m of {stand_height:.3f} m standing",
                             bound="min"))
 
     tilt = np.arccos(np.clip(up_h, -1.0, 1.0))
     tilt_max = float(np.degrees(tilt.max()))
     st = FAIL if tilt_max >= th.tilt_fail_deg else WARN if tilt_max > th.tilt_warn_deg else PASS
-    checks.append(Check("tilt_max_deg", st, shown(tilt_max, th.tilt_warn_deg, passing=st == PASS, digits=2),
-                        th.tilt_warn_deg, f"{when(int(tilt.argmax()))}; FAIL at {th.tilt_fail_deg:.2f} deg"))
+    checks.append(Check.measured("tilt_max_deg", st, tilt_max, th.tilt_warn_deg,
+                                 f"{when(int(tilt.argmax()))}; FAIL at {th.tilt_fail_deg:.2f} deg", digits=2))
 
     t_self = float(self_hit.sum() * dt)
     st = PASS if t_self == 0 else WARN if t_self <= th.self_collision_warn_s + 1e-12 else FAIL
     detail = "; ".join(f"{a}-{b} from t = {t:.2f} s" for (a, b), t in sorted(self_pairs.items(), key=lambda x: x[1]))
-    checks.append(Check("self_collision", st, shown(t_self, 0.0, passing=st == PASS), 0.0,
+    checks.append(Check.measured("self_collision", st, t_self, 0.0,
                         (detail or "no contact between robot bodies")
                         + (f"; FAIL beyond {th.self_collision_warn_s:g} s" if st != PASS else "")))
 
@@ -730,9 +728,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     st = FAIL if mmin < th.joint_margin_fail_rad else WARN if mmin < th.joint_margin_warn_rad else PASS
     # the limit shown to 6 decimals: the status compares with the exact one (review, session 12: at 4
     # decimals a WARN margin of 0.034903 showed beside 0.0349)
-    checks.append(Check("joint_limit", st,
-                        shown(mmin, round(th.joint_margin_warn_rad, 6), passing=st == PASS, bound="min"),
-                        round(th.joint_margin_warn_rad, 6),
+    checks.append(Check.measured("joint_limit", st, mmin, round(th.joint_margin_warn_rad, 6),
                         f"closest: {profile.joint_names[jj]} {when(n_settle + kk)} "
                         f"(margin to its range, rad)", bound="min"))
 
@@ -755,11 +751,10 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     with np.errstate(divide="ignore", invalid="ignore"):
         load = np.where(f >= 0, f / np.where(hi > 0, hi, np.inf), f / np.where(lo < 0, lo, -np.inf))
     mean_load = np.abs(load).mean(axis=0) if sat.shape[0] else np.zeros(n)
-    checks.append(Check("torque_saturation", st, shown(fmax, th.saturation_warn, passing=fmax <= th.saturation_warn),
-                        th.saturation_warn,
+    checks.append(Check.measured("torque_saturation", st, fmax, th.saturation_warn,
                         f"worst {profile.joint_names[js]}; highest mean |torque| "
                         f"{100 * float(mean_load.max()):.0f}% of stall ({profile.joint_names[int(mean_load.argmax())]})"
-                        + unknown_note))
+                        + unknown_note, passing=fmax <= th.saturation_warn))
 
     err = joint_q[play] - goals
     err = np.where(np.isfinite(err), err, 0.0)
@@ -768,12 +763,10 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     emax = float(abs(err[kk, jj]))
     st = FAIL if rms > th.tracking_rms_fail_rad else WARN if rms > th.tracking_rms_warn_rad else PASS
     per_joint = np.sqrt(np.mean(err ** 2, axis=0))
-    checks.append(Check("tracking_rms_rad", st, shown(rms, th.tracking_rms_warn_rad, passing=st == PASS),
-                        th.tracking_rms_warn_rad,
+    checks.append(Check.measured("tracking_rms_rad", st, rms, th.tracking_rms_warn_rad,
                         f"worst joint {profile.joint_names[int(per_joint.argmax())]} {per_joint.max():.3f} rad"))
     st = FAIL if emax > th.tracking_max_fail_rad else WARN if emax > th.tracking_max_warn_rad else PASS
-    checks.append(Check("tracking_max_rad", st, shown(emax, th.tracking_max_warn_rad, passing=st == PASS),
-                        th.tracking_max_warn_rad,
+    checks.append(Check.measured("tracking_max_rad", st, emax, th.tracking_max_warn_rad,
                         f"{profile.joint_names[jj]} at t = {t0 + kk * dt:.2f} s"))
 
     # the furthest a planted foot moved from where it touched down; the path summed over the
@@ -783,7 +776,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     fs = int(np.argmax(slip))
     smax = float(slip[fs])
     st = FAIL if smax > th.foot_slip_fail_m else WARN if smax > th.foot_slip_warn_m else PASS
-    checks.append(Check("foot_slip_m", st, shown(smax, th.foot_slip_warn_m, passing=st == PASS), th.foot_slip_warn_m,
+    checks.append(Check.measured("foot_slip_m", st, smax, th.foot_slip_warn_m,
                         f"{'left' if fs == 0 else 'right'} foot, furthest from where it touched down while in contact"))
 
     # compact the foot-floor contact points to the front of each row
@@ -797,10 +790,8 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
     mm = float(margin[km])
     st = FAIL if mm < th.com_margin_fail_m else WARN if mm < th.com_margin_warn_m else PASS
     no_support = int(np.isinf(margin).sum())
-    checks.append(Check("com_margin_m", st,
-                        shown(mm, th.com_margin_warn_m, passing=st == PASS, bound="min") if math.isfinite(mm)
-                        else "no foot contact",
-                        th.com_margin_warn_m,
+    checks.append(Check.measured("com_margin_m", st, mm if math.isfinite(mm) else "no foot contact",
+                                 th.com_margin_warn_m,
                         f"{when(n_settle + km)}" + (f"; {no_support} ticks without foot contact"
                                                                        if no_support else ""), bound="min"))
 
@@ -824,7 +815,7 @@ def _simulate(traj: JointTrajectory, profile: RobotProfile, *, seed: int, settle
                 f"{math.degrees(float(dev[kk, jj])):.1f} deg, above the profile's bound "
                 f"(max_clamp_change_deg {math.degrees(bound):g}; at most {math.degrees(float(dev.max())):.1f} deg)")
     st = FAIL if rejected or over else WARN if ticks_changed else PASS
-    checks.append(Check("safety_clamps", st, shown(frac_c, 0.0, passing=st == PASS), 0.0,
+    checks.append(Check.measured("safety_clamps", st, frac_c, 0.0,
                         f"{n_changed} joint-tick changes by safe_command" + ("; non-finite goals held" if rejected else "")
                         + over))
 
