@@ -67,12 +67,12 @@ REFERENCE_CAVEAT_COMMON = (
 #: Fewer reference windows than this: FID against the set is not to be trusted (a note says so).
 MIN_REFERENCE_WINDOWS = 30
 
+#: The caveats every report gives; the reference set's own comes second (EvalReport.caveats).
 CAVEATS = (
     ("Features go through robodance's 19-joint skeleton mapped onto SMPL-24 "
      "(robodance.eval.smpl: belly/spine/collars interpolated, hands extrapolated): absolute "
      "FID_k/FID_g/Div numbers are NOT comparable to published AIST++ numbers; compare rows of "
      "this report only."),
-    (REFERENCE_CAVEAT_DEFAULT + " " + REFERENCE_CAVEAT_COMMON),
     ("Robot rows: forward kinematics of the robot's motion, keypoints scaled uniformly to the "
      "human standing height for FID/Div/PFC/skating; BAS and Beat Hit Rate are scale-free; "
      "SSIM compares each skeleton normalised by its own height."),
@@ -108,12 +108,12 @@ class EvalReport:
 
     def caveats(self) -> list[str]:
         """The report's caveats, the reference one describing the set actually used."""
-        out = list(CAVEATS)
         if self.reference is None:
-            out[1] = "Reference set: none (see the notes): FID_k, FID_g, Div_k and Div_g are not computed."
-        elif not self.reference_default:
-            out[1] = REFERENCE_CAVEAT_GIVEN + " " + REFERENCE_CAVEAT_COMMON
-        return out
+            ref = "Reference set: none (see the notes): FID_k, FID_g, Div_k and Div_g are not computed."
+        else:
+            ref = (REFERENCE_CAVEAT_DEFAULT if self.reference_default else REFERENCE_CAVEAT_GIVEN) + " " \
+                + REFERENCE_CAVEAT_COMMON
+        return [CAVEATS[0], ref, *CAVEATS[1:]]
 
     def to_json(self) -> dict:
         def num(v):

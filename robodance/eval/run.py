@@ -489,8 +489,7 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
         notes.append(f"{c}: {CONTROLS[c]}." + (f" The {did}." if did else ""))
     made_with: dict[tuple, list[MotionPair]] = {}
     for p in pairs:
-        key = (p.robot, None if p.options is None else tuple(sorted(p.options.items())))
-        made_with.setdefault(key, []).append(p)
+        made_with.setdefault(_how_made(p), []).append(p)
     for (rob, opts), group in made_with.items():
         how = ("choreography not recorded (a dance folder written before robodance recorded it)" if opts is None
                else "choreography " + ", ".join(f"{k}={v}" for k, v in opts))
@@ -510,6 +509,11 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
                         reference_default=reference_paths is None), pairs
 
 
+def _how_made(p: MotionPair) -> tuple:
+    """(robot, sorted ablation switches or None when not recorded): dances with the same key are one setting."""
+    return p.robot, None if p.options is None else tuple(sorted(p.options.items()))
+
+
 def _refuse_mixed(pairs: Sequence[MotionPair]) -> None:
     """One "pipeline" row averages its dances: dances made on different robots or with different
     choreography switches (a saved --no-beat-align dance beside a default one) would be averaged
@@ -517,8 +521,7 @@ def _refuse_mixed(pairs: Sequence[MotionPair]) -> None:
     records no switches are let through (the notes say so)."""
     kinds: dict[tuple, list[str]] = {}
     for p in pairs:
-        key = (p.robot, None if p.options is None else tuple(sorted(p.options.items())))
-        kinds.setdefault(key, []).append(f"{p.song} seed {p.seed}")
+        kinds.setdefault(_how_made(p), []).append(f"{p.song} seed {p.seed}")
     known = {k: v for k, v in kinds.items() if k[1] is not None}
     robots = {k[0] for k in kinds}
     if len(known) > 1 or len(robots) > 1:
