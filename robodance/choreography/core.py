@@ -126,7 +126,9 @@ class SegmentChoice:
     ``beat_align=False`` the nearest beats). beat_ratio: music beats per move beat
     (0.5 double-time, 1, 2 half-time; 0 for non-moves). time_warp: authored duration /
     played duration (> 1 = faster than authored; 1 for non-moves). energy: music energy
-    level 1..3 of the stretch; move_energy: the move's own level.
+    level 1..3 of the stretch; move_energy: the move's own level. move_beats: the move
+    beats played (fewer than the move's own where only its first beats fill up to a bar
+    start; None for non-moves).
     """
 
     kind: str
@@ -139,6 +141,7 @@ class SegmentChoice:
     time_warp: float
     energy: int
     move_energy: int | None = None
+    move_beats: int | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -305,7 +308,7 @@ def choreograph(analysis: MusicAnalysis, library: Sequence[Move], *, seed: int, 
             plans = plan_aligned(beats, grid.is_downbeat(), grid.beats_per_bar, beat_e, scale, moves, rng=rng,
                                  temperature=opts.temperature, max_time_warp=opts.max_time_warp,
                                  variety_window=opts.variety_window, weights=weights,
-                                 still_placements=still_placements)
+                                 still_placements=still_placements, cut_fills=opts.method != "random")
         else:
             if opts.method == "graph":
                 msg = ("method 'graph' matches moves to beats; with beat_align=False the moves are "
@@ -374,10 +377,10 @@ def _realise(p: Plan, moves: list[Move], beats: np.ndarray, sway_piece) -> tuple
     mv = moves[p.move]
     if aligned:
         kt, ktau = move_time_knots(beats, start_beat=p.start_beat, beat_ratio=p.beat_ratio,
-                                   n_move_beats=mv.n_beats, move_beat_period_s=60.0 / mv.tempo_bpm)
+                                   n_move_beats=p.move_beats or mv.n_beats, move_beat_period_s=60.0 / mv.tempo_bpm)
         piece = Piece(t0, t1, lambda t, mv=mv, kt=kt, ktau=ktau: sample_move(mv, monotone_cubic(t, kt, ktau)))
     else:
         piece = Piece(t0, t1, lambda t, mv=mv, t0=t0: sample_move(mv, t - t0))
     seg = SegmentChoice("move", t0, t1, int(b0), int(b1), mv.name, float(p.beat_ratio), float(p.time_warp),
-                        int(p.level), int(mv.energy))
+                        int(p.level), int(mv.energy), int(p.move_beats or mv.n_beats))
     return piece, seg

@@ -10,6 +10,7 @@ c in {0.5, 1, 2} spanning ``k = n_beats * c`` whole music beats is a candidate, 
             - w_long   * max(0, bars - 2)              (phrases of 1-2 bars)
             - w_recent * [move used in the last ``variety_window`` segments]
             - w_still  * [some music bar of the placement holds still (< 3 cm travel)]
+            - w_cut    * [only the first j < n_beats move beats play (a fill to the bar)]
 
 where time_warp = authored duration / music duration (> 1 plays faster). Candidates
 with |log2(time_warp)| > log2(max_time_warp) are infeasible, and so is a segment that starts off
@@ -18,8 +19,13 @@ into the bar), the next segment ends by the next bar start or on a later one, so
 back onto the bars at once. (The penalty alone lost to the many crossing candidates in the softmax:
 after a pickup of three beats every phrase started a beat early for half a minute, QA sweep, session
 11; banning every crossing left only holds to re-phase 3/4 bars, 8 % of the song.) The previous move is
-never repeated back-to-back (unless it is the only one that fits). A "hold" (idle sway)
-up to the next bar start competes with score -w_hold, and a one-beat hold is the last
+never repeated back-to-back (unless it is the only one that fits). Off the bar, where no
+whole move ends on the next bar start, the first j < n_beats move beats of a move fill up to
+it (scored as above, less w_cut): moves are 2, 4 and 8 beats, so a 5/4 or 7/4 bar had no fill
+but a hold, a beat of every bar (14 % of a 120-bpm song; now under 2 %, session 13). A cut
+move ends away from its rest pose, so its seam is faster (p99 keypoint speed +10 % in 5/4
+and 7/4); 2/4, 3/4, 4/4 and 6/4 dances are unchanged but for their rare holds. A "hold" (idle
+sway) up to the next bar start competes with score -w_hold, and a one-beat hold is the last
 resort. The choice is drawn from softmax(score / temperature) with the caller's
 ``numpy.random.Generator``, so a seed fixes the dance.
 
@@ -51,6 +57,7 @@ class RuleWeights:
     recent: float = 1.0
     hold: float = 3.0
     still: float = 6.0
+    cut: float = 2.0
 
 
 #: A placement is "still" when, over some music bar it covers, no keypoint travels this far (m).
@@ -92,6 +99,7 @@ class Plan:
     level: int                # music energy level 1..3
     start_s: float = math.nan  # set only by the unaligned planner
     end_s: float = math.nan
+    move_beats: int | None = None  # move beats played when the move is cut short (None: all of them)
 
 
 def _softmax_pick(rng: np.random.Generator, scores: np.ndarray, temperature: float) -> int:
@@ -103,8 +111,12 @@ def _softmax_pick(rng: np.random.Generator, scores: np.ndarray, temperature: flo
 def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: int, beat_energy: np.ndarray,
                  scale: EnergyScale, library: list[Move], *, rng: np.random.Generator, temperature: float,
                  max_time_warp: float, variety_window: int, weights: RuleWeights = RuleWeights(),
-                 still_placements: frozenset[tuple[str, float, int]] = frozenset()) -> list[Plan]:
+                 still_placements: frozenset[tuple[str, float, int]] = frozenset(),
+                 cut_fills: bool = True) -> list[Plan]:
     """Plans covering beats 0..B-1 of ``beats_s`` (B,) float64 s, B >= 2.
+
+    cut_fills: offer the first beats of a move as a fill to the bar (see the module
+    docstring); the random ablation control leaves them out, so it stays a draw of whole moves.
 
     still_placements: extra (move name, beat ratio, beats per bar) that hold still for a
     bar on the target robot (the caller measures them, e.g. on retargeted joint angles);
@@ -126,7 +138,7 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
     history: list[int] = []
     i = 0
     while i < last:
-        cands: list[tuple[float, int | None, float, int, float]] = []  # score, move, c, k, warp
+        cands: list[tuple[float, int | None, float, int, float, int | None]] = []  # score, move, c, k, warp, j
         for m, mv in enumerate(library):
             p_move = 60.0 / mv.tempo_bpm
             for c in BEAT_RATIOS:
@@ -152,24 +164,40 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
                     s -= weights.recent
                 if still[(m, c)] and k >= beats_per_bar:
                     s -= weights.still
-                cands.append((s, m, c, k, warp))
+                cands.append((s, m, c, k, warp, None))
+        nxt = i + 1 + int(np.argmax(boundary[i + 1:]))
+        if cut_fills and not boundary[i] and not any(cd[3] == nxt - i for cd in cands):
+            k = nxt - i
+            level = scale.level((cum_e[nxt] - cum_e[i]) / k)
+            for m, mv in enumerate(library):              # the first j move beats, to the bar start
+                for c in BEAT_RATIOS:
+                    j = int(round(k / c))
+                    if abs(j * c - k) > 1e-9 or not 1 <= j < mv.n_beats:
+                        continue
+                    warp = j * 60.0 / mv.tempo_bpm / (beats_s[nxt] - beats_s[i])
+                    lw = abs(math.log2(warp))
+                    if lw > max_log:
+                        continue
+                    s = -weights.speed * lw - weights.energy * abs(mv.energy - level) - weights.cut
+                    if m in history[-variety_window:]:
+                        s -= weights.recent
+                    cands.append((s, m, c, k, warp, j))
         fresh = [cd for cd in cands if not history or cd[1] != history[-1]]
         if fresh:
             cands = fresh
         if not boundary[i]:
-            nxt = i + 1 + int(np.argmax(boundary[i + 1:]))
-            cands.append((-weights.hold, None, 0.0, nxt - i, 1.0))
+            cands.append((-weights.hold, None, 0.0, nxt - i, 1.0, None))
         if not cands:
-            cands.append((-weights.hold, None, 0.0, 1, 1.0))
+            cands.append((-weights.hold, None, 0.0, 1, 1.0, None))
         pick = cands[_softmax_pick(rng, np.asarray([cd[0] for cd in cands]), temperature)]
-        _, m, c, k, warp = pick
+        _, m, c, k, warp, j = pick
         level = scale.level((cum_e[i + k] - cum_e[i]) / k)
         if m is None and plans and plans[-1].move is None:  # merge consecutive holds
             prev = plans.pop()
             plans.append(Plan(prev.start_beat, i + k, None, 0.0, 1.0,
                               scale.level((cum_e[i + k] - cum_e[prev.start_beat]) / (i + k - prev.start_beat))))
         else:
-            plans.append(Plan(i, i + k, m, c, warp, level))
+            plans.append(Plan(i, i + k, m, c, warp, level, move_beats=j))
         if m is not None:
             history.append(m)
         i += k
