@@ -102,6 +102,13 @@ def test_report_markdown_json_and_plots(tmp_path):
     assert "![b](b.png)" in md_path.read_text()
     assert (tmp_path / "m.png").read_bytes() == f2
     assert json.loads(js_path.read_text())["reference_clips"]
+    # a second report into the folder: the plot of a song it does not have goes with the old report;
+    # files the old report did not list stay
+    (tmp_path / "mine.png").write_bytes(b"user's")
+    R.write_report(tmp_path, rep, figures={"m.png": f2})
+    assert not (tmp_path / "b.png").exists() and (tmp_path / "m.png").exists()
+    assert (tmp_path / "mine.png").read_bytes() == b"user's"
+    assert "b.png" not in md_path.read_text()
 
 
 def test_robot_fk_stand_pose_both_robots():

@@ -23,7 +23,7 @@ never repeated back-to-back (unless it is the only one that fits). Off the bar, 
 whole move ends on the next bar start, the first j < n_beats move beats of a move fill up to
 it (scored as above, less w_cut): moves are 2, 4 and 8 beats, so a 5/4 or 7/4 bar had no fill
 but a hold, a beat of every bar (14 % of a 120-bpm song; now under 2 %, session 13). A cut
-move ends away from its rest pose, so its seam is faster (p99 keypoint speed +10 % in 5/4
+move ends away from its rest pose, so its seam is faster (p99 keypoint speed +9-13 % in 5/4
 and 7/4); 2/4, 3/4, 4/4 and 6/4 dances are unchanged but for their rare holds. A "hold" (idle
 sway) up to the next bar start competes with score -w_hold, and a one-beat hold is the last
 resort. The choice is drawn from softmax(score / temperature) with the caller's

@@ -16,6 +16,7 @@ import io
 import json
 import logging
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -382,7 +383,7 @@ def plot_metrics_per_song(report: EvalReport, *, variant: str = "pipeline") -> b
     if not songs:
         return None
     metrics = (("bas_bailando", "BAS (Bailando)"), ("bas_fact", "BAS (FACT)"), ("beat_hit_rate", "Beat Hit Rate"))
-    fig, axes = plt.subplots(1, 3, figsize=(12, 0.35 * len(songs) + 1.8), dpi=100, sharey=True)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 0.35 * len(songs) + 2.1), dpi=100, sharey=True)
     y = np.arange(len(songs))
     for ax, (key, name) in zip(axes, metrics):
         for k, (side, col) in enumerate((("human", "tab:blue"), ("robot", "tab:orange"))):
@@ -401,14 +402,30 @@ def plot_metrics_per_song(report: EvalReport, *, variant: str = "pipeline") -> b
     axes[0].set_yticks(y, [s[:28] for s in songs], fontsize=7)
     axes[0].set_ylim(len(songs) - 0.5, -0.5)      # first song on top; rows without bars keep their room
     axes[-1].legend(fontsize=7, loc="lower right")
+    n_seeds = len({d.seed for d in ds})
+    fig.suptitle(f"Beat metrics per song: {variant} dances, human skeleton and robot, mean over "
+                 f"{n_seeds} seed{'s' if n_seeds != 1 else ''}", fontsize=10)
     fig.tight_layout()
     return _png(fig)
+
+
+def _listed_figures(md: Path) -> list[str]:
+    """The plot file names an earlier ``report.md`` lists under its Figures heading (none when
+    there is no such report): a new report in the folder removes the ones it does not write."""
+    try:
+        text = md.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return []
+    _, _, tail = text.partition("\n## Figures\n")
+    return re.findall(r"^!\[[^\]\n]*\]\(([A-Za-z0-9_\-]+\.png)\)$", tail, flags=re.MULTILINE)
 
 
 def write_report(out_dir: Path, report: EvalReport, *, figures: Mapping[str, bytes] = {}) -> tuple[Path, Path]:  # noqa: B006
     """Write ``report.md``, ``report.json`` and the PNG ``figures`` (file name -> bytes) into
     ``out_dir`` (must exist) as one set (fileio.atomic_write_files): a Ctrl-C or a full disk
-    leaves the old report whole, never a truncated plot beside it. Returns the two report paths."""
+    leaves the old report whole, never a truncated plot beside it. Then the plots the folder's
+    earlier report listed and this one does not write are removed (other files are left alone).
+    Returns the two report paths."""
     from robodance.fileio import atomic_write_files, json_bytes
 
     md = out_dir / "report.md"
@@ -416,7 +433,15 @@ def write_report(out_dir: Path, report: EvalReport, *, figures: Mapping[str, byt
     files = {out_dir / name: data for name, data in figures.items()}
     files[md] = to_markdown(report, figures=list(figures)).encode("utf-8")
     files[js] = json_bytes(report.to_json())
+    stale = [out_dir / name for name in _listed_figures(md) if name not in figures]
     atomic_write_files(files)
+    for path in stale:             # an earlier run's plots of other songs no longer beside this report
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError as e:
+            log.warning("could not remove the earlier report's plot %s: %s", path, e.strerror)
     return md, js
 
 
