@@ -11,6 +11,7 @@ c in {0.5, 1, 2} spanning ``k = n_beats * c`` whole music beats is a candidate, 
             - w_recent * [move used in the last ``variety_window`` segments]
             - w_still  * [some music bar of the placement holds still (< 3 cm travel)]
             - w_cut    * [only the first j < n_beats move beats play (a fill to the bar)]
+            - w_cut_gap * (m from the cut's last pose to the move's end pose)
 
 where time_warp = authored duration / music duration (> 1 plays faster). Candidates
 with |log2(time_warp)| > log2(max_time_warp) are infeasible, and so is a segment that starts off
@@ -21,10 +22,11 @@ after a pickup of three beats every phrase started a beat early for half a minut
 11; banning every crossing left only holds to re-phase 3/4 bars, 8 % of the song.) The previous move is
 never repeated back-to-back (unless it is the only one that fits). Off the bar, where no
 whole move ends on the next bar start, the first j < n_beats move beats of a move fill up to
-it (scored as above, less w_cut): moves are 2, 4 and 8 beats, so a 5/4 or 7/4 bar had no fill
-but a hold, a beat of every bar (14 % of a 120-bpm song; now under 2 %, session 13). A cut
-move ends away from its rest pose, so its seam is faster (p99 keypoint speed +9-13 % in 5/4
-and 7/4); 2/4, 3/4, 4/4 and 6/4 dances are unchanged but for their rare holds. A "hold" (idle
+it (scored as above, less w_cut and w_cut_gap per metre between its last pose and the move's
+end pose, the gap the seam on the bar start must close): moves are 2, 4 and 8 beats, so a 5/4 or
+7/4 bar had no fill but a hold, a beat of every bar (14 % of a 120-bpm song; now 2-3 %, session
+13). Without the gap term the seams were faster (p99 keypoint speed +9-13 % in 5/4 and 7/4; with
+it +2 %); 2/4, 3/4, 4/4 and 6/4 dances are unchanged but for their rare holds. A "hold" (idle
 sway) up to the next bar start competes with score -w_hold, and a one-beat hold is the last
 resort. The choice is drawn from softmax(score / temperature) with the caller's
 ``numpy.random.Generator``, so a seed fixes the dance.
@@ -35,6 +37,7 @@ intensity matching eq. 17) is the later "graph" method; this is its rule-based p
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -58,6 +61,7 @@ class RuleWeights:
     hold: float = 3.0
     still: float = 6.0
     cut: float = 2.0
+    cut_gap: float = 2.0
 
 
 #: A placement is "still" when, over some music bar it covers, no keypoint travels this far (m).
@@ -85,6 +89,16 @@ def _stillest_bar_travel(mv: Move, *, beat_ratio: float, beats_per_bar: int) -> 
     """:func:`stillest_bar_travel` of the move's keypoints (m)."""
     return stillest_bar_travel(mv.positions_m, n_beats=mv.n_beats, beat_ratio=beat_ratio,
                                beats_per_bar=beats_per_bar)
+
+
+@functools.lru_cache(maxsize=4096)
+def _cut_gap_m(mv: Move, j: int) -> float:
+    """How far (m, the farthest keypoint) the move's pose at move beat ``j`` is from its last
+    pose: the distance the seam after a move cut there must close."""
+    from robodance.choreography.warp import sample_move
+
+    p = sample_move(mv, np.asarray([j, mv.n_beats], dtype=np.float64) * 60.0 / mv.tempo_bpm)
+    return float(np.linalg.norm(p[0] - p[1], axis=-1).max())
 
 
 @dataclass(frozen=True)
@@ -178,7 +192,8 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
                     lw = abs(math.log2(warp))
                     if lw > max_log:
                         continue
-                    s = -weights.speed * lw - weights.energy * abs(mv.energy - level) - weights.cut
+                    s = (-weights.speed * lw - weights.energy * abs(mv.energy - level) - weights.cut
+                         - weights.cut_gap * _cut_gap_m(mv, j))
                     if m in history[-variety_window:]:
                         s -= weights.recent
                     cands.append((s, m, c, k, warp, j))
