@@ -287,6 +287,7 @@ def cmd_play(args) -> int:
         if args.port is None:
             raise InputError("--log records a live run; use it with --port")
         check_writable(args.log, what="--log")
+    _refuse_outputs_onto_inputs(args)
     if args.port is not None and not args.yes and (sys.stdin is None or not sys.stdin.isatty()):
         raise InputError("refusing to move the robot without confirmation: run on a terminal or pass --yes")
     if args.port is not None:
@@ -347,6 +348,34 @@ def cmd_play(args) -> int:
         print("no display here: the dance was simulated headless. To watch it, render a video: "
               "robodance play --sim --video dance.mp4")
     return EXIT_FAIL if rep.verdict == "FAIL" else EXIT_OK
+
+
+def _refuse_outputs_onto_inputs(args) -> None:
+    """--log and --video never replace what the run reads (the song, the robot's profile, model or
+    calibration), and --log replaces only an earlier run log (which live keeps as a backup)."""
+    from robodance.fileio import refuse_inputs
+    from robodance.hardware import calibration
+    from robodance.hardware.live import is_run_log
+    from robodance.robot.profile import load_profile
+
+    outs = [(flag, path) for flag, path in (("--log", getattr(args, "log", None)), ("--video", args.video)) if path]
+    if not outs:
+        return
+    inputs: dict[str, str | Path | None] = {"the song": args.song, "the robot profile": args.robot}
+    try:
+        profile = load_profile(args.robot)
+    except RobodanceError:
+        profile = None                         # refused later with the profile's own message
+    if profile is not None:
+        inputs["the robot's model"] = profile.mjcf_path()
+        inputs["the robot's calibration file"] = (getattr(args, "calibration", None)
+                                                  or calibration.default_path(profile.name))
+    for flag, path in outs:
+        refuse_inputs(path, what=flag, inputs=inputs)
+    log_path = getattr(args, "log", None)
+    if log_path and os.path.exists(log_path) and not is_run_log(log_path):
+        raise InputError(f"--log {str(log_path)!r} exists and is not a robodance run log; give another path "
+                         "(it would be replaced)")
 
 
 def _check_live_inputs(args) -> None:

@@ -125,6 +125,26 @@ def atomic_write_npz(path: str | Path, **arrays: np.ndarray) -> Path:
     return atomic_write_bytes(path, buf.getvalue())
 
 
+def refuse_inputs(path: str | Path, *, what: str, inputs: dict[str, str | Path | None]) -> None:
+    """Raise InputError when ``path`` is one of ``inputs`` (description -> file; the same file
+    under any name or link): an output given the path of the song, the profile or the calibration
+    replaced it (QA: ``--log`` onto the calibration file play had just read)."""
+    from robodance.errors import InputError
+
+    path = Path(path)
+    if not path.exists():
+        return
+    for name, src in inputs.items():
+        if src is None:
+            continue
+        try:
+            same = os.path.samefile(path, src)
+        except OSError:
+            continue
+        if same:
+            raise InputError(f"{what} {str(path)!r} is {name}; give another path (it would be replaced)")
+
+
 def check_writable(path: str | Path, *, what: str, folder: bool = False) -> None:
     """Fail early, before any work or any motion, when ``path`` cannot be written: raise InputError
     if it is a folder where a file is wanted (or a file where a folder is, with ``folder``), or if

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -12,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
+
+ROOT = Path(__file__).resolve().parents[1]
 
 from robodance.cli import main
 from tests.conftest import REPO, click_song
@@ -181,6 +184,27 @@ def test_a_refused_run_creates_no_output_folders(tmp_path, capsys):
     assert main(["play", "--sim", "--out", str(out), "--log", str(log)]) == 2
     assert "--log records a live run" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("target", ["calibration", "song", "profile", "other file"])
+def test_a_run_log_never_replaces_an_input_or_a_file_that_is_not_a_run_log(target, tmp_path, monkeypatch, capsys):
+    """QA: --log onto the calibration file play had just read replaced it with the run log."""
+    from robodance.cli import main
+
+    monkeypatch.setenv("ROBODANCE_CALIBRATION_DIR", str(tmp_path / "cal"))
+    (tmp_path / "cal").mkdir()
+    files = {"calibration": tmp_path / "cal" / "op3.json", "song": tmp_path / "song.wav",
+             "profile": tmp_path / "my.toml", "other file": tmp_path / "notes.json"}
+    for f in files.values():
+        f.write_bytes(b"the user's")
+    shutil.copy(ROOT / "hardware" / "op3.toml", files["profile"])
+    before = {k: f.read_bytes() for k, f in files.items()}
+    code = main(["play", str(files["song"]), "--port", str(tmp_path / "tty"), "--yes", "--robot",
+                 str(files["profile"]), "--log", str(files[target])])
+    err = capsys.readouterr().err
+    assert code == 2 and "--log" in err, err
+    assert ("is not a robodance run log" if target == "other file" else "give another path") in err
+    assert {k: f.read_bytes() for k, f in files.items()} == before
 
 
 def test_output_in_a_folder_that_is_a_file_is_refused(tmp_path):

@@ -5,6 +5,7 @@ with the right exit code and a whole run log / calibration file."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import math
 import os
 from types import SimpleNamespace
@@ -717,6 +718,19 @@ def test_a_run_log_that_cannot_be_written_is_refused_before_anything_moves(where
     assert not any(s.torque for s in rig.emu.servos.values())
     err = capsys.readouterr().err
     assert "--log" in err and ("is a folder" in err or "cannot write" in err)
+
+
+def test_a_second_run_keeps_the_earlier_run_log(tmp_path, capsys):
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    assert rig.play(wave(p, seconds=0.5)) == 0
+    first = Path(rig.log_path).read_bytes()
+    rig = Rig(p, tmp_path=tmp_path)                    # the robot switched on again, the same --log
+    assert rig.play(wave(p, seconds=0.5)) == 0
+    kept = list(tmp_path.glob("run.json.bak-*"))
+    assert len(kept) == 1 and kept[0].read_bytes() == first
+    assert f"kept as {kept[0]}" in capsys.readouterr().out
+    assert rig.runlog()["summary"]["reason"] == "completed"
 
 
 @pytest.mark.parametrize("robot,rate", [("op3", 100.0), ("sts_kit", 100.0), ("op3", 250.0)])

@@ -39,7 +39,7 @@ import numpy as np
 from robodance.errors import HardwareError, ProfileError
 from robodance.hardware import tables
 from robodance.hardware.bus import (PortLostError, SdkBus, ServoFaultError, ServoInfo, ServoSilentError)
-from robodance.hardware.files import atomic_write_text
+from robodance.hardware.files import atomic_write_text, backup_existing
 from robodance.hardware.joint_map import JointMap
 from robodance.hardware.motion_clock import MotionClock
 from robodance.hardware.sdk_fixes import is_pseudo_terminal
@@ -384,6 +384,17 @@ class RunLog:
 
     def write(self, path: str | Path) -> Path:
         return atomic_write_text(path, json.dumps(self.to_json(), allow_nan=False) + "\n")
+
+
+def is_run_log(path: str | Path) -> bool:
+    """Whether ``path`` holds a run log written by :class:`RunLog` (JSON with its meta, ticks and phases)."""
+    try:
+        with open(path, "rb") as f:
+            doc = json.loads(f.read(64 << 20))
+    except (OSError, ValueError):
+        return False
+    return (isinstance(doc, dict) and isinstance(doc.get("meta"), dict) and isinstance(doc.get("ticks"), dict)
+            and isinstance(doc.get("phases"), dict))
 
 
 # ---------------------------------------------------------------------------
@@ -1106,8 +1117,11 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                                       "message": f"the run ended before or while starting: {why}"}
                 written = False
                 try:
+                    kept = backup_existing(log_path)       # an earlier run's log is the user's too
                     runlog.write(log_path)
                     written = True
+                    if kept is not None:
+                        say(f"the earlier run log {log_path} is kept as {kept}")
                 except OSError as e:
                     say(f"warning: cannot write the run log {log_path}: {e}")
                 if written and result is None:
