@@ -224,6 +224,14 @@ def test_fault_ends_in_safe_stop_within_two_periods(spec, code, reason, text, tm
         assert t0 + s["stop_t_s"] - fired <= 2 / RATE + 1e-9
         phase = np.array(d["ticks"]["phase"])
         assert (phase == 2).any() and s["torque"].startswith("holding")
+        # an X series servo switches its own torque off on overheating or overload (Shutdown): said so
+        limp = [i for i, sv in rig.emu.servos.items() if not sv.torque]
+        assert ("except servo" in s["torque"]) == bool(limp), (limp, s["torque"])
+        assert all(f"{i} ({rig.profile.joints[[j.servo_id for j in rig.profile.joints].index(i)].name})"
+                   in s["torque"] for i in limp)
+        # the fault record names the servo
+        sid = int(spec.split("id=")[1].split(",")[0])
+        assert d["faults"][-1]["servo_id"] == sid and d["faults"][-1]["joint"]
         # the stop decelerated within the limits: no jump in the commands
         cmd = np.array(d["ticks"]["commanded_rad"], dtype=float)
         vmax = np.array([j.max_velocity_rad_s for j in rig.profile.joints])
@@ -961,5 +969,26 @@ def test_a_blocking_read_after_a_health_request_is_not_given_its_reply(robot):
         bus.request_status(sid)
         bus.write_bytes(sid, bus.model_of(sid).reg("torque_enable").addr, [0])   # a write's reply too
         assert bus.read_status(sid).errors == alone.errors
+    finally:
+        bus.close()
+
+
+def test_a_reply_later_than_its_wait_is_not_read_as_the_hardware_error():
+    """A health reply that comes after the wait for it gave up (a loaded host: QA saw an overheat
+    reported as "motor encoder, electrical shock, overload" in 2 of 4 runs) shifts every later
+    reply of that servo by one: the Hardware Error Status read got the voltage byte."""
+    from robodance.hardware.live import open_profile_bus
+
+    p = load_profile("op3")
+    clock = VirtualClock()
+    sid = p.joints[3].servo_id
+    emu = EmulatedBus.from_profile(p, clock=clock, faults=Fault.parse(f"alert:id={sid},error=overheat,after_writes=0"))
+    ser = EmulatedSerial(emu)
+    bus = open_profile_bus(p, "emulated", serial_factory=lambda *a: ser, clock=clock)
+    bus.open()
+    try:
+        bus.request_status(sid)
+        bus._status_pending = None                  # the wait for it gave up before the reply came
+        assert bus.read_status(sid).errors == ("overheating",)
     finally:
         bus.close()

@@ -185,10 +185,16 @@ class DynamixelBus(SdkBus):
         if self.protocol == tables.DXL2:
             bits = 0
             if err & tables.DXL2_ALERT:                      # Hardware Error Status only on alert
-                hw, _ = self.read_bytes(servo_id, m.reg("hardware_error_status").addr, 1, retries=retries)
-                if hw is None:
-                    raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
-                bits = hw[0]
+                # read until two replies agree: the SDK's readTxRx takes any reply of that ID, so a late
+                # reply to an earlier read of this servo (its voltage, 120 = 12.0 V) read as the error
+                # byte ("motor encoder, electrical shock, overload" for an overheat; QA, session 13)
+                seen: list[int] = []
+                while len(seen) < 4 and (len(seen) < 2 or seen[-1] != seen[-2]):
+                    hw, _ = self.read_bytes(servo_id, m.reg("hardware_error_status").addr, 1, retries=retries)
+                    if hw is None:
+                        raise ServoSilentError(f"servo {servo_id} did not answer a status read on {self.port_name}")
+                    seen.append(hw[0])
+                bits = seen[-1]
             return HardwareStatus(servo_id, bits, tables.error_names(bits, tables.DXL2_HW_ERROR_BITS),
                                   (data[0] | data[1] << 8) * m.voltage_unit_v, float(data[2]))
         bits = err & tables.DXL1_HARDWARE_MASK

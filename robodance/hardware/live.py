@@ -424,9 +424,23 @@ class LiveResult:
 
 
 class _Stop(Exception):
-    def __init__(self, reason: str, message: str, exit_code: int) -> None:
+    def __init__(self, reason: str, message: str, exit_code: int, servo_id: int | None = None) -> None:
         super().__init__(message)
-        self.reason, self.message, self.exit_code = reason, message, exit_code
+        self.reason, self.message, self.exit_code, self.servo_id = reason, message, exit_code, servo_id
+
+
+#: What to do about each hardware error a servo reports (tables' error names).
+_ERROR_ADVICE = {"overheating": "let it cool down and lighten its load", "overload": "check its load and the joint",
+                 "over-current": "check its load and the joint", "input voltage": "check the supply voltage",
+                 "electrical shock": "check its wiring and power", "motor encoder": "check the servo (its encoder)",
+                 "angle sensor": "check the servo (its angle sensor)", "angle limit": "check the joint's range",
+                 "range": "check the joint's range"}
+
+
+def _error_advice(errors) -> str:
+    """The advice for the errors a servo reports, the generic one when none is known."""
+    tips = list(dict.fromkeys(_ERROR_ADVICE[e] for e in errors if e in _ERROR_ADVICE))
+    return "; ".join(tips or ["check the supply and the load"]) + ", then power-cycle or reboot it"
 
 
 def sample_trajectory(traj: JointTrajectory, t_s: float) -> np.ndarray:
@@ -616,7 +630,7 @@ class LiveRun:
                         f"servo {j.servo_id} ({j.name}) does not follow its command: at "
                         f"{math.degrees(self.present[k]):.1f} deg, commanded {math.degrees(self.prev2[k]):.1f} deg, "
                         f"for {TRACKING_TICKS} ticks; it is jammed, overloaded, short of power, or its bus "
-                        "watchdog tripped (the host stalled)", EXIT_HARDWARE)
+                        "watchdog tripped (the host stalled)", EXIT_HARDWARE, j.servo_id)
         missing = [sid for sid in r.missing if sid not in self.silent]
         if missing:
             # one retry for all the missing replies together: a single request and one wait bounded
@@ -642,7 +656,7 @@ class LiveRun:
                     raise _Stop("servo_silent",
                                 f"servo {sid} ({self.names[sid]}) stopped answering on {self.bus.port_name} "
                                 f"(no reply twice in a row at tick {self.tick_index}); check its cable and power"
-                                + self._late_hint(), EXIT_HARDWARE)
+                                + self._late_hint(), EXIT_HARDWARE, sid)
             names = ", ".join(f"{sid} ({self.names[sid]})" for sid in missing)
             self._fault("missed_reply", f"servo{'s' if len(missing) > 1 else ''} {names} missed one reply "
                         "(recovered on retry)", missing[0] if len(missing) == 1 else None)
@@ -653,11 +667,11 @@ class LiveRun:
                 what = ", ".join(st.errors) or f"error flags {err:#04x}"
                 extra = (f" ({st.voltage_v:.1f} V, {st.temperature_c:.0f} C)"
                          if st.voltage_v is not None and st.temperature_c is not None else "")
+                errors = st.errors
             except HardwareError:
-                what, extra = f"hardware alert (error byte {err:#04x})", ""
+                what, extra, errors = f"hardware alert (error byte {err:#04x})", "", ()
             raise _Stop("hardware_error", f"servo {sid} ({self.names[sid]}) reports {what}{extra}; "
-                        "let it cool down / check the supply and the load, then power-cycle or reboot it",
-                        EXIT_HARDWARE)
+                        + _error_advice(errors), EXIT_HARDWARE, sid)
 
     def _detected(self) -> None:
         """The stop's cause is seen now: its time (stop latency) and its tick (the run log)."""
@@ -709,8 +723,8 @@ class LiveRun:
             sid = st.servo_id
             self._detected()
             raise _Stop("hardware_error", f"servo {sid} ({self.names[sid]}) reports {', '.join(st.errors)} "
-                        f"({st.voltage_v:.1f} V, {st.temperature_c:.0f} C); check the supply and the load, "
-                        "then power-cycle or reboot it", EXIT_HARDWARE)
+                        f"({st.voltage_v:.1f} V, {st.temperature_c:.0f} C); " + _error_advice(st.errors),
+                        EXIT_HARDWARE, sid)
 
     def _request(self, group: int | None = None) -> None:
         n = self.n
@@ -921,6 +935,19 @@ class LiveRun:
         if p.on_stop == "torque_off":
             failed = self.bus.set_torque(False, off)
             return "torque off" + (f" (servos {failed} did not answer)" if failed else "")
+        # a servo may have switched its own torque off (an X series servo does on overheating, overload
+        # or electrical shock: its Shutdown register): "torque on" would say it holds (QA, session 13)
+        limp = []
+        for i in alive:
+            try:
+                if self.bus.read(i, "torque_enable") == 0:
+                    limp.append(i)
+            except HardwareError:
+                pass
+        if limp:
+            names = ", ".join(f"{i} ({self.names[i]})" for i in limp)
+            return (f"holding the last pose, torque on, except servo{'s' if len(limp) > 1 else ''} {names}: "
+                    "torque off (the servo switched it off on its hardware error)")
         return "holding the last pose, torque on"
 
 
@@ -1005,7 +1032,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
         say(f"ramping to the first pose, then dancing at {rate:g} Hz"
             + (f" (reading {run.group} of {run.n} servos per tick)" if run.group < run.n else "")
             + "; Ctrl-C stops the dance safely")
-        reason, message, code = "completed", "dance completed", EXIT_OK
+        reason, message, code, stop_sid = "completed", "dance completed", EXIT_OK, None
         sched = ""
         want_rt = realtime and not getattr(clock, "virtual", False) and (os.cpu_count() or 1) >= 2
         not_rt = "normal (not asked for)"
@@ -1031,7 +1058,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                 run.ramp(sample_trajectory(trajectory, trajectory.t0_s), phase=PHASE_RAMP)
                 run.dance(trajectory)
         except _Stop as s:
-            reason, message, code = s.reason, s.message, s.exit_code
+            reason, message, code, stop_sid = s.reason, s.message, s.exit_code, s.servo_id
         except PortLostError as e:
             run.port_dead = True
             run._detected()
@@ -1072,7 +1099,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
         if reason != "completed" and runlog is not None:
             runlog.fault(t_s=run.detect_t if run.detect_t is not None else run.now(),
                          tick=run.detect_tick if run.detect_tick is not None else run.tick_index,
-                         kind=reason, message=message)
+                         kind=reason, message=message, servo_id=stop_sid,
+                         joint=run.names.get(stop_sid) if stop_sid is not None else None)
         if run.port_dead:
             torque = ("unknown: the port is gone; X-series servos stop on their bus watchdog "
                       f"within {armed} ms" if armed else "unknown: the port is gone; the servos keep their last goal")
