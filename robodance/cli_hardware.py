@@ -235,8 +235,13 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
     else:
         _err(f"dance stopped: {result.message}; {result.torque}")
     if result.servo_lag_s is not None:
-        _say(f"the servos trailed their commands by {1000 * result.servo_lag_s:.0f} ms (median over the moving "
-             f"joints); the profile commands {1000 * profile.bus.command_lead_s:.0f} ms ahead (command_lead_ms)")
+        # positions are read once a tick, right after a write: a servo that reaches each goal at once
+        # and one that trails it by a whole tick read the same (QA: 143 ms at 7 Hz for a fast servo)
+        half_ms = 500.0 / (getattr(args, "rate_hz", None) or profile.bus.rate_hz)
+        _say(f"the servos trailed their commands by {1000 * result.servo_lag_s:.0f} ms, +- {half_ms:.0f} ms (median "
+             f"over the moving joints; read once a control period); the profile commands "
+             f"{1000 * profile.bus.command_lead_s:.0f} ms ahead (command_lead_ms)"
+             + ("; stream at 100 Hz or more for a figure to set command_lead_ms by" if half_ms > 5.0 + 1e-9 else ""))
     if getattr(args, "log", None):
         if os.path.exists(args.log) and os.stat(args.log).st_mtime_ns != log_mtime:
             _say(f"run log: {args.log}")

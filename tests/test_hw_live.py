@@ -728,6 +728,17 @@ def test_a_run_log_that_cannot_be_written_is_refused_before_anything_moves(where
     assert "--log" in err and ("is a folder" in err or "cannot write" in err)
 
 
+def test_the_servo_lag_says_it_is_known_to_half_a_control_period(tmp_path, capsys):
+    """Positions are read once a tick: a servo that reaches each goal at once and one a tick late
+    read alike (QA: 'trailed by 143 ms' at 7 Hz, and the README said to command that far ahead)."""
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    assert rig.play(wave(p, seconds=6.0, rate=10.0), rate_hz=10.0) == 0
+    assert rig.runlog()["summary"]["servo_lag_s"] is not None
+    out = capsys.readouterr().out
+    assert "+- 50 ms" in out and "stream at 100 Hz or more" in out, out
+
+
 def test_a_second_run_keeps_the_earlier_run_log(tmp_path, capsys):
     p = load_profile("op3")
     rig = Rig(p, tmp_path=tmp_path)
