@@ -294,8 +294,11 @@ def check_port(args, profile, *, serial_factory=None, clock=None) -> int:
         print(text, flush=True)
     if cannot_stream is not None:
         _err(f"not ready to stream: {cannot_stream}")
-    if not report.ok:
+    failed = {c.name for c in report.checks if c.status == "FAIL"}
+    if failed - {"calibration"}:
         return 3
+    if failed:
+        return 2                          # the servos pass; the calibration file is what play would refuse
     return cannot_stream.exit_code if cannot_stream is not None else 0
 
 

@@ -199,6 +199,13 @@ def test_a_broken_calibration_file_is_reported_not_ignored(tmp_path, capsys):
     assert play_on_port(args, short_dance(p), serial_factory=factory, clock=clock) == 2
     assert "cannot be read" in capsys.readouterr().err
     assert not any(sv.torque for sv in emu.servos.values())
+    # check --port still checks the bus (QA: it printed only the error), and ends NOT READY
+    args.json = True
+    assert check_port(args, p, serial_factory=factory, clock=clock) == 2
+    doc = json.loads(capsys.readouterr().out)
+    cal = next(c for c in doc["checks"] if c["name"] == "calibration")
+    assert doc["ready"] is False and cal["status"] == "FAIL" and "cannot be read" in cal["detail"]
+    assert next(c for c in doc["checks"] if c["name"] == "servos")["status"] == "PASS"
 
 
 def test_emulate_refuses_a_baud_the_sdk_cannot_open(capsys):

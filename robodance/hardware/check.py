@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from robodance.errors import HardwareError
+from robodance.errors import HardwareError, ProfileError
 from robodance.hardware import calibration, tables
 from robodance.hardware.joint_map import JointMap
 from robodance.hardware.live import bus_check_message, latency_timer_ms, open_profile_bus, verify_bus
@@ -37,7 +37,11 @@ class BusReport:
 
 def check_bus(profile: RobotProfile, port: str, *, baud: int | None = None, serial_factory=None, clock=None,
               calibration_path=None) -> BusReport:
-    cal = calibration.load_for(profile, calibration_path)
+    try:
+        cal, cal_error = calibration.load_for(profile, calibration_path), None
+    except ProfileError as e:
+        # the bus is still checked (nothing moves), with the profile's offsets; the verdict is NOT READY
+        cal, cal_error = None, e
     jm = JointMap.from_profile(profile, calibration_rad=cal.offsets_rad if cal else None)
     bus = open_profile_bus(profile, port, baud=baud, serial_factory=serial_factory, clock=clock, jmap=jm)
     checks: list[Check] = []
@@ -52,8 +56,12 @@ def check_bus(profile: RobotProfile, port: str, *, baud: int | None = None, seri
         if lt is not None:
             checks.append(Check("usb latency timer", "PASS" if lt <= 1 else "WARN", f"{lt} ms", "1 ms",
                                 "set it to 1 (udev rule ATTR{latency_timer}=\"1\") for fast reads" if lt > 1 else ""))
-        checks.append(Check("calibration", "PASS" if cal else "WARN", cal.source if cal else "none", None,
-                            "" if cal else f"run 'robodance calibrate --port {port} --robot {profile.name}'"))
+        if cal_error is not None:
+            checks.append(Check("calibration", "FAIL", "unusable", None,
+                                f"{cal_error} (the angles below use the profile's offsets)"))
+        else:
+            checks.append(Check("calibration", "PASS" if cal else "WARN", cal.source if cal else "none", None,
+                                "" if cal else f"run 'robodance calibrate --port {port} --robot {profile.name}'"))
         present = set(vb.found) - set(vb.unexpected)
         for k, j in enumerate(profile.joints):
             i = j.servo_id
