@@ -381,7 +381,7 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
         print(f"previous calibration backed up to {backup}")
     worst = max(offsets.items(), key=lambda kv: abs(kv[1]))
     print(f"calibration written to {out} ({len(offsets)} joints; largest offset {worst[0]} "
-          f"{math.degrees(worst[1]):+.1f} deg)")
+          f"{math.degrees(worst[1]):+.1f} deg); torque is OFF on every servo (the robot is limp)")
     return 0
 
 
@@ -390,5 +390,6 @@ def _confirm(ask, prompt: str) -> bool:
         ask(prompt)
         return True
     except EOFError:
-        _err("no terminal to confirm on; pose the robot first and re-run with --yes")
+        # Ctrl-D at the prompt, or input that ran out (a pipe): either way no one confirmed
+        _err("no confirmation (end of input); pose the robot first and re-run, or pass --yes")
         return False

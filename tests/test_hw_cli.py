@@ -148,6 +148,7 @@ def test_calibrate_writes_backs_up_and_play_uses_it(tmp_path, capsys):
     code, emu = _calibrate(p, err, yes=False, answers=["", ""])
     assert code == 0
     assert not any(sv.torque for sv in emu.servos.values())           # torque off while posing
+    assert "torque is OFF on every servo" in capsys.readouterr().out  # and after: said so
     path = calibration.default_path("sts_kit")
     cal = calibration.load(path, p)
     assert cal.offsets_rad["l_knee"] == pytest.approx(math.radians(3.0), abs=2 * math.pi / 4096)

@@ -292,6 +292,21 @@ class _FlagAt:
         return self.clock.now_s() >= self.t_s
 
 
+def test_a_port_lost_during_the_stop_is_a_hardware_fault(tmp_path, capsys):
+    """Ctrl-C, then the port goes while the robot decelerates: exit 3 and a port_lost record (QA: exit
+    130 and only "interrupted" in the log, while the robot's state was unknown)."""
+    p = load_profile("sts_kit")
+    rig = Rig(p, tmp_path=tmp_path)
+    assert rig.play(wave(p, seconds=4.0), stop_flag=_FlagAt(rig.clock, 1.5, 2)) == 130
+    ph = np.asarray(rig.runlog()["ticks"]["phase"])
+    writes = int(np.sum(ph != 2)) + 2                  # sync writes before the stop, and two into it
+    rig = Rig(p, faults=f"vanish:after_writes={writes}", tmp_path=tmp_path)
+    assert rig.play(wave(p, seconds=4.0), stop_flag=_FlagAt(rig.clock, 1.5, 2)) == 3
+    d = rig.runlog()
+    assert [f["kind"] for f in d["faults"]][-2:] == ["interrupted", "port_lost"], d["faults"]
+    assert "unknown" in d["summary"]["torque"] and d["summary"]["exit_code"] == 3
+
+
 @pytest.mark.parametrize("signum,code", [(2, 130), (15, 143), (1, 129)])
 def test_signal_stops_within_two_periods(signum, code, tmp_path):
     """Ctrl-C, SIGTERM and SIGHUP (the terminal closed: it killed the stream at once, no safe stop)."""
@@ -704,12 +719,16 @@ def test_servo_side_speed_caps_respect_the_velocity_limit(tmp_path):
     assert all(s.get("profile_acceleration") > 0 for s in rig2.emu.servos.values())
 
 
-def test_ctrl_c_during_setup_never_switches_torque_on(tmp_path):
+def test_ctrl_c_during_setup_never_switches_torque_on(tmp_path, capsys):
     p = load_profile("op3")
     rig = Rig(p, tmp_path=tmp_path)
     assert rig.play(wave(p), stop_flag=_FlagAt(rig.clock, 0.0, 2)) == 130
     assert not any(s.torque for s in rig.emu.servos.values())
-    assert _assert_log_whole(rig)["summary"]["reason"] == "interrupted"
+    d = _assert_log_whole(rig)
+    assert d["summary"]["reason"] == "interrupted"
+    # it says what stopped it, in the message and the log's faults (QA: neither did)
+    assert "interrupted (Ctrl-C) before the robot moved" in capsys.readouterr().err
+    assert [f["kind"] for f in d["faults"]] == ["interrupted"]
 
 
 @pytest.mark.parametrize("where", ["a folder", "under a file"])

@@ -1022,8 +1022,11 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
             say("warning: " + w)
         start = run.start_pose()
         if stop_flag is not None and stop_flag.is_set():            # Ctrl-C during the setup
-            reason, _, code = _signal_stop(stop_flag)
-            result = LiveResult(exit_code=code, reason=reason, message="stopped before the robot moved", ticks=0,
+            reason, what, code = _signal_stop(stop_flag)
+            message = f"{what} before the robot moved (during the bus setup)"
+            if runlog is not None:
+                runlog.fault(t_s=run.now(), tick=0, kind=reason, message=message)
+            result = LiveResult(exit_code=code, reason=reason, message=message, ticks=0,
                                 dance_ticks=0, missed_deadlines=0, torque="untouched", t0_clock_s=run.t_run0,
                                 warnings=tuple(warnings))
             return result
@@ -1074,6 +1077,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
             run._detected()
             reason, message, code = "internal_error", f"internal error while streaming ({e!r}); please report it", 1
         torque = "unknown (port lost)"
+        lost_in_stop = None
         if not run.port_dead:
             try:
                 bus.recover()
@@ -1093,6 +1097,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                 run.port_dead = True
                 torque = "unknown (port lost during the stop)"
                 message += f"; then {e}"
+                lost_in_stop = (run.now(), run.tick_index, str(e))
+                code = EXIT_HARDWARE          # whatever stopped the dance, the robot's state is now unknown
             except Exception as e:                       # never let the stop itself escape
                 log.exception("error during the safe stop")
                 torque = f"unknown (error during the stop: {e!r})"
@@ -1101,6 +1107,9 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                          tick=run.detect_tick if run.detect_tick is not None else run.tick_index,
                          kind=reason, message=message, servo_id=stop_sid,
                          joint=run.names.get(stop_sid) if stop_sid is not None else None)
+        if lost_in_stop is not None and runlog is not None:
+            runlog.fault(t_s=lost_in_stop[0], tick=lost_in_stop[1], kind="port_lost",
+                         message=f"during the stop: {lost_in_stop[2]}")
         if run.port_dead:
             torque = ("unknown: the port is gone; X-series servos stop on their bus watchdog "
                       f"within {armed} ms" if armed else "unknown: the port is gone; the servos keep their last goal")
