@@ -230,8 +230,9 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
     finally:
         _restore_signals(old)
     if result.exit_code == 0:
-        _say(f"dance completed: {result.dance_ticks} ticks, {result.missed_deadlines} missed deadlines; "
-             f"{result.torque}")
+        _say(f"dance completed: {result.dance_ticks} ticks, {result.missed_deadlines} missed deadlines"
+             + (f", {result.missed_replies} replies missed and recovered on retry" if result.missed_replies else "")
+             + f"; {result.torque}")
     else:
         _err(f"dance stopped: {result.message}; {result.torque}")
     if result.servo_lag_s is not None:

@@ -254,6 +254,20 @@ def test_a_single_dropped_reply_is_tolerated_and_logged(tmp_path):
     assert [f["kind"] for f in d["faults"]] == ["missed_reply"] and d["faults"][0]["servo_id"] == 3
 
 
+def test_many_dropped_replies_are_counted_not_each_printed(tmp_path, capsys, caplog):
+    """A loaded host can miss a reply every second: 105 lines of the same warning (QA). Three are
+    shown, the rest go to the run log, the final message counts them."""
+    spec = ";".join(f"drop:id=3,after_writes={w},count=1" for w in range(120, 380, 20))
+    rig, code = _run_with_fault(spec, tmp_path)
+    assert code == 0
+    d = _assert_log_whole(rig)
+    n = sum(f["kind"] == "missed_reply" for f in d["faults"])
+    assert n == 13 and d["summary"]["missed_replies"] == 13
+    shown = [r for r in caplog.records if "missed one reply" in r.getMessage()]
+    assert len(shown) == 3
+    assert "13 replies missed and recovered on retry" in capsys.readouterr().out
+
+
 def test_several_missing_replies_are_retried_in_one_transaction(tmp_path):
     """Five replies lost in one tick (a late or garbled batch): one retry request for the five,
     the dance goes on, one fault line names them."""

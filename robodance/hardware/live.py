@@ -76,6 +76,8 @@ PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
 # had a whole period to reach (against the latest, a slow rate looked like a fault: 38 deg a
 # step at 5 Hz).
 TRACKING_ERROR_RAD = math.radians(20.0)
+# Records of one kind (a missed reply recovered on retry, ...) shown on the console; the rest are logged.
+FAULTS_SHOWN = 3
 TRACKING_TICKS = 3
 # The clamp's step after missed deadlines covers at most this many periods (see LiveRun.tick):
 # a 50 ms host stall (ordinary without real-time priority) is absorbed; a longer one is slewed.
@@ -418,6 +420,7 @@ class LiveResult:
     period_jitter_s: dict = field(default_factory=dict)
     health_polls: int = 0                    # status reads sent while streaming (voltage, temperature, errors)
     health_missed: int = 0                   # of those, replies that were late, lost or corrupt
+    missed_replies: int = 0                  # position replies missed and recovered on retry
     realtime: str = ""                       # the streaming loop's scheduling (SCHED_FIFO, or why not)
     motion_clock: dict = field(default_factory=dict)   # max |song - motion| (s), resyncs (song clock jumps)
     servo_lag_s: float | None = None         # how far the servos trailed their commands (with a run log)
@@ -571,6 +574,7 @@ class LiveRun:
         self.stop_t = None
         self.port_dead = False
         self.silent: set[int] = set()
+        self.fault_counts: dict[str, int] = {}    # of the _fault records (kind -> how many)
         self.names = {j.servo_id: j.name for j in profile.joints}
         self.warnings: list[str] = []
         self.tick_starts: list[float] = []
@@ -580,7 +584,12 @@ class LiveRun:
         return self.clock.now_s() - self.t_run0
 
     def _fault(self, kind: str, message: str, servo_id: int | None = None) -> None:
-        log.warning("%s", message)
+        self.fault_counts[kind] = n = self.fault_counts.get(kind, 0) + 1
+        if n <= FAULTS_SHOWN:
+            log.warning("%s", message)
+        elif n == FAULTS_SHOWN + 1:
+            # a loaded host can miss a reply every second: 100 lines of the same warning hid the rest
+            log.warning("(more %s records go to the run log only; the count is in the final message)", kind)
         if self.log is not None:
             self.log.fault(t_s=self.now(), tick=self.tick_index, kind=kind, message=message, servo_id=servo_id,
                            joint=self.names.get(servo_id) if servo_id is not None else None)
@@ -1124,7 +1133,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                             dance_ticks=run.dance_ticks, missed_deadlines=run.missed, stop_t_s=run.stop_t,
                             detect_t_s=run.detect_t, torque=torque, t0_clock_s=run.t_run0,
                             warnings=tuple(warnings), period_jitter_s=jit, health_polls=run.status_sent,
-                            health_missed=run.status_missed, realtime=sched, motion_clock=run.motion_clock.stats() if run.motion_clock else {},
+                            health_missed=run.status_missed, missed_replies=run.fault_counts.get("missed_reply", 0),
+                            realtime=sched, motion_clock=run.motion_clock.stats() if run.motion_clock else {},
                             servo_lag_s=lag)
         return result
     except BaseException as e:                   # recorded in the run log's summary, then on its way
@@ -1142,7 +1152,8 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                                       "stop_t_s": result.stop_t_s, "detect_t_s": result.detect_t_s,
                                       "torque": result.torque, "period_jitter_s": result.period_jitter_s,
                                       "t0_clock_s": result.t0_clock_s, "health_polls": result.health_polls,
-                                      "health_missed": result.health_missed, "realtime": result.realtime,
+                                      "health_missed": result.health_missed,
+                                      "missed_replies": result.missed_replies, "realtime": result.realtime,
                                       "motion_clock": result.motion_clock, "servo_lag_s": result.servo_lag_s}
                 else:
                     # the error itself (the summary said only "see the error")
