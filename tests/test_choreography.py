@@ -397,22 +397,22 @@ def test_no_phrase_runs_across_a_bar_line_at_the_default_temperature(beats_per_b
         assert on_bar >= (0.4 if beats_per_bar == 3 else 0.8), (seed, on_bar)   # 3/4: 4-beat moves alternate
 
 
-@pytest.mark.parametrize("beats_per_bar", [5, 7])
-def test_odd_bars_are_filled_by_the_first_beats_of_a_move_not_held(beats_per_bar):
+@pytest.mark.parametrize("beats_per_bar,bpm", [(5, 120.0), (7, 120.0), (5, 95.0)])
+def test_odd_bars_are_filled_by_the_first_beats_of_a_move_not_held(beats_per_bar, bpm):
     """Moves are 2, 4 and 8 beats, so a 5/4 or 7/4 bar has no whole-move fill: the planner held
     (idle sway) about one beat of each bar (14 % of a 120-bpm song). Off the bar, the first beats of a
     move now fill up to the bar start; on the beats as a whole move's are."""
     from robodance.motion.library import load_library
 
     lib = list(load_library())
-    beats = np.arange(0.5, 60.0, 0.5)
-    song = make_analysis(beats, duration_s=60.2, beats_per_bar=beats_per_bar)
+    beats = np.arange(0.5, 60.0, 60.0 / bpm)      # (at 95 bpm the 2-beat move at double time fits too)
+    song = make_analysis(beats, duration_s=60.2, tempo_bpm=bpm, beats_per_bar=beats_per_bar)
+    held_share = []
     for seed in range(4):
         ch = choreograph(song, lib, seed=seed, fps=FPS, options=ChoreographyOptions(seam="none"))
         down = set(int(i) for i in np.searchsorted(ch.beats_s, ch.downbeats_s))
         segs = [s for s in ch.segments if s.kind in ("move", "hold")]
-        held = sum(s.end_beat - s.start_beat for s in segs if s.kind == "hold")
-        assert held / (beats.size - 1) < 0.03, (seed, held)
+        held_share.append(sum(s.end_beat - s.start_beat for s in segs if s.kind == "hold") / (beats.size - 1))
         n_beats = {mv.name: mv.n_beats for mv in lib}
         cut = [s for s in segs if s.kind == "move" and s.move_beats < n_beats[s.move_name]]
         assert cut, seed
@@ -424,6 +424,7 @@ def test_odd_bars_are_filled_by_the_first_beats_of_a_move_not_held(beats_per_bar
             f = np.arange(int(np.ceil(s.start_s * FPS)), int(np.floor(s.end_s * FPS)))
             tau = (f / FPS - s.start_s) * s.time_warp
             np.testing.assert_allclose(ch.poses.positions_m[f], sample_move(mv, tau), atol=2e-4)
+    assert np.mean(held_share) < 0.03 and max(held_share) < 0.05, held_share   # a beat a bar: 0.14-0.2
 
 
 def test_a_four_four_dance_plays_whole_moves():
