@@ -353,13 +353,12 @@ def cmd_play(args) -> int:
 def _refuse_outputs_onto_inputs(args) -> None:
     """--log and --video never replace what the run reads (the song, the robot's profile, model or
     calibration), and --log replaces only an earlier run log (which live keeps as a backup)."""
+    from robodance.cli_hardware import refuse_log_path
     from robodance.fileio import refuse_inputs
     from robodance.hardware import calibration
-    from robodance.hardware.live import is_run_log
     from robodance.robot.profile import load_profile
 
-    outs = [(flag, path) for flag, path in (("--log", getattr(args, "log", None)), ("--video", args.video)) if path]
-    if not outs:
+    if not (getattr(args, "log", None) or args.video):
         return
     inputs: dict[str, str | Path | None] = {"the song": args.song, "the robot profile": args.robot}
     try:
@@ -370,12 +369,10 @@ def _refuse_outputs_onto_inputs(args) -> None:
         inputs["the robot's model"] = profile.mjcf_path()
         inputs["the robot's calibration file"] = (getattr(args, "calibration", None)
                                                   or calibration.default_path(profile.name))
-    for flag, path in outs:
-        refuse_inputs(path, what=flag, inputs=inputs)
-    log_path = getattr(args, "log", None)
-    if log_path and os.path.exists(log_path) and not is_run_log(log_path):
-        raise InputError(f"--log {str(log_path)!r} exists and is not a robodance run log; give another path "
-                         "(it would be replaced)")
+    if args.video:
+        refuse_inputs(args.video, what="--video", inputs=inputs)
+    if getattr(args, "log", None):
+        refuse_log_path(args.log, inputs=inputs)
 
 
 def _check_live_inputs(args) -> None:

@@ -174,6 +174,20 @@ def _calibration(args, profile):
     return cal.offsets_rad
 
 
+def refuse_log_path(log_path, *, inputs: dict) -> None:
+    """A run log never replaces what the run reads (``inputs``: description -> file) nor an existing
+    file that is not a run log (QA: --log onto the calibration file play had just read replaced it);
+    an earlier run log is kept as a backup when the new one is written."""
+    from robodance.errors import InputError
+    from robodance.fileio import refuse_inputs
+    from robodance.hardware.live import is_run_log
+
+    refuse_inputs(log_path, what="--log", inputs=inputs)
+    if os.path.exists(log_path) and not is_run_log(log_path):
+        raise InputError(f"--log {str(log_path)!r} exists and is not a robodance run log; give another path "
+                         "(it would be replaced)")
+
+
 def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, stop_flag=None) -> int:
     """Stream ``dance`` (``.trajectory``, ``.profile``, ``.audio_path``) to the servos on ``args.port``.
 
@@ -195,8 +209,14 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
         log_mtime = None
         if getattr(args, "log", None):
             from robodance.fileio import check_writable
+            from robodance.hardware import calibration
 
             check_writable(args.log, what="--log")        # before anything moves
+            refuse_log_path(args.log, inputs={
+                "the song": getattr(dance, "audio_path", None), "the robot profile": profile.source or None,
+                "the robot's model": profile.mjcf_path(),
+                "the robot's calibration file": (getattr(args, "calibration", None)
+                                                 or calibration.default_path(profile.name))})
             log_mtime = os.stat(args.log).st_mtime_ns if os.path.exists(args.log) else None
         if player is None:
             player, warning = open_player(getattr(dance, "audio_path", None),
@@ -234,7 +254,9 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
              + (f", {result.missed_replies} replies missed and recovered on retry" if result.missed_replies else "")
              + f"; {result.torque}")
     else:
-        _err(f"dance stopped: {result.message}; {result.torque}")
+        _err(f"dance stopped: {result.message}; {result.torque}"
+             + (f" ({result.missed_replies} replies missed and recovered on retry before)" if result.missed_replies
+                else ""))
     if result.servo_lag_s is not None:
         # positions are read once a tick, right after a write: a servo that reaches each goal at once
         # and one that trails it by a whole tick read the same (QA: 143 ms at 7 Hz for a fast servo)

@@ -321,6 +321,26 @@ def test_a_port_lost_during_the_stop_is_a_hardware_fault(tmp_path, capsys):
     assert "unknown" in d["summary"]["torque"] and d["summary"]["exit_code"] == 3
 
 
+def test_a_port_lost_at_the_hold_is_reported(tmp_path, monkeypatch):
+    """on_stop hold reads each servo's torque; a port that dies there is a lost port, not a servo
+    that did not answer (review: exit 130 and 'holding the last pose, torque on')."""
+    from robodance.hardware.bus import PortLostError, SdkBus
+
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    real = SdkBus.read
+
+    def read(self, servo_id, name, **kw):
+        if name == "torque_enable" and rig.clock.now_s() > 1.0:
+            raise PortLostError("reading failed on emulated (the port disappeared)")
+        return real(self, servo_id, name, **kw)
+
+    monkeypatch.setattr(SdkBus, "read", read)
+    assert rig.play(wave(p, seconds=4.0), stop_flag=_FlagAt(rig.clock, 1.5, 2)) == 3
+    d = rig.runlog()
+    assert d["faults"][-1]["kind"] == "port_lost" and "unknown" in d["summary"]["torque"]
+
+
 @pytest.mark.parametrize("signum,code", [(2, 130), (15, 143), (1, 129)])
 def test_signal_stops_within_two_periods(signum, code, tmp_path):
     """Ctrl-C, SIGTERM and SIGHUP (the terminal closed: it killed the stream at once, no safe stop)."""
@@ -770,6 +790,37 @@ def test_the_servo_lag_says_it_is_known_to_half_a_control_period(tmp_path, capsy
     assert rig.runlog()["summary"]["servo_lag_s"] is not None
     out = capsys.readouterr().out
     assert "+- 50 ms" in out and "stream at 100 Hz or more" in out, out
+
+
+def test_play_on_port_never_writes_its_log_over_the_calibration(tmp_path, capsys):
+    p = load_profile("op3")
+    cal_path = calibration.default_path(p.name)
+    cal_path.parent.mkdir(parents=True)
+    calibration.save(cal_path, p, {j.name: 0.0 for j in p.joints})
+    before = cal_path.read_bytes()
+    rig = Rig(p, tmp_path=tmp_path)
+    assert rig.play(wave(p, seconds=0.5), log=str(cal_path)) == 2
+    assert "is the robot's calibration file" in capsys.readouterr().err
+    assert cal_path.read_bytes() == before and not any(s.torque for s in rig.emu.servos.values())
+
+
+def test_a_run_log_is_known_by_its_ends_without_reading_it_all(tmp_path):
+    """A log of a long dance is hundreds of MB (review: a 64 MiB parse took a longer one for
+    'not a run log'); the check reads its first and last bytes, as RunLog.write lays them out."""
+    from robodance.hardware.live import RunLog, is_run_log
+
+    p = load_profile("op3")
+    small = tmp_path / "small.json"
+    RunLog(p, rate_hz=100.0, port="x", baud=1000000).write(small)
+    text = small.read_bytes()
+    big = tmp_path / "big.json"
+    with open(big, "wb") as f:                       # sparse: 200 MB of holes between the ends
+        f.write(text[:-60])
+        f.seek(200 << 20)
+        f.write(text[-60:])
+    assert is_run_log(small) and is_run_log(big)
+    (tmp_path / "other.json").write_text('{"meta": {"x": 1}}')
+    assert not is_run_log(tmp_path / "other.json") and not is_run_log(tmp_path / "missing.json")
 
 
 def test_a_second_run_keeps_the_earlier_run_log(tmp_path, capsys):

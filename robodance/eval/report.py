@@ -16,6 +16,7 @@ import io
 import json
 import logging
 import math
+import os
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -417,7 +418,8 @@ def _listed_figures(md: Path) -> list[str]:
     except (OSError, UnicodeDecodeError):
         return []
     _, _, tail = text.partition("\n## Figures\n")
-    return re.findall(r"^!\[[^\]\n]*\]\(([A-Za-z0-9_\-]+\.png)\)$", tail, flags=re.MULTILINE)
+    # the names cli_eval writes: letters and digits of any script, "-" and "_" (never a path)
+    return re.findall(r"^!\[[^\]\n]*\]\(([\w\-]+\.png)\)$", tail, flags=re.MULTILINE)
 
 
 def write_report(out_dir: Path, report: EvalReport, *, figures: Mapping[str, bytes] = {}) -> tuple[Path, Path]:  # noqa: B006
@@ -437,6 +439,8 @@ def write_report(out_dir: Path, report: EvalReport, *, figures: Mapping[str, byt
     atomic_write_files(files)
     for path in stale:             # an earlier run's plots of other songs no longer beside this report
         try:
+            if any(os.path.samefile(path, new) for new in files):
+                continue           # the same file under another case (macOS, Windows): just written
             path.unlink()
         except FileNotFoundError:
             pass

@@ -30,6 +30,7 @@ import gc
 import json
 import logging
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -69,6 +70,7 @@ def _signal_stop(stop_flag) -> tuple[str, str, int]:
     return reason, message, 128 + int(sig)
 
 PHASE_RAMP, PHASE_DANCE, PHASE_STOP = 0, 1, 2
+_PHASE_NAMES = {"0": "ramp", "1": "dance", "2": "stop"}     # the run log's key to its phase column
 
 # A servo whose present position stays this far from its command for TRACKING_TICKS ticks
 # does not follow (jammed, overloaded, browned out, or its bus watchdog tripped). The position is
@@ -382,21 +384,24 @@ class RunLog:
                           "late_s": col(self.rows_late, 7), "bus_s": col(self.rows_bus, 7),
                           "cpu_s": col(self.rows_cpu, 7),
                           "commanded_rad": self._arr(self.rows_cmd, n), "present_rad": self._arr(self.rows_present, n)},
-                "phases": {"0": "ramp", "1": "dance", "2": "stop"}}
+                "phases": _PHASE_NAMES}
 
     def write(self, path: str | Path) -> Path:
         return atomic_write_text(path, json.dumps(self.to_json(), allow_nan=False) + "\n")
 
 
 def is_run_log(path: str | Path) -> bool:
-    """Whether ``path`` holds a run log written by :class:`RunLog` (JSON with its meta, ticks and phases)."""
+    """Whether ``path`` holds a run log written by :class:`RunLog`: by its first and last bytes, as
+    ``RunLog.write`` lays them out (a log of a long dance is hundreds of MB: not parsed; review)."""
+    tail = ('"phases": ' + json.dumps(_PHASE_NAMES) + "}").encode()
     try:
         with open(path, "rb") as f:
-            doc = json.loads(f.read(64 << 20))
-    except (OSError, ValueError):
+            head = f.read(16)
+            f.seek(max(0, os.fstat(f.fileno()).st_size - len(tail) - 8))
+            end = f.read().rstrip()
+    except OSError:
         return False
-    return (isinstance(doc, dict) and isinstance(doc.get("meta"), dict) and isinstance(doc.get("ticks"), dict)
-            and isinstance(doc.get("phases"), dict))
+    return head.startswith(b'{"meta": {') and end.endswith(tail)
 
 
 # ---------------------------------------------------------------------------
@@ -575,6 +580,7 @@ class LiveRun:
         self.port_dead = False
         self.silent: set[int] = set()
         self.fault_counts: dict[str, int] = {}    # of the _fault records (kind -> how many)
+        self.missed_replies = 0                   # position replies missed and recovered on retry
         self.names = {j.servo_id: j.name for j in profile.joints}
         self.warnings: list[str] = []
         self.tick_starts: list[float] = []
@@ -589,7 +595,8 @@ class LiveRun:
             log.warning("%s", message)
         elif n == FAULTS_SHOWN + 1:
             # a loaded host can miss a reply every second: 100 lines of the same warning hid the rest
-            log.warning("(more %s records go to the run log only; the count is in the final message)", kind)
+            log.warning("(further %s records are not shown%s)", kind,
+                        "; the run log has them all" if self.log is not None else "")
         if self.log is not None:
             self.log.fault(t_s=self.now(), tick=self.tick_index, kind=kind, message=message, servo_id=servo_id,
                            joint=self.names.get(servo_id) if servo_id is not None else None)
@@ -666,6 +673,7 @@ class LiveRun:
                                 f"servo {sid} ({self.names[sid]}) stopped answering on {self.bus.port_name} "
                                 f"(no reply twice in a row at tick {self.tick_index}); check its cable and power"
                                 + self._late_hint(), EXIT_HARDWARE, sid)
+            self.missed_replies += len(missing)
             names = ", ".join(f"{sid} ({self.names[sid]})" for sid in missing)
             self._fault("missed_reply", f"servo{'s' if len(missing) > 1 else ''} {names} missed one reply "
                         "(recovered on retry)", missing[0] if len(missing) == 1 else None)
@@ -951,12 +959,14 @@ class LiveRun:
             try:
                 if self.bus.read(i, "torque_enable") == 0:
                     limp.append(i)
+            except PortLostError:
+                raise                             # the stop's port loss (review: it was swallowed here)
             except HardwareError:
                 pass
         if limp:
             names = ", ".join(f"{i} ({self.names[i]})" for i in limp)
             return (f"holding the last pose, torque on, except servo{'s' if len(limp) > 1 else ''} {names}: "
-                    "torque off (the servo switched it off on its hardware error)")
+                    "torque off (switched off by the servo itself, e.g. on a hardware error)")
         return "holding the last pose, torque on"
 
 
@@ -996,7 +1006,6 @@ def run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus,
 def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus, clock, audio,
               rate_hz: float | None, calibration_rad: dict[str, float] | None, log_path: str | Path | None,
               stop_flag, on_progress, realtime: bool) -> LiveResult:
-    import os
 
     from robodance.hardware.clock import realtime_priority
     if tuple(trajectory.joint_names) != profile.joint_names:
@@ -1133,7 +1142,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                             dance_ticks=run.dance_ticks, missed_deadlines=run.missed, stop_t_s=run.stop_t,
                             detect_t_s=run.detect_t, torque=torque, t0_clock_s=run.t_run0,
                             warnings=tuple(warnings), period_jitter_s=jit, health_polls=run.status_sent,
-                            health_missed=run.status_missed, missed_replies=run.fault_counts.get("missed_reply", 0),
+                            health_missed=run.status_missed, missed_replies=run.missed_replies,
                             realtime=sched, motion_clock=run.motion_clock.stats() if run.motion_clock else {},
                             servo_lag_s=lag)
         return result
