@@ -113,3 +113,27 @@ def test_no_renderer_is_a_clear_robodance_error(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert "RDERR" in out.stdout, out.stdout + out.stderr
     assert "libosmesa6" in out.stdout and "MUJOCO_GL" in out.stdout
+
+
+def test_an_mp4_without_its_index_is_found(tmp_path):
+    """ffmpeg's exit status is not reported by imageio-ffmpeg: on a full disk it wrote the frames but
+    not the index ("Error writing trailer") and the CLI put that file in place of the user's video."""
+    import imageio_ffmpeg
+
+    from robodance.sim.video import mp4_problem
+
+    good = tmp_path / "good.mp4"
+    w = imageio_ffmpeg.write_frames(str(good), (64, 48), fps=10, macro_block_size=1, ffmpeg_log_level="error")
+    w.send(None)
+    for k in range(10):
+        w.send(np.full((48, 64, 3), 20 * k, dtype=np.uint8))
+    w.close()
+    assert mp4_problem(good) == ""
+    data = good.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[:-100])
+    assert "cut short" in mp4_problem(cut)
+    # frames but no index (what a failed trailer leaves): ftyp + mdat only
+    (tmp_path / "noindex.mp4").write_bytes(b"\x00\x00\x00\x10ftypisom\x00\x00\x02\x00" + b"\x00\x00\x00\x0cmdat\x00\x00\x00\x00")
+    assert mp4_problem(tmp_path / "noindex.mp4") == "no moov box"
+    assert "cannot read" in mp4_problem(tmp_path / "missing.mp4")

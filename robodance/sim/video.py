@@ -58,6 +58,37 @@ def make_renderer(model, *, width: int, height: int):
         ) from None
 
 
+def mp4_problem(path: str | Path) -> str:
+    """What is wrong with the MP4 at ``path`` as a file ("" when nothing): its top-level boxes must
+    tile the file exactly and include the media data (mdat) and the index (moov) a player needs."""
+    import struct
+
+    try:
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            pos, kinds = 0, set()
+            while pos < size:
+                f.seek(pos)
+                head = f.read(16)
+                if len(head) < 8:
+                    return f"a box header cut short at byte {pos}"
+                n, kind = struct.unpack(">I4s", head[:8])
+                if n == 1:
+                    if len(head) < 16:
+                        return f"a box header cut short at byte {pos}"
+                    n = struct.unpack(">Q", head[8:16])[0]
+                elif n == 0:
+                    n = size - pos                       # the last box runs to the end of the file
+                if n < 8 or pos + n > size:
+                    return f"the {kind.decode('latin-1')!r} box at byte {pos} is cut short"
+                kinds.add(kind)
+                pos += n
+    except OSError as e:
+        return f"cannot read it: {e.strerror or e}"
+    missing = [k.decode() for k in (b"mdat", b"moov") if k not in kinds]
+    return f"no {' and no '.join(missing)} box" if missing else ""
+
+
 def render_video(
     result_or_qpos,
     profile: RobotProfile,
@@ -130,6 +161,11 @@ def render_video(
     finally:
         writer.close()
         renderer.close()
+    # imageio-ffmpeg does not report ffmpeg's exit status: a full disk left an MP4 without its index
+    # ("Error writing trailer") that the CLI then put in place of the user's video (QA, session 13)
+    problem = mp4_problem(out)
+    if problem:
+        raise RobodanceError(f"ffmpeg could not finish the video {out} ({problem}); is the disk full?")
     log.info("wrote %s: %d frames at %g fps (%dx%d)%s", out, n_frames, fps, width, height,
              " with audio" if audio_path else "")
     return out
