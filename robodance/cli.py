@@ -278,7 +278,12 @@ def cmd_play(args) -> int:
     from robodance.fileio import check_writable
 
     if args.out is not None:
+        from robodance.fileio import refuse_foreign_files
+
         check_writable(args.out, what="--out", folder=True)
+        # an eval report's report.json, or the user's own files of these names, are not replaced
+        refuse_foreign_files(args.out, what="--out", ours={
+            "report.json": {"verdict", "checks"}, "choreography.json": {"joint_names", "positions_rad"}})
     if args.video is not None:
         if args.video.suffix.lower() != ".mp4":
             raise InputError(f"--video {str(args.video)!r}: the video is an MP4; give a path ending in .mp4")

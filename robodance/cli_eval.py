@@ -100,6 +100,10 @@ def handler(args) -> int:
             raise InputError(f"--out {str(args.out)!r} is a dance folder (it holds choreography.json or poses.npz, "
                              "written by 'robodance play --out'); its report.json would be replaced by the "
                              "evaluation report: give another folder")
+        from robodance.fileio import refuse_foreign_files
+
+        refuse_foreign_files(args.out, what="--out", ours={"report.md": "# robodance evaluation",
+                                                           "report.json": {"config", "rows", "dances"}})
     for s in args.songs:
         if Path(s).is_dir():
             raise InputError(f"{s!r} is a folder, not a song; a dance folder written by 'robodance play --out' "

@@ -145,6 +145,40 @@ def refuse_inputs(path: str | Path, *, what: str, inputs: dict[str, str | Path |
             raise InputError(f"{what} {str(path)!r} is {name}; give another path (it would be replaced)")
 
 
+def json_keys(path: str | Path) -> set[str] | None:
+    """The top-level keys of the JSON object in ``path``; None when it is not one (or unreadable)."""
+    try:
+        with open(path, "rb") as f:
+            doc = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return set(doc) if isinstance(doc, dict) else None
+
+
+def refuse_foreign_files(folder: str | Path, *, what: str, ours: dict[str, set[str] | str]) -> None:
+    """Raise InputError when ``folder`` holds a file this command would replace that it did not
+    write: ``ours`` maps a file name to the JSON keys its own files carry, or to the first line of
+    its own Markdown (QA: eval --out replaced the user's report.md; play --out an eval's report.json)."""
+    from robodance.errors import InputError
+
+    for name, sign in ours.items():
+        path = Path(folder) / name
+        if not path.is_file():
+            continue
+        if isinstance(sign, str):
+            try:
+                with open(path, encoding="utf-8", errors="replace") as f:
+                    mine = f.readline().rstrip("\n") == sign
+            except OSError:
+                mine = False
+        else:
+            keys = json_keys(path)
+            mine = keys is not None and sign <= keys
+        if not mine:
+            raise InputError(f"{what} {str(folder)!r} holds a {name} this command did not write; it would be "
+                             "replaced: give another folder (or move the file)")
+
+
 def check_writable(path: str | Path, *, what: str, folder: bool = False) -> None:
     """Fail early, before any work or any motion, when ``path`` cannot be written: raise InputError
     if it is a folder where a file is wanted (or a file where a folder is, with ``folder``), or if

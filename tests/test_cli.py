@@ -207,6 +207,26 @@ def test_a_run_log_never_replaces_an_input_or_a_file_that_is_not_a_run_log(targe
     assert {k: f.read_bytes() for k, f in files.items()} == before
 
 
+@pytest.mark.parametrize("command,name,content", [
+    ("play", "report.json", '{"my": "notes"}'),
+    ("play", "report.json", '{"config": {}, "rows": {}, "dances": []}'),      # an eval report's
+    ("play", "choreography.json", "not json"),
+    ("eval", "report.md", "# My notes"),
+    ("eval", "report.json", '{"verdict": "PASS", "checks": []}'),            # a play report's
+])
+def test_an_out_folder_file_the_command_did_not_write_is_not_replaced(command, name, content, tmp_path, capsys):
+    """QA: eval --out replaced the user's own report.md; play --out an eval report's report.json."""
+    from robodance.cli import main
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / name).write_text(content)
+    args = ["play", "--sim", "--out", str(out)] if command == "play" else ["eval", "--out", str(out), "x.wav"]
+    assert main(args) == 2
+    assert "did not write" in capsys.readouterr().err
+    assert (out / name).read_text() == content and sorted(p.name for p in out.iterdir()) == [name]
+
+
 def test_output_in_a_folder_that_is_a_file_is_refused(tmp_path):
     from robodance.errors import InputError
     from robodance.fileio import check_writable
