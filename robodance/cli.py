@@ -495,7 +495,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
     except OSError as e:  # a file or device the user named cannot be read or written
         where = f" {e.filename}" if getattr(e, "filename", None) else ""
-        _err(f"cannot access{where}: {e.strerror or e}")
+        _err(f"cannot read or write{where}: {e.strerror or e}")
         return EXIT_USAGE
     except Exception as e:  # never a traceback for the user; --debug shows it
         if args.debug:

@@ -527,3 +527,24 @@ def test_check_port_at_a_baud_too_slow_to_stream_still_checks_the_bus(tmp_path, 
     io = capsys.readouterr()
     assert "servo 20" in io.out and "NOT READY: the bus settings cannot stream" in io.out
     assert "not ready to stream" in io.err and "too slow for streaming at 100 Hz" in io.err
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs resource limits (POSIX)")
+def test_a_backup_that_does_not_fit_on_the_disk_leaves_no_broken_copy(tmp_path):
+    """QA: on a full disk calibrate left a 0-byte or truncated '.bak-...' that later messages told the
+    user to restore. A file-size limit stands in for the full disk (in a child process)."""
+    cal = tmp_path / "op3.json"
+    cal.write_bytes(b"x" * 20000)
+    code = ("import resource, signal, sys\n"
+            "from robodance.hardware.files import backup_existing\n"
+            "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+            "resource.setrlimit(resource.RLIMIT_FSIZE, (8192, 8192))\n"
+            "try:\n"
+            f"    backup_existing({str(cal)!r})\n"
+            "except OSError as e:\n"
+            "    print(e.filename, e.strerror); sys.exit(7)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 7, r.stderr
+    assert ".bak-" in r.stdout and "op3.json, which is unchanged" in r.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["op3.json"]
+    assert cal.read_bytes() == b"x" * 20000

@@ -27,5 +27,19 @@ def backup_existing(path: str | os.PathLike) -> Path | None:
         if not cand.exists():
             break
         k += 1
-    shutil.copy2(path, cand)
+    # written as a file is (a temporary beside it, fsynced, renamed): a full disk left a 0-byte or
+    # truncated backup that later messages told the user to restore (QA, session 13)
+    from robodance.fileio import _write_temp
+
+    try:
+        tmp = _write_temp(cand, path.read_bytes())
+        try:
+            shutil.copystat(path, tmp)
+            os.replace(tmp, cand)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+    except OSError as e:
+        raise OSError(e.errno, f"{e.strerror or e} (while backing up {path.name}, which is unchanged)",
+                      str(cand)) from None
     return cand
