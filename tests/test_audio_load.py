@@ -149,6 +149,24 @@ def test_non_finite_samples(tmp_path):
     assert "non-finite" in _msg(e)
 
 
+def test_an_absurd_sample_is_clipped_with_a_warning(tmp_path, caplog):
+    """One sample of 1e30 in a float WAV crashed the committee tracker ('Input must be finite') and
+    made a click track beatless for the others (QA): it is clipped to 8 x full scale, and said so."""
+    from robodance.audio.analysis import analyze
+
+    sr = 22050
+    t = np.arange(6 * sr) / sr
+    clicks = (np.sin(2 * np.pi * 440 * t) * (np.mod(t, 0.5) < 0.05)).astype(np.float32)
+    clicks[3 * sr] = 1e30
+    path = tmp_path / "spike.wav"
+    sf.write(path, clicks, sr, subtype="FLOAT")
+    y, _ = load_audio(path, sample_rate_hz=sr)
+    assert np.max(np.abs(y)) <= 8.0 and "clipped" in caplog.text
+    for tracker in ("auto", "committee"):
+        a = analyze(y, sample_rate_hz=sr, tracker=tracker)
+        assert abs(a.tempo_bpm - 120.0) < 3.0 and len(a.beats_s) >= 9, tracker
+
+
 def test_validate_samples_rejects_2d():
     with pytest.raises(AudioError):
         validate_samples(np.zeros((100, 2)), sample_rate_hz=22050, source="x")

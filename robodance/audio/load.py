@@ -41,6 +41,9 @@ MAX_DURATION_S = 30 * 60.0
 MIN_SAMPLE_RATE_HZ = 1000
 #: Peak level below which a song counts as silent (dBFS).
 SILENCE_PEAK_DBFS = -60.0
+#: Samples beyond this many times full scale (+18 dBFS) are clipped to it, with a warning: float files
+#: may go past +-1, but one sample of 1e3 made a click track beatless and 1e30 crashed a tracker (QA).
+MAX_SAMPLE_FULL_SCALE = 8.0
 #: A mono mix this far (dB) below the loudest channel means the channels cancel
 #: (e.g. one is phase-inverted): the loudest channel is used instead.
 MONO_CANCEL_DB = 20.0
@@ -303,6 +306,16 @@ def resample(samples: np.ndarray, *, from_rate_hz: int, to_rate_hz: int) -> np.n
     return resample_poly(samples, up, down).astype(np.float32)
 
 
+def clip_outliers(y: np.ndarray, *, source: str) -> np.ndarray:
+    """``y`` with samples beyond +-MAX_SAMPLE_FULL_SCALE clipped to it (a warning names how many)."""
+    over = np.abs(y) > MAX_SAMPLE_FULL_SCALE
+    if not over.any():
+        return y
+    log.warning("%s: %d sample(s) beyond %g x full scale (largest %.3g) clipped to it; the file may be damaged",
+                source, int(over.sum()), MAX_SAMPLE_FULL_SCALE, float(np.max(np.abs(y[over]))))
+    return np.clip(y, -MAX_SAMPLE_FULL_SCALE, MAX_SAMPLE_FULL_SCALE)
+
+
 def validate_samples(samples: np.ndarray, *, sample_rate_hz: int, source: str) -> np.ndarray:
     """Check a mono signal is finite, long enough and not silent; return it as float32.
 
@@ -318,6 +331,7 @@ def validate_samples(samples: np.ndarray, *, sample_rate_hz: int, source: str) -
         raise AudioError(
             f"{source} contains {n_bad} non-finite samples (NaN or inf); re-export the audio as normal PCM"
         )
+    y = clip_outliers(y, source=source)
     duration_s = y.size / float(sample_rate_hz)
     if duration_s < MIN_DURATION_S:
         raise AudioError(
@@ -421,7 +435,7 @@ def load_audio(path: str | Path, *, sample_rate_hz: int) -> tuple[np.ndarray, in
             f"{p} is too short: {duration_s:.2f} s of audio, robodance needs at least "
             f"{MIN_DURATION_S:g} s to find beats"
         )
-    y = resample(mono, from_rate_hz=file_rate, to_rate_hz=sample_rate_hz)
+    y = resample(clip_outliers(mono, source=str(p)), from_rate_hz=file_rate, to_rate_hz=sample_rate_hz)
     y = validate_samples(y, sample_rate_hz=sample_rate_hz, source=str(p))
     log.debug("loaded %s: %d ch at %d Hz -> mono %d Hz, %.2f s", p, n_channels, file_rate,
               sample_rate_hz, y.size / sample_rate_hz)
