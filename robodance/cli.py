@@ -235,10 +235,15 @@ def _write_outputs(out: Path, dance, rep) -> None:
 
     import numpy as np
 
-    from robodance.fileio import atomic_write_files, json_bytes
+    from robodance.fileio import atomic_write_files, json_bytes, poses_digest
 
     tr = dance.trajectory
+    p = dance.poses
+    # ties the three files to one dance: a folder mixed by a kill between the renames is refused
+    # by eval --dance (QA), as the set write cannot be one step
+    tie = poses_digest(p.positions_m)
     choreography = json.dumps({
+        "poses_sha256": tie,
         "robot": dance.profile.name,
         "joint_names": list(tr.joint_names),
         "rate_hz": tr.rate_hz,
@@ -253,13 +258,12 @@ def _write_outputs(out: Path, dance, rep) -> None:
         "options": dance.choreography.options.ablation(),     # how it was made (the ablation switches)
         "segments": [asdict(s) for s in dance.choreography.segments],
     }, indent=1) + "\n"
-    p = dance.poses
     poses = io.BytesIO()
     np.savez_compressed(poses, positions_m=p.positions_m.astype(np.float32), fps=np.float64(p.fps),
                         joint_names=np.array(p.joint_names), parents=np.array(p.parents, dtype=np.int64))
     # the three files are one dance: all replaced, or (a write fails) none
     atomic_write_files({out / "choreography.json": choreography.encode(), out / "poses.npz": poses.getvalue(),
-                        out / "report.json": json_bytes(rep.to_json())})
+                        out / "report.json": json_bytes({**rep.to_json(), "poses_sha256": tie})})
 
 
 def _has_display() -> bool:

@@ -145,6 +145,14 @@ def refuse_inputs(path: str | Path, *, what: str, inputs: dict[str, str | Path |
             raise InputError(f"{what} {str(path)!r} is {name}; give another path (it would be replaced)")
 
 
+def poses_digest(positions_m: np.ndarray) -> str:
+    """SHA-256 (hex) of a dance's poses as ``play --out`` stores them (float32): the key that ties
+    a folder's choreography.json and report.json to its poses.npz."""
+    import hashlib
+
+    return hashlib.sha256(np.ascontiguousarray(positions_m, dtype=np.float32).tobytes()).hexdigest()
+
+
 def json_keys(path: str | Path) -> set[str] | None:
     """The top-level keys of the JSON object in ``path``; None when it is not one (or unreadable)."""
     try:

@@ -379,6 +379,23 @@ def test_sources_with_one_name_get_unique_report_names(tmp_path):
         source_names([a / "s.wav", tmp_path / "b" / ".." / "a" / "s.wav"], [])
 
 
+@pytest.mark.parametrize("swapped", ["poses.npz", "report.json"])
+def test_a_folder_mixed_from_two_dances_is_refused(played, swapped, short_song, tmp_path, capsys):
+    """A kill between the renames of 'play --out' can leave the files of two dances in one folder
+    (QA: seed 7's choreography beside seed 0's poses was scored as one dance)."""
+    from robodance.cli import main
+
+    other = tmp_path / "other"
+    assert main(["play", str(short_song), "--sim", "--seed", "7", "--out", str(other)]) == 0
+    mixed = tmp_path / "mixed"
+    _copy_dance(played, mixed)
+    (mixed / swapped).write_bytes((other / swapped).read_bytes())
+    capsys.readouterr()
+    assert main(["eval", "--dance", str(mixed), "--no-sim"]) == 2
+    assert "are of different dances" in capsys.readouterr().err
+    assert main(["eval", "--dance", str(played), "--no-sim"]) == 0
+
+
 def test_two_dance_folders_of_one_name_make_two_rows_and_two_plots(played, tmp_path, capsys):
     pytest.importorskip("matplotlib")
     from robodance.cli import main

@@ -228,6 +228,16 @@ def load_dance_dir(path: Path, *, robot: str | None = None, simulate: bool = Fal
         chor = json.loads(cj.read_text())
     except (ValueError, UnicodeDecodeError) as e:
         raise InputError(f"{cj}: not a robodance choreography file ({e})") from None
+    if isinstance(chor, dict) and "poses_sha256" in chor:
+        # folders from before the key have none; with it, all three files must be one dance's
+        from robodance.fileio import poses_digest
+
+        tie = poses_digest(poses.positions_m)
+        rep_tie = (_saved_report(path) or {}).get("poses_sha256", tie)
+        if chor["poses_sha256"] != tie or rep_tie != tie:
+            other = cj.name if chor["poses_sha256"] != tie else "report.json"
+            raise InputError(f"dance folder {path}: {pz.name} and {other} are of different dances (a write that "
+                             "was cut off?); write the folder again with 'robodance play SONG --out DIR'")
     name = robot or (chor.get("robot", "op3") if isinstance(chor, dict) else "op3")
     try:
         if not isinstance(name, str):
@@ -532,10 +542,16 @@ def _refuse_mixed(pairs: Sequence[MotionPair]) -> None:
                          "evaluate each robot and choreography setting in its own run")
 
 
-def _saved_verdict(folder: Path) -> str | None:
-    """The verdict in a dance folder's report.json (written by play --out), if readable."""
+def _saved_report(folder: Path) -> dict | None:
+    """A dance folder's report.json (written by play --out), if readable."""
     try:
         rep = json.loads((folder / "report.json").read_text())
     except (OSError, ValueError, UnicodeDecodeError):
         return None
-    return rep.get("verdict") if isinstance(rep, dict) else None
+    return rep if isinstance(rep, dict) else None
+
+
+def _saved_verdict(folder: Path) -> str | None:
+    """The verdict in a dance folder's report.json (written by play --out), if readable."""
+    rep = _saved_report(folder)
+    return rep.get("verdict") if rep is not None else None
