@@ -61,6 +61,7 @@ def atomic_write_files(files: dict[Path, bytes]) -> None:
     temps: list[tuple[str, Path]] = []
     backups: dict[Path, str] = {}
     kept: list[str] = []                          # backups a failed put-back leaves for the user
+    committed = False
     try:
         for path, data in files.items():
             path = Path(path)
@@ -98,12 +99,22 @@ def atomic_write_files(files: dict[Path, bytes]) -> None:
                         kept.append(bak)
                     log.error("could not put back %s%s", path, f"; its previous content is in {bak}" if bak else "")
             raise
+        committed = True
     finally:
+        late = None                               # a Ctrl-C during the clean-up: after it, not instead of it
         for tmp in [t for t, _ in temps] + [b for b in backups.values() if b not in kept]:
             try:
                 os.unlink(tmp)
             except FileNotFoundError:
                 pass
+            except BaseException as e:            # (QA: it left hidden .tmp.old files beside the set)
+                late = late or e
+                try:
+                    os.unlink(tmp)
+                except BaseException:
+                    pass
+        if late is not None and committed and not isinstance(late, OSError):
+            raise late                            # (else the error in flight is the one to raise)
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

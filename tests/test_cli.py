@@ -424,6 +424,31 @@ def test_output_files_as_a_set_without_hard_links(fail_at, tmp_path, monkeypatch
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in files)
 
 
+def test_a_ctrl_c_during_the_clean_up_leaves_no_hidden_files(tmp_path, monkeypatch):
+    """QA: a signal while the backups of the old set were removed left .tmp.old files for good.
+    The new set is in place; the clean-up finishes, then the Ctrl-C goes on."""
+    from robodance import fileio
+
+    files = [tmp_path / n for n in ("choreography.json", "poses.npz", "report.json")]
+    for f in files:
+        f.write_text(f"old {f.name}")
+    real = os.unlink
+    calls = []
+
+    def unlink_interrupted(path, *a, **k):
+        calls.append(path)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        return real(path, *a, **k)
+
+    monkeypatch.setattr(fileio.os, "unlink", unlink_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        fileio.atomic_write_files({f: b"new" for f in files})
+    monkeypatch.setattr(fileio.os, "unlink", real)
+    assert [f.read_text() for f in files] == ["new"] * 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in files)
+
+
 def test_output_files_survive_a_ctrl_c_right_after_a_rename_and_a_failed_put_back(tmp_path, monkeypatch):
     """Review: a Ctrl-C just after a rename left the folder mixed; a failed put-back deleted the
     only copy of an old file. Now the rename is undone too, and a backup that could not be put back
