@@ -332,18 +332,13 @@ def check_port(args, profile, *, serial_factory=None, clock=None) -> int:
 def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
     from pathlib import Path
 
-    from robodance.errors import RobodanceError
+    from robodance.errors import InputError, RobodanceError
     from robodance.hardware import calibration
     from robodance.hardware.joint_map import JointMap
     from robodance.hardware.live import bus_check_message, check_bus_settings, open_profile_bus, verify_bus
     from robodance.robot.profile import load_profile
 
     limp = False                          # torque is off: every abort must say the robot is limp
-    if not args.yes and ask is input and (sys.stdin is None or not sys.stdin.isatty()):
-        # as play does: the two confirmations need a terminal (it opened the bus, scanned, then exit 130)
-        _err("calibrate asks you to confirm twice and there is no terminal here: run it in a terminal, or pose "
-             "the robot in its zero pose first and use --yes")
-        return 2
     try:
         profile = load_profile(args.robot)
         from robodance.sim.simulate import check_model
@@ -351,9 +346,18 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
         check_model(profile)              # a profile play refuses gets no calibration file
         check_bus_settings(profile, baud=args.baud, streaming=False)      # a baud the SDK will not open
         out = Path(args.output) if args.output else calibration.default_path(profile.name)
-        from robodance.fileio import check_writable
+        from robodance.fileio import check_writable, json_keys
 
         check_writable(out, what="--output" if args.output else "the calibration file")   # before torque goes off
+        if out.is_file() and not {"format", "robot", "joints"} <= (json_keys(out) or set()):
+            # (QA: --output song.ogg replaced the song, "previous calibration backed up to song.ogg.bak-...")
+            raise InputError(f"{'--output' if args.output else 'the calibration file'} {str(out)!r} exists and is "
+                             "not a robodance calibration; give another path (it would be replaced)")
+        if not args.yes and ask is input and (sys.stdin is None or not sys.stdin.isatty()):
+            # as play does: the two confirmations need a terminal (it opened the bus, scanned, then exit 130)
+            _err("calibrate asks you to confirm twice and there is no terminal here: run it in a terminal, or "
+                 "pose the robot in its zero pose first and use --yes")
+            return 2
         jm = JointMap.from_profile(profile)
         bus = open_profile_bus(profile, args.port, baud=args.baud, serial_factory=serial_factory, clock=clock, jmap=jm)
         bus.open()

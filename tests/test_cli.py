@@ -20,9 +20,9 @@ from robodance.cli import main
 from tests.conftest import REPO, click_song
 
 
-def run(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+def run(*args: str, timeout: float = 600, cwd=REPO) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "robodance", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=REPO)
+                          timeout=timeout, cwd=cwd)
 
 
 def assert_one_line_error(r: subprocess.CompletedProcess, code: int, *needles: str) -> None:
@@ -261,6 +261,9 @@ def test_a_port_that_is_a_file_or_a_folder_is_not_a_serial_port(tmp_path):
     f.write_text("")
     for port in (f, tmp_path):
         assert_one_line_error(run("check", "--port", str(port)), 2, "is not a serial port")
+    # and play says so before the pipeline's minutes (QA), a relative path too
+    assert_one_line_error(run("play", "--port", str(f), "--yes"), 2, "is not a serial port")
+    assert_one_line_error(run("play", "--port", "ttyUSB0", "--yes", cwd=tmp_path), 2, "is not a serial port")
 
 
 def test_a_port_that_does_not_exist_is_named_with_the_ports_that_do(tmp_path):

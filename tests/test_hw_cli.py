@@ -515,6 +515,25 @@ def test_calibrate_refuses_up_front_without_a_terminal(capsys, monkeypatch):
     assert "no terminal here" in capsys.readouterr().err and not opened
 
 
+def test_calibrate_never_replaces_a_file_that_is_not_a_calibration(tmp_path, capsys, monkeypatch):
+    """QA: calibrate --output song.ogg replaced the song ('previous calibration backed up to ...');
+    and an unknown robot is named before the missing terminal."""
+    import io
+
+    song = tmp_path / "song.ogg"
+    song.write_bytes(b"OggS the user's song")
+    args = SimpleNamespace(port="emulated", robot="sts_kit", baud=None, output=str(song), yes=True)
+    opened = []
+    assert cmd_calibrate(args, serial_factory=lambda *a: opened.append(a)) == 2
+    assert "is not a robodance calibration" in capsys.readouterr().err and not opened   # before the bus
+    assert song.read_bytes() == b"OggS the user's song" and not list(tmp_path.glob("song.ogg.bak-*"))
+    monkeypatch.setattr("sys.stdin", io.StringIO(""))
+    bad = SimpleNamespace(port="emulated", robot="nobot", baud=None, output=None, yes=False)
+    assert cmd_calibrate(bad) == 2
+    err = capsys.readouterr().err
+    assert "nobot" in err and "no terminal" not in err
+
+
 def test_check_port_at_a_baud_too_slow_to_stream_still_checks_the_bus(tmp_path, capsys):
     """check --port --baud 57600 (the X series' factory baud) was refused before looking at the bus."""
     text = (Path(__file__).resolve().parents[1] / "hardware" / "op3.toml").read_text()

@@ -128,6 +128,16 @@ def check_port_exists(port_name: str) -> None:
     a typo), saying which serial ports there are; ``play`` asks before the pipeline runs."""
     if os.path.isabs(port_name) and not os.path.exists(port_name):
         raise PortLostError(f"{port_name} does not exist: is the robot's USB adapter plugged in? {_present_ports()}")
+    check_is_serial_device(port_name)
+
+
+def check_is_serial_device(port_name: str) -> None:
+    """Raise InputError for a port path that is a file or a folder (QA: play ran the whole pipeline
+    before saying so)."""
+    if os.path.exists(port_name) and not stat.S_ISCHR(os.stat(port_name).st_mode):
+        # pyserial's error would be an ioctl failure, with cable advice
+        raise InputError(f"{port_name} is not a serial port (not a character device); give the robot's "
+                         "adapter, e.g. /dev/ttyUSB0 (see 'ls /dev/serial/by-id/')")
 
 
 def _present_ports() -> str:
@@ -277,11 +287,6 @@ class SdkBus:
 
     # ---- lifecycle -----------------------------------------------------------
     def open(self) -> None:
-        if self._serial_factory is None and os.path.exists(self.port_name) and not stat.S_ISCHR(
-                os.stat(self.port_name).st_mode):
-            # a file or a folder: pyserial's error would be an ioctl failure, with cable advice
-            raise InputError(f"{self.port_name} is not a serial port (not a character device); give the robot's "
-                             "adapter, e.g. /dev/ttyUSB0 (see 'ls /dev/serial/by-id/')")
         if self._serial_factory is None:
             check_port_exists(self.port_name)
         sdk = self._sdk()
