@@ -270,6 +270,8 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
             _say(f"run log: {args.log}")
         else:
             _err(f"no run log was written to {args.log} (see the warning above)")
+            if result.exit_code == 0:
+                return 2                  # the dance went well, but the log asked for is not there (QA: exit 0)
     return result.exit_code
 
 

@@ -207,6 +207,10 @@ def check_writable(path: str | Path, *, what: str, folder: bool = False) -> None
     from robodance.errors import InputError
 
     path = Path(path)
+    if path.is_symlink() and not path.exists():
+        # (QA: "cannot access DIR/choreography.json: File exists", after the whole pipeline)
+        raise InputError(f"{what} {str(path)!r} is a link to {os.readlink(path)!r}, which does not exist; "
+                         "give another path or make the link's target")
     if folder:
         if path.exists() and not path.is_dir():
             raise InputError(f"{what} {str(path)!r} is a file; give a folder (it is created if missing)")

@@ -227,6 +227,14 @@ def test_an_out_folder_file_the_command_did_not_write_is_not_replaced(command, n
     assert (out / name).read_text() == content and sorted(p.name for p in out.iterdir()) == [name]
 
 
+def test_an_output_that_is_a_dangling_link_is_refused_up_front(tmp_path, capsys):
+    from robodance.cli import main
+
+    (tmp_path / "out").symlink_to(tmp_path / "gone")
+    assert main(["play", "--sim", "--out", str(tmp_path / "out")]) == 2
+    assert "which does not exist" in capsys.readouterr().err
+
+
 def test_output_in_a_folder_that_is_a_file_is_refused(tmp_path):
     from robodance.errors import InputError
     from robodance.fileio import check_writable

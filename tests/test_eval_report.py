@@ -396,6 +396,18 @@ def test_a_folder_mixed_from_two_dances_is_refused(played, swapped, short_song, 
     assert main(["eval", "--dance", str(played), "--no-sim"]) == 0
 
 
+def test_a_reference_folder_without_motions_is_an_error(played, tmp_path, capsys):
+    """QA: --reference EMPTYDIR was a warning and exit 0, FID silently missing."""
+    from robodance.cli import main
+
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "x.bvh").write_text("not a bvh")
+    for ref in ("empty", "junk"):
+        assert main(["eval", "--dance", str(played), "--no-sim", "--reference", str(tmp_path / ref)]) == 2
+        assert "--reference" in capsys.readouterr().err
+
+
 def test_two_dance_folders_of_one_name_make_two_rows_and_two_plots(played, tmp_path, capsys):
     pytest.importorskip("matplotlib")
     from robodance.cli import main

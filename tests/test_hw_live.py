@@ -823,6 +823,21 @@ def test_a_run_log_is_known_by_its_ends_without_reading_it_all(tmp_path):
     assert not is_run_log(tmp_path / "other.json") and not is_run_log(tmp_path / "missing.json")
 
 
+def test_a_run_log_that_could_not_be_written_is_not_exit_0(tmp_path, capsys, monkeypatch):
+    """QA: a full disk at the end printed 'no run log was written' and exited 0."""
+    from robodance.hardware.live import RunLog
+
+    def full(self, path):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(RunLog, "write", full)
+    p = load_profile("op3")
+    rig = Rig(p, tmp_path=tmp_path)
+    assert rig.play(wave(p, seconds=0.5)) == 2
+    err = capsys.readouterr().err
+    assert "no run log was written" in err
+
+
 def test_a_second_run_keeps_the_earlier_run_log(tmp_path, capsys):
     p = load_profile("op3")
     rig = Rig(p, tmp_path=tmp_path)

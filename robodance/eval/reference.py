@@ -122,6 +122,10 @@ def load_reference_motions(paths=None) -> list[tuple[str, np.ndarray, float]]:
     named = paths is not None
     files = _expand(paths) if named else default_reference_paths()
     if not files:
+        if named:
+            # asked for by name: FID against nothing is not what the user wanted (QA: a warning, exit 0)
+            raise InputError(f"no motion files in --reference {', '.join(str(p) for p in paths)} "
+                             "(BVH, DeepMimic .txt or .npz); give the clips or folders that hold them")
         return []
     try:
         from robodance.motion import load_motion
@@ -137,4 +141,7 @@ def load_reference_motions(paths=None) -> list[tuple[str, np.ndarray, float]]:
             log.warning("skipping reference %s: %s", f, e)
             continue
         out.append((f.stem, np.asarray(seq.positions_m, dtype=np.float64), float(seq.fps)))
+    if named and not out:
+        raise InputError(f"none of the {len(files)} file(s) in --reference {', '.join(str(p) for p in paths)} "
+                         "is a motion robodance can read (see the warnings above)")
     return out
