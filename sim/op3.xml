@@ -12,6 +12,7 @@
   <visual>
     <global offwidth="1920" offheight="1080" azimuth="150" elevation="-20"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
+    <rgba haze="0.12 0.16 0.24 1"/>
   </visual>
   <asset>
     <texture name="sky" type="skybox" builtin="gradient" rgb1="0.35 0.45 0.6" rgb2="0.05 0.05 0.1" width="256" height="256"/>
@@ -41,7 +42,7 @@
     <body name="body_link" childclass="robot" pos="0 0 0.4">
       <freejoint name="root"/>
       <site name="imu" pos="0 0 0.05" size="0.005"/>
-      <camera name="track" mode="trackcom" pos="0.85 -0.65 0.12" xyaxes="0.6075 0.7944 0 -0.0885 0.0677 0.9938"/>
+      <camera name="track" mode="trackcom" pos="1.005 -0.366 0.12" xyaxes="0.3422 0.9396 0 -0.1048 0.0382 0.9938"/>
       <camera name="front" mode="trackcom" pos="1.0 0 0.05" xyaxes="0 1 0 0 0 1"/>
       <light name="spot" mode="trackcom" pos="0 -0.3 1.2" dir="0 0.25 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
       <geom name="torso" class="collision" type="box" pos="-0.005 0 0.075" size="0.045 0.05 0.065" mass="1.05"/>

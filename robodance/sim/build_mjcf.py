@@ -224,6 +224,9 @@ def build_xml(spec: HumanoidSpec, profile: RobotProfile) -> str:
     w.open("<visual>")
     w('<global offwidth="1920" offheight="1080" azimuth="150" elevation="-20"/>')
     w('<headlight ambient="0.35 0.35 0.35" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>')
+    # the horizon's haze (white by default) was a bright band at shoulder height that arms held out
+    # sideways vanished into (visual QA, session 13): the sky's own colour near the horizon
+    w('<rgba haze="0.12 0.16 0.24 1"/>')
     w.close("</visual>")
     w.open("<asset>")
     w('<texture name="sky" type="skybox" builtin="gradient" rgb1="0.35 0.45 0.6" rgb2="0.05 0.05 0.1" '
@@ -258,7 +261,8 @@ def build_xml(spec: HumanoidSpec, profile: RobotProfile) -> str:
     w.open('<body name="body_link" childclass="robot" pos="0 0 0.4">')
     w('<freejoint name="root"/>')
     w('<site name="imu" pos="0 0 0.05" size="0.005"/>')
-    cam_pos = (0.85, -0.65, 0.12)
+    # 20 deg off the robot's front (it was 37: a three-quarter view hid symmetric arm moves; visual QA)
+    cam_pos = (1.005, -0.366, 0.12)
     w(f'<camera name="track" mode="trackcom" pos="{_v(*cam_pos)}" xyaxes="'
       + _look_xyaxes(cam_pos, (0.0, 0.0, 0.0)) + '"/>')
     w('<camera name="front" mode="trackcom" pos="1.0 0 0.05" xyaxes="0 1 0 0 0 1"/>')
