@@ -98,7 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", type=user_path, default=None, help="render the simulated dance to this MP4, with the song")
     p.add_argument("--port", type=os.path.expanduser, default=None, help="serial port of the robot's servo bus, e.g. /dev/ttyUSB0")
     p.add_argument("--baud", type=_baud_rate, default=None, help="bus baud rate (default: the profile's)")
-    p.add_argument("--no-audio", action="store_true", help="live: do not play the song on the sound device")
+    p.add_argument("--no-audio", action="store_true",
+                   help="do not play the song on the sound device (live, and in the simulator's viewer)")
     p.add_argument("--log", type=user_path, default=None, help="live: write the run log here")
     p.add_argument("--yes", action="store_true", help="live: do not ask for confirmation before moving the robot")
     p.add_argument("--calibration", type=user_path, default=None,
@@ -352,7 +353,7 @@ def cmd_play(args) -> int:
     if _has_display():
         from robodance.sim.viewer import view_live
 
-        view_live(sim, dance.profile, audio_path=dance.audio_path)
+        view_live(sim, dance.profile, audio_path=None if args.no_audio else dance.audio_path)
     elif args.video is None:
         print("no display here: the dance was simulated headless. To watch it, render a video: "
               "robodance play --sim --video dance.mp4")
