@@ -397,7 +397,7 @@ def test_no_phrase_runs_across_a_bar_line_at_the_default_temperature(beats_per_b
         assert on_bar >= (0.4 if beats_per_bar == 3 else 0.8), (seed, on_bar)   # 3/4: 4-beat moves alternate
 
 
-@pytest.mark.parametrize("beats_per_bar,bpm", [(5, 120.0), (7, 120.0), (5, 95.0)])
+@pytest.mark.parametrize("beats_per_bar,bpm", [(5, 70.0), (5, 95.0), (5, 120.0), (5, 150.0), (5, 170.0), (7, 120.0)])
 def test_odd_bars_are_filled_by_the_first_beats_of_a_move_not_held(beats_per_bar, bpm):
     """Moves are 2, 4 and 8 beats, so a 5/4 or 7/4 bar has no whole-move fill: the planner held
     (idle sway) about one beat of each bar (14 % of a 120-bpm song). Off the bar, the first beats of a

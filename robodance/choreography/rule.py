@@ -21,7 +21,7 @@ back onto the bars at once. (The penalty alone lost to the many crossing candida
 after a pickup of three beats every phrase started a beat early for half a minute, QA sweep, session
 11; banning every crossing left only holds to re-phase 3/4 bars, 8 % of the song.) The previous move is
 never repeated back-to-back (unless it is the only one that fits). Off the bar, where no
-whole move ends on the next bar start scoring above a hold, the first j < n_beats move beats of a
+whole move ends on the next bar start clearly better than a hold, the first j < n_beats move beats of a
 move fill up to it (scored as above, less w_cut and w_cut_gap per metre between its last pose and the move's
 end pose, the gap the seam on the bar start must close): moves are 2, 4 and 8 beats, so a 5/4 or
 7/4 bar had no fill but a hold, a beat of every bar (14 % of a 120-bpm song; now 2-3 %, session
@@ -180,11 +180,12 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
                     s -= weights.still
                 cands.append((s, m, c, k, warp, None))
         nxt = i + 1 + int(np.argmax(boundary[i + 1:]))
-        # cuts only where no whole move fills to the bar start as well as a hold would (review: one
-        # poor whole fill, the 2-beat move at double time, blocked every cut in 5/4 below 105 bpm)
+        # cuts only where no whole move fills to the bar start clearly better than a hold (by half
+        # w_cut; review: one poor whole fill, the 2-beat move at double time, blocked every cut in 5/4
+        # below 105 bpm, and a fill just above a hold lost to it in the softmax a third of the time)
         fill = max((cd[0] for cd in cands if cd[3] == nxt - i and (not history or cd[1] != history[-1])),
                    default=-math.inf)
-        if cut_fills and not boundary[i] and fill < -weights.hold:
+        if cut_fills and not boundary[i] and fill < -weights.hold + 0.5 * weights.cut:
             k = nxt - i
             level = scale.level((cum_e[nxt] - cum_e[i]) / k)
             for m, mv in enumerate(library):              # the first j move beats, to the bar start
