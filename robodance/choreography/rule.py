@@ -21,12 +21,13 @@ back onto the bars at once. (The penalty alone lost to the many crossing candida
 after a pickup of three beats every phrase started a beat early for half a minute, QA sweep, session
 11; banning every crossing left only holds to re-phase 3/4 bars, 8 % of the song.) The previous move is
 never repeated back-to-back (unless it is the only one that fits). Off the bar, where no
-whole move ends on the next bar start clearly better than a hold, the first j < n_beats move beats of a
-move fill up to it (scored as above, less w_cut and w_cut_gap per metre between its last pose and the move's
-end pose, the gap the seam on the bar start must close): moves are 2, 4 and 8 beats, so a 5/4 or
-7/4 bar had no fill but a hold, a beat of every bar (14 % of a 120-bpm song; now 2-3 %, session
-13). Without the gap term the seams were faster (p99 keypoint speed +9-13 % in 5/4 and 7/4; with
-it +2 %); 2/4, 3/4, 4/4 and 6/4 dances are unchanged but for their rare holds. A "hold" (idle
+whole move ends on the next bar start clearly better than a hold, the first j < n_beats move
+beats of a move fill up to it (scored as above, less w_cut and w_cut_gap per metre between its
+last pose and the move's end pose, the gap the seam on the bar start must close): moves are 2, 4
+and 8 beats, so a 5/4 or 7/4 bar had no fill but a hold, a beat of every bar (14 % of a 120-bpm
+song; now 1-3 % at 70-170 bpm, session 13). Without the gap term the seams were faster (p99
+keypoint speed +9-13 % in 5/4 and 7/4; with it +2 %); 4/4 dances are unchanged but for their
+rare holds, 3/4 ones get a cut on up to 2 % of their beats. A "hold" (idle
 sway) up to the next bar start competes with score -w_hold, and a one-beat hold is the last
 resort. The choice is drawn from softmax(score / temperature) with the caller's
 ``numpy.random.Generator``, so a seed fixes the dance.
