@@ -351,10 +351,11 @@ def cmd_calibrate(args, *, serial_factory=None, clock=None, ask=input) -> int:
         from robodance.fileio import check_writable, json_keys
 
         check_writable(out, what="--output" if args.output else "the calibration file")   # before torque goes off
-        if out.is_file() and not {"format", "robot", "joints"} <= (json_keys(out) or set()):
-            # (QA: --output song.ogg replaced the song, "previous calibration backed up to song.ogg.bak-...")
-            raise InputError(f"{'--output' if args.output else 'the calibration file'} {str(out)!r} exists and is "
-                             "not a robodance calibration; give another path (it would be replaced)")
+        if args.output and out.is_file() and not {"format", "robot", "joints"} <= (json_keys(out) or set()):
+            # (QA: --output song.ogg replaced the song, "previous calibration backed up to song.ogg.bak-...");
+            # the robot's own file may be broken (a full disk): replacing it, backed up, is the way out
+            raise InputError(f"--output {str(out)!r} exists and is not a robodance calibration; give another "
+                             "path (it would be replaced)")
         if not args.yes and ask is input and (sys.stdin is None or not sys.stdin.isatty()):
             # as play does: the two confirmations need a terminal (it opened the bus, scanned, then exit 130)
             _err("calibrate asks you to confirm twice and there is no terminal here: run it in a terminal, or "

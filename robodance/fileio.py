@@ -112,7 +112,7 @@ def atomic_write_files(files: dict[Path, bytes]) -> None:
                 try:
                     os.unlink(tmp)
                 except BaseException:
-                    pass
+                    log.warning("could not remove the temporary file %s (%s); delete it by hand", tmp, e)
         if late is not None and committed and not isinstance(late, OSError):
             raise late                            # (else the error in flight is the one to raise)
 
@@ -187,7 +187,7 @@ def refuse_foreign_files(folder: str | Path, *, what: str, ours: dict[str, set[s
         if isinstance(sign, str):
             try:
                 with open(path, encoding="utf-8", errors="replace") as f:
-                    mine = f.readline().rstrip("\n") == sign
+                    mine = f.readline().rstrip("\r\n") == sign
             except OSError:
                 mine = False
         else:
@@ -207,10 +207,13 @@ def check_writable(path: str | Path, *, what: str, folder: bool = False) -> None
     from robodance.errors import InputError
 
     path = Path(path)
-    if path.is_symlink() and not path.exists():
-        # (QA: "cannot access DIR/choreography.json: File exists", after the whole pipeline)
-        raise InputError(f"{what} {str(path)!r} is a link to {os.readlink(path)!r}, which does not exist; "
-                         "give another path or make the link's target")
+    for p in (path, *path.parents):
+        if p.is_symlink() and not p.exists():
+            # (QA: "cannot access DIR/choreography.json: File exists", after the whole pipeline)
+            raise InputError(f"{what} {str(path)!r}: {str(p)!r} is a link to {os.readlink(p)!r}, which does "
+                             "not exist; give another path or make the link's target")
+        if p.exists():
+            break
     if folder:
         if path.exists() and not path.is_dir():
             raise InputError(f"{what} {str(path)!r} is a file; give a folder (it is created if missing)")

@@ -161,7 +161,11 @@ def test_an_absurd_sample_is_clipped_with_a_warning(tmp_path, caplog):
     path = tmp_path / "spike.wav"
     sf.write(path, clicks, sr, subtype="FLOAT")
     y, _ = load_audio(path, sample_rate_hz=sr)
-    assert np.max(np.abs(y)) <= 8.0 and "clipped" in caplog.text
+    assert np.max(np.abs(y)) <= 8.0 and caplog.text.count("clipped") == 1
+    caplog.clear()
+    sf.write(path, clicks, 2 * sr, subtype="FLOAT")        # resampled: still one warning (review)
+    load_audio(path, sample_rate_hz=sr)
+    assert caplog.text.count("clipped") == 1
     for tracker in ("auto", "committee"):
         a = analyze(y, sample_rate_hz=sr, tracker=tracker)
         assert abs(a.tempo_bpm - 120.0) < 3.0 and len(a.beats_s) >= 9, tracker

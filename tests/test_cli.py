@@ -231,8 +231,9 @@ def test_an_output_that_is_a_dangling_link_is_refused_up_front(tmp_path, capsys)
     from robodance.cli import main
 
     (tmp_path / "out").symlink_to(tmp_path / "gone")
-    assert main(["play", "--sim", "--out", str(tmp_path / "out")]) == 2
-    assert "which does not exist" in capsys.readouterr().err
+    for out in (tmp_path / "out", tmp_path / "out" / "sub"):     # the folder, or a folder it is in
+        assert main(["play", "--sim", "--out", str(out)]) == 2
+        assert "which does not exist" in capsys.readouterr().err
 
 
 def test_output_in_a_folder_that_is_a_file_is_refused(tmp_path):

@@ -379,7 +379,7 @@ def test_sources_with_one_name_get_unique_report_names(tmp_path):
         source_names([a / "s.wav", tmp_path / "b" / ".." / "a" / "s.wav"], [])
 
 
-@pytest.mark.parametrize("swapped", ["poses.npz", "report.json"])
+@pytest.mark.parametrize("swapped", ["poses.npz", "report.json", "old report.json"])
 def test_a_folder_mixed_from_two_dances_is_refused(played, swapped, short_song, tmp_path, capsys):
     """A kill between the renames of 'play --out' can leave the files of two dances in one folder
     (QA: seed 7's choreography beside seed 0's poses was scored as one dance)."""
@@ -389,7 +389,12 @@ def test_a_folder_mixed_from_two_dances_is_refused(played, swapped, short_song, 
     assert main(["play", str(short_song), "--sim", "--seed", "7", "--out", str(other)]) == 0
     mixed = tmp_path / "mixed"
     _copy_dance(played, mixed)
-    (mixed / swapped).write_bytes((other / swapped).read_bytes())
+    if swapped == "old report.json":              # one from before the key: an older dance's
+        rep = json.loads((mixed / "report.json").read_text())
+        del rep["poses_sha256"]
+        (mixed / "report.json").write_text(json.dumps(rep))
+    else:
+        (mixed / swapped).write_bytes((other / swapped).read_bytes())
     capsys.readouterr()
     assert main(["eval", "--dance", str(mixed), "--no-sim"]) == 2
     assert "are of different dances" in capsys.readouterr().err
@@ -406,6 +411,18 @@ def test_a_reference_folder_without_motions_is_an_error(played, tmp_path, capsys
     for ref in ("empty", "junk"):
         assert main(["eval", "--dance", str(played), "--no-sim", "--reference", str(tmp_path / ref)]) == 2
         assert "--reference" in capsys.readouterr().err
+    # before any dance is made (second review: after minutes of them)
+    from robodance.eval import run as R
+
+    made = []
+    real = R.generate_variants
+    R.generate_variants = lambda *a, **k: made.append(1) or real(*a, **k)
+    try:
+        with pytest.raises(InputError, match="--reference"):
+            R.run_eval(["x.wav"], reference_paths=[tmp_path / "empty"])
+    finally:
+        R.generate_variants = real
+    assert not made
 
 
 def test_two_dance_folders_of_one_name_make_two_rows_and_two_plots(played, tmp_path, capsys):

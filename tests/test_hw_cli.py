@@ -554,8 +554,12 @@ def test_a_backup_that_does_not_fit_on_the_disk_leaves_no_broken_copy(tmp_path):
     user to restore. A file-size limit stands in for the full disk (in a child process)."""
     cal = tmp_path / "op3.json"
     cal.write_bytes(b"x" * 20000)
-    code = ("import resource, signal, sys\n"
+    code = ("import os, resource, signal, sys\n"
             "from robodance.hardware.files import backup_existing\n"
+            "def no_link(*a):\n"
+            "    raise OSError(18, 'Invalid cross-device link')\n"
+            "os.link = no_link\n"                      # a filesystem without hard links: the copy is made
+
             "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
             "resource.setrlimit(resource.RLIMIT_FSIZE, (8192, 8192))\n"
             "try:\n"
@@ -567,3 +571,20 @@ def test_a_backup_that_does_not_fit_on_the_disk_leaves_no_broken_copy(tmp_path):
     assert ".bak-" in r.stdout and "op3.json, which is unchanged" in r.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ["op3.json"]
     assert cal.read_bytes() == b"x" * 20000
+    # with hard links (the usual case) the backup is a link: complete, whatever the space left
+    from robodance.hardware.files import backup_existing
+
+    bak = backup_existing(cal)
+    assert bak.read_bytes() == cal.read_bytes() and os.stat(bak).st_ino == os.stat(cal).st_ino
+
+
+def test_calibrate_replaces_a_broken_calibration_file_of_the_robot(tmp_path, capsys):
+    """The robot's own file, truncated by a full disk, is what 'calibrate' is run to fix (second
+    review: the check for --output refused it too, a dead end)."""
+    p = load_profile("sts_kit")
+    path = calibration.default_path("sts_kit")
+    path.parent.mkdir(parents=True)
+    path.write_text('{"format": 1, "robot": "sts_ki')
+    assert _calibrate(p, np.zeros(p.n_joints))[0] == 0
+    assert calibration.load(path, p).robot == "sts_kit"
+    assert [b.read_text() for b in path.parent.glob("sts_kit.json.bak-*")] == ['{"format": 1, "robot": "sts_ki']

@@ -436,6 +436,8 @@ def load_audio(path: str | Path, *, sample_rate_hz: int) -> tuple[np.ndarray, in
             f"{MIN_DURATION_S:g} s to find beats"
         )
     y = resample(clip_outliers(mono, source=str(p)), from_rate_hz=file_rate, to_rate_hz=sample_rate_hz)
+    # the resampler overshoots clipped samples a little: clipped again, without a second warning
+    y = np.clip(y, -MAX_SAMPLE_FULL_SCALE, MAX_SAMPLE_FULL_SCALE)
     y = validate_samples(y, sample_rate_hz=sample_rate_hz, source=str(p))
     log.debug("loaded %s: %d ch at %d Hz -> mono %d Hz, %.2f s", p, n_channels, file_rate,
               sample_rate_hz, y.size / sample_rate_hz)

@@ -233,7 +233,9 @@ def load_dance_dir(path: Path, *, robot: str | None = None, simulate: bool = Fal
         from robodance.fileio import poses_digest
 
         tie = poses_digest(poses.positions_m)
-        rep_tie = (_saved_report(path) or {}).get("poses_sha256", tie)
+        rep = _saved_report(path)
+        # a report.json without the key beside a choreography.json with it is an older dance's (review)
+        rep_tie = tie if rep is None else rep.get("poses_sha256")
         if chor["poses_sha256"] != tie or rep_tie != tie:
             other = cj.name if chor["poses_sha256"] != tie else "report.json"
             raise InputError(f"dance folder {path}: {pz.name} and {other} are of different dances (a write that "
@@ -471,6 +473,9 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     generated = [c for c in controls if c not in DERIVED_CONTROLS]
     if generated and not songs:
         raise InputError(f"the control(s) {generated} generate dances: give songs")
+    # the reference set first: a --reference without a readable motion is refused before minutes of
+    # dances are made (second review)
+    reference = load_reference(reference_paths, config=config)
     names = source_names([Path(str(s)) for s in songs], [Path(d) for d in dance_dirs])
     # the saved dances are loaded (and checked) before the songs are generated, so a broken
     # folder fails in a second, not after minutes of generation
@@ -514,7 +519,6 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
         if _saved_verdict(Path(d)) == "FAIL":
             notes.append(f"dance folder {n}: its play report says FAIL (the robot would not have been "
                          "given it); it is scored all the same")
-    reference = load_reference(reference_paths, config=config)
     return build_report(evals, reference=reference, config=config, notes=notes,
                         reference_default=reference_paths is None), pairs
 

@@ -29,11 +29,23 @@ def backup_existing(path: str | os.PathLike) -> Path | None:
         k += 1
     # written as a file is (a temporary beside it, fsynced, renamed): a full disk left a 0-byte or
     # truncated backup that later messages told the user to restore (QA, session 13)
-    from robodance.fileio import _write_temp
+    # A hard link first: no space and no time for a run log of hundreds of MB, and the callers replace
+    # the original by a rename, so the link keeps the old content (review); else a copy streamed to a
+    # temporary beside it
+    import tempfile
 
     try:
-        tmp = _write_temp(cand, path.read_bytes())
         try:
+            os.link(path, cand)
+            return cand
+        except OSError:
+            pass
+        fd, tmp = tempfile.mkstemp(prefix=f".{cand.name}.", suffix=".tmp", dir=cand.parent)
+        try:
+            with os.fdopen(fd, "wb") as f, open(path, "rb") as src:
+                shutil.copyfileobj(src, f, 1 << 20)
+                f.flush()
+                os.fsync(f.fileno())
             shutil.copystat(path, tmp)
             os.replace(tmp, cand)
         except BaseException:
