@@ -288,7 +288,8 @@ def cmd_play(args) -> int:
         check_writable(args.out, what="--out", folder=True)
         # an eval report's report.json, or the user's own files of these names, are not replaced
         refuse_foreign_files(args.out, what="--out", ours={
-            "report.json": {"verdict", "checks"}, "choreography.json": {"joint_names", "positions_rad"}})
+            "report.json": {"verdict", "checks"}, "choreography.json": {"joint_names", "positions_rad"},
+            "poses.npz": {"positions_m", "fps"}})
     if args.video is not None:
         if args.video.suffix.lower() != ".mp4":
             raise InputError(f"--video {str(args.video)!r}: the video is an MP4; give a path ending in .mp4")

@@ -184,7 +184,15 @@ def refuse_foreign_files(folder: str | Path, *, what: str, ours: dict[str, set[s
         path = Path(folder) / name
         if not path.is_file():
             continue
-        if isinstance(sign, str):
+        if name.endswith(".npz"):             # sign: the arrays its own archives hold
+            import zipfile
+
+            try:
+                with zipfile.ZipFile(path) as z:
+                    mine = {f"{k}.npy" for k in sign} <= set(z.namelist())
+            except (OSError, zipfile.BadZipFile):
+                mine = False
+        elif isinstance(sign, str):
             try:
                 with open(path, encoding="utf-8", errors="replace") as f:
                     mine = f.readline().rstrip("\r\n") == sign

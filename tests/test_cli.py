@@ -211,6 +211,7 @@ def test_a_run_log_never_replaces_an_input_or_a_file_that_is_not_a_run_log(targe
     ("play", "report.json", '{"my": "notes"}'),
     ("play", "report.json", '{"config": {}, "rows": {}, "dances": []}'),      # an eval report's
     ("play", "choreography.json", "not json"),
+    ("play", "poses.npz", "my own archive"),
     ("eval", "report.md", "# My notes"),
     ("eval", "report.json", '{"verdict": "PASS", "checks": []}'),            # a play report's
 ])
