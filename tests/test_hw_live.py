@@ -1057,11 +1057,8 @@ def test_a_port_in_use_is_refused_and_the_dance_on_it_goes_on():
         os.close(slave)
 
 
-@pytest.mark.parametrize("robot", ["op3", "sts_kit"])
-def test_a_blocking_read_after_a_health_request_is_not_given_its_reply(robot):
-    """The stream's health poll sends a status read and collects it a tick later; a hardware alert
-    seen in between made a blocking status read take that pending reply for its own: an overheating
-    servo was reported as "motor encoder, electrical shock, overload" (the voltage byte, 120)."""
+def _overheating_bus(robot):
+    """(an open bus of ``robot`` on the emulator, the id of its 4th servo, overheating from the start)."""
     from robodance.hardware.live import open_profile_bus
 
     p = load_profile(robot)
@@ -1071,6 +1068,15 @@ def test_a_blocking_read_after_a_health_request_is_not_given_its_reply(robot):
     ser = EmulatedSerial(emu)
     bus = open_profile_bus(p, "emulated", serial_factory=lambda *a: ser, clock=clock)
     bus.open()
+    return bus, sid
+
+
+@pytest.mark.parametrize("robot", ["op3", "sts_kit"])
+def test_a_blocking_read_after_a_health_request_is_not_given_its_reply(robot):
+    """The stream's health poll sends a status read and collects it a tick later; a hardware alert
+    seen in between made a blocking status read take that pending reply for its own: an overheating
+    servo was reported as "motor encoder, electrical shock, overload" (the voltage byte, 120)."""
+    bus, sid = _overheating_bus(robot)
     try:
         alone = bus.read_status(sid)
         bus.request_status(sid)
@@ -1087,15 +1093,7 @@ def test_a_reply_later_than_its_wait_is_not_read_as_the_hardware_error():
     """A health reply that comes after the wait for it gave up (a loaded host: QA saw an overheat
     reported as "motor encoder, electrical shock, overload" in 2 of 4 runs) shifts every later
     reply of that servo by one: the Hardware Error Status read got the voltage byte."""
-    from robodance.hardware.live import open_profile_bus
-
-    p = load_profile("op3")
-    clock = VirtualClock()
-    sid = p.joints[3].servo_id
-    emu = EmulatedBus.from_profile(p, clock=clock, faults=Fault.parse(f"alert:id={sid},error=overheat,after_writes=0"))
-    ser = EmulatedSerial(emu)
-    bus = open_profile_bus(p, "emulated", serial_factory=lambda *a: ser, clock=clock)
-    bus.open()
+    bus, sid = _overheating_bus("op3")
     try:
         bus.request_status(sid)
         bus._status_pending = None                  # the wait for it gave up before the reply came
