@@ -194,7 +194,7 @@ def refuse_foreign_files(folder: str | Path, *, what: str, ours: dict[str, set[s
                 mine = False
         elif isinstance(sign, str):
             try:
-                with open(path, encoding="utf-8", errors="replace") as f:
+                with open(path, encoding="utf-8-sig", errors="replace") as f:
                     mine = f.readline().rstrip("\r\n") == sign
             except OSError:
                 mine = False

@@ -571,10 +571,10 @@ def test_a_backup_that_does_not_fit_on_the_disk_leaves_no_broken_copy(tmp_path):
     assert ".bak-" in r.stdout and "op3.json, which is unchanged" in r.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ["op3.json"]
     assert cal.read_bytes() == b"x" * 20000
-    # with hard links (the usual case) the backup is a link: complete, whatever the space left
+    # a run log's backup is a hard link where it can be: complete, whatever the space left
     from robodance.hardware.files import backup_existing
 
-    bak = backup_existing(cal)
+    bak = backup_existing(cal, link=True)
     assert bak.read_bytes() == cal.read_bytes() and os.stat(bak).st_ino == os.stat(cal).st_ino
 
 
@@ -588,3 +588,32 @@ def test_calibrate_replaces_a_broken_calibration_file_of_the_robot(tmp_path, cap
     assert _calibrate(p, np.zeros(p.n_joints))[0] == 0
     assert calibration.load(path, p).robot == "sts_kit"
     assert [b.read_text() for b in path.parent.glob("sts_kit.json.bak-*")] == ['{"format": 1, "robot": "sts_ki']
+
+
+def test_a_backup_keeps_the_content_of_a_linked_file_and_never_replaces_a_backup(tmp_path, monkeypatch):
+    """Review: a symlinked calibration got a link to the link as its 'backup' (it followed later edits
+    of the target), and a name another run took meanwhile was replaced."""
+    from robodance.hardware import files
+
+    target = tmp_path / "dotfiles" / "op3.json"
+    target.parent.mkdir()
+    target.write_text("old content")
+    link = tmp_path / "op3.json"
+    link.symlink_to(target)
+    bak = files.backup_existing(link)
+    target.write_text("changed later")
+    assert not bak.is_symlink() and bak.read_text() == "old content"
+    # another run takes the name between the check and the link: the next name is used
+    real = os.link
+    taken = []
+
+    def racing_link(src, dst, **kw):
+        if not taken:
+            taken.append(dst)
+            Path(dst).write_text("the other run's backup")
+        return real(src, dst, **kw)
+
+    monkeypatch.setattr(files.os, "link", racing_link)
+    bak2 = files.backup_existing(link, link=True)
+    assert Path(taken[0]).read_text() == "the other run's backup" and bak2 != Path(taken[0])
+    assert bak2.read_text() == "changed later"

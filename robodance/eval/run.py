@@ -473,9 +473,6 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
     generated = [c for c in controls if c not in DERIVED_CONTROLS]
     if generated and not songs:
         raise InputError(f"the control(s) {generated} generate dances: give songs")
-    # the reference set first: a --reference without a readable motion is refused before minutes of
-    # dances are made (second review)
-    reference = load_reference(reference_paths, config=config)
     names = source_names([Path(str(s)) for s in songs], [Path(d) for d in dance_dirs])
     # the saved dances are loaded (and checked) before the songs are generated, so a broken
     # folder fails in a second, not after minutes of generation
@@ -490,6 +487,11 @@ def run_eval(songs: Sequence[str | Path] = (), *, seeds: int = 1, dance_dirs: Se
                                            human_fps=1.0, robot_m=None, robot_fps=None, robot_source="",
                                            robot=load_profile(robot).name,
                                            options=(options or ChoreographyOptions()).ablation())])
+    # the reference set before the dances are made: a --reference without a readable motion is refused
+    # before minutes of generation (second review), after the quick checks above (third)
+    if progress:
+        progress("reference motions")
+    reference = load_reference(reference_paths, config=config)
     variants = {"pipeline": options}
     variants.update({c: control_options(c, options) for c in generated})
     made = generate_variants(songs, seeds=seeds, robot=robot, simulate=simulate, variants=variants,

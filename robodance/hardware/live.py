@@ -1174,7 +1174,7 @@ def _run_live(profile: RobotProfile, trajectory: JointTrajectory, *, bus: SdkBus
                                       "message": f"the run ended before or while starting: {why}"}
                 written = False
                 try:
-                    kept = backup_existing(log_path)       # an earlier run's log is the user's too
+                    kept = backup_existing(log_path, link=True)   # an earlier run's log is the user's too
                     runlog.write(log_path)
                     written = True
                     if kept is not None:
