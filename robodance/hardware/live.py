@@ -78,9 +78,9 @@ _PHASE_NAMES = {"0": "ramp", "1": "dance", "2": "stop"}     # the run log's key 
 # had a whole period to reach (against the latest, a slow rate looked like a fault: 38 deg a
 # step at 5 Hz).
 TRACKING_ERROR_RAD = math.radians(20.0)
+TRACKING_TICKS = 3
 # Records of one kind (a missed reply recovered on retry, ...) shown on the console; the rest are logged.
 FAULTS_SHOWN = 3
-TRACKING_TICKS = 3
 # The clamp's step after missed deadlines covers at most this many periods (see LiveRun.tick):
 # a 50 ms host stall (ordinary without real-time priority) is absorbed; a longer one is slewed.
 MAX_STEP_PERIODS = 5
