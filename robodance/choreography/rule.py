@@ -151,11 +151,20 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
              for m, mv in enumerate(library) for c in BEAT_RATIOS}
     plans: list[Plan] = []
     history: list[int] = []
+
+    def timing(mv: Move, n_move_beats: int, k: int) -> tuple[float, float, int] | None:
+        """(|log2 warp|, warp, music level) of ``n_move_beats`` of ``mv`` over music beats i..i+k; None
+        when that plays it faster or slower than max_time_warp allows (whole moves and cut fills alike)."""
+        warp = n_move_beats * (60.0 / mv.tempo_bpm) / (beats_s[i + k] - beats_s[i])
+        lw = abs(math.log2(warp))
+        if lw > max_log:
+            return None
+        return lw, warp, scale.level((cum_e[i + k] - cum_e[i]) / k)
+
     i = 0
     while i < last:
         cands: list[tuple[float, int | None, float, int, float, int | None]] = []  # score, move, c, k, warp, j
         for m, mv in enumerate(library):
-            p_move = 60.0 / mv.tempo_bpm
             for c in BEAT_RATIOS:
                 k_f = mv.n_beats * c
                 k = int(round(k_f))
@@ -164,11 +173,10 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
                 crosses = not boundary[i] and boundary[i + 1:i + k].any()
                 if crosses and not boundary[i + k]:
                     continue                        # off the bar: end by the next bar start, or on a later one
-                warp = mv.n_beats * p_move / (beats_s[i + k] - beats_s[i])
-                lw = abs(math.log2(warp))
-                if lw > max_log:
+                fit = timing(mv, mv.n_beats, k)
+                if fit is None:
                     continue
-                level = scale.level((cum_e[i + k] - cum_e[i]) / k)
+                lw, warp, level = fit
                 s = -weights.speed * lw - weights.energy * abs(mv.energy - level)
                 if not boundary[i + k]:
                     s -= weights.phrase
@@ -188,16 +196,15 @@ def plan_aligned(beats_s: np.ndarray, is_downbeat: np.ndarray, beats_per_bar: in
                    default=-math.inf)
         if cut_fills and not boundary[i] and fill < -weights.hold + 0.5 * weights.cut:
             k = nxt - i
-            level = scale.level((cum_e[nxt] - cum_e[i]) / k)
             for m, mv in enumerate(library):              # the first j move beats, to the bar start
                 for c in BEAT_RATIOS:
                     j = int(round(k / c))
                     if abs(j * c - k) > 1e-9 or not 1 <= j < mv.n_beats:
                         continue
-                    warp = j * 60.0 / mv.tempo_bpm / (beats_s[nxt] - beats_s[i])
-                    lw = abs(math.log2(warp))
-                    if lw > max_log:
+                    fit = timing(mv, j, k)
+                    if fit is None:
                         continue
+                    lw, warp, level = fit
                     s = (-weights.speed * lw - weights.energy * abs(mv.energy - level) - weights.cut
                          - weights.cut_gap * _cut_gap_m(mv, j))
                     if m in history[-variety_window:]:
