@@ -364,22 +364,16 @@ def cmd_play(args) -> int:
 def _refuse_outputs_onto_inputs(args) -> None:
     """--log and --video never replace what the run reads (the song, the robot's profile, model or
     calibration), and --log replaces only an earlier run log (which live keeps as a backup)."""
-    from robodance.cli_hardware import refuse_log_path
+    from robodance.cli_hardware import refuse_log_path, run_inputs
     from robodance.fileio import refuse_inputs
-    from robodance.hardware import calibration
     from robodance.robot.profile import load_profile
 
     if not (getattr(args, "log", None) or args.video):
         return
-    inputs: dict[str, str | Path | None] = {"the song": args.song, "the robot profile": args.robot}
     try:
-        profile = load_profile(args.robot)
+        inputs = run_inputs(args, load_profile(args.robot), args.song)
     except RobodanceError:
-        profile = None                         # refused later with the profile's own message
-    if profile is not None:
-        inputs["the robot's model"] = profile.mjcf_path()
-        inputs["the robot's calibration file"] = (getattr(args, "calibration", None)
-                                                  or calibration.default_path(profile.name))
+        inputs = {"the song": args.song, "the robot profile": args.robot}   # the profile is refused later
     if args.video:
         refuse_inputs(args.video, what="--video", inputs=inputs)
     if getattr(args, "log", None):

@@ -174,6 +174,16 @@ def _calibration(args, profile):
     return cal.offsets_rad
 
 
+def run_inputs(args, profile, song) -> dict:
+    """What a run reads (description -> file), which no output may replace: the song, the robot's
+    profile and model, and its calibration (``--calibration``, else the robot's own file)."""
+    from robodance.hardware import calibration
+
+    return {"the song": song, "the robot profile": profile.source or None, "the robot's model": profile.mjcf_path(),
+            "the robot's calibration file": (getattr(args, "calibration", None)
+                                             or calibration.default_path(profile.name))}
+
+
 def refuse_log_path(log_path, *, inputs: dict) -> None:
     """A run log never replaces what the run reads (``inputs``: description -> file) nor an existing
     file that is not a run log (QA: --log onto the calibration file play had just read replaced it);
@@ -209,14 +219,9 @@ def play_on_port(args, dance, *, serial_factory=None, clock=None, player=None, s
         log_mtime = None
         if getattr(args, "log", None):
             from robodance.fileio import check_writable
-            from robodance.hardware import calibration
 
             check_writable(args.log, what="--log")        # before anything moves
-            refuse_log_path(args.log, inputs={
-                "the song": getattr(dance, "audio_path", None), "the robot profile": profile.source or None,
-                "the robot's model": profile.mjcf_path(),
-                "the robot's calibration file": (getattr(args, "calibration", None)
-                                                 or calibration.default_path(profile.name))})
+            refuse_log_path(args.log, inputs=run_inputs(args, profile, getattr(dance, "audio_path", None)))
             log_mtime = os.stat(args.log).st_mtime_ns if os.path.exists(args.log) else None
         if player is None:
             player, warning = open_player(getattr(dance, "audio_path", None),
