@@ -164,14 +164,20 @@ def poses_digest(positions_m: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(positions_m, dtype=np.float32).tobytes()).hexdigest()
 
 
-def json_keys(path: str | Path) -> set[str] | None:
-    """The top-level keys of the JSON object in ``path``; None when it is not one (or unreadable)."""
+def json_object(path: str | Path) -> dict | None:
+    """The JSON object in ``path``; None when it holds none (unreadable, not JSON, not an object)."""
     try:
         with open(path, "rb") as f:
             doc = json.load(f)
     except (OSError, ValueError):
         return None
-    return set(doc) if isinstance(doc, dict) else None
+    return doc if isinstance(doc, dict) else None
+
+
+def json_keys(path: str | Path) -> set[str] | None:
+    """The top-level keys of the JSON object in ``path``; None when it holds none."""
+    doc = json_object(path)
+    return None if doc is None else set(doc)
 
 
 def refuse_foreign_files(folder: str | Path, *, what: str, ours: dict[str, set[str] | str]) -> None:

@@ -550,11 +550,9 @@ def _refuse_mixed(pairs: Sequence[MotionPair]) -> None:
 
 def _saved_report(folder: Path) -> dict | None:
     """A dance folder's report.json (written by play --out), if readable."""
-    try:
-        rep = json.loads((folder / "report.json").read_text())
-    except (OSError, ValueError, UnicodeDecodeError):
-        return None
-    return rep if isinstance(rep, dict) else None
+    from robodance.fileio import json_object
+
+    return json_object(folder / "report.json")
 
 
 def _saved_verdict(folder: Path) -> str | None:
