@@ -324,18 +324,22 @@ def test_a_port_lost_during_the_stop_is_a_hardware_fault(tmp_path, capsys):
 def test_a_port_lost_at_the_hold_is_reported(tmp_path, monkeypatch):
     """on_stop hold reads each servo's torque; a port that dies there is a lost port, not a servo
     that did not answer (review: exit 130 and 'holding the last pose, torque on')."""
-    from robodance.hardware.bus import PortLostError, SdkBus
-
     p = load_profile("op3")
     rig = Rig(p, tmp_path=tmp_path)
-    real = SdkBus.read
+    from robodance.hardware import tables
 
-    def read(self, servo_id, name, **kw):
-        if name == "torque_enable" and rig.clock.now_s() > 1.0:
-            raise PortLostError("reading failed on emulated (the port disappeared)")
-        return real(self, servo_id, name, **kw)
+    torque_addr = tables.model(p.joints[0].servo_model).reg("torque_enable").addr
+    real = rig.emu.host_write
 
-    monkeypatch.setattr(SdkBus, "read", read)
+    def host_write(data):
+        real(data)
+        # the port goes (at the serial port, as the emulator's vanish fault does) with the first
+        # Protocol 2.0 read of Torque Enable after the dance started: the hold's reads
+        if (len(data) > 9 and data[:4] == b"\xff\xff\xfd\x00" and data[7] == 0x02 and data[8] == torque_addr
+                and rig.clock.now_s() > 1.0):
+            rig.emu.vanished = True
+
+    monkeypatch.setattr(rig.emu, "host_write", host_write)
     assert rig.play(wave(p, seconds=4.0), stop_flag=_FlagAt(rig.clock, 1.5, 2)) == 3
     d = rig.runlog()
     assert d["faults"][-1]["kind"] == "port_lost" and "unknown" in d["summary"]["torque"]
